@@ -1,0 +1,254 @@
+"""The master algorithm: fixed-step co-simulation of connected slaves.
+
+Coupling semantics (proved by tests/test_master.py with mock slaves):
+
+* Time is counted in whole steps: t_k = t0 + k h (never accumulated).
+* Initialization: instantiate, setupExperiment, start values, enterInitializationMode,
+  propagate every connection in dependency order (below), exitInitializationMode.
+* Dependency order. A connection A.y → B.u must be transferred after every connection
+  into an input of A on which y depends directly (direct feedthrough, from the FMU's
+  ModelStructure). The connections are sorted topologically on that graph; a cycle is
+  an algebraic loop and is rejected before anything runs (harness.checks).
+* "gauss-seidel" (default): at each t_k, before any unit steps, the connections are
+  transferred in dependency order, so a direct-feedthrough unit (the controller) sees
+  its inputs of t_k before its outputs are read and a unit fed by it (the plant) steps
+  from t_k with the output computed from t_k. Then every unit steps t_k → t_{k+1}.
+  No signal is delayed.
+* "jacobi": every unit steps from t_k with the inputs it holds; after all have stepped,
+  every output is read once at t_{k+1} and only then written to the inputs. An output
+  with direct feedthrough is therefore read before its unit has seen the inputs of
+  t_{k+1}: it reaches its consumers one step late (a one-step delay in the loop).
+  Initialization propagates as above, so the first step sees consistent inputs.
+* Recording: row k holds every recorded output at t_k after the transfers of t_k
+  (gauss-seidel) or as read for the transfer at t_k (jacobi).
+* A unit that returns fmi2Discard, fmi2Error or fmi2Fatal stops the run: the result
+  keeps the rows computed until then and names the unit, the function, the status,
+  the time and the unit's last log message.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from .result import Result
+from .system import System
+
+__all__ = [
+    "ALGORITHMS",
+    "STATUS_LABELS",
+    "VariableInfo",
+    "SlaveError",
+    "Slave",
+    "Master",
+]
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+STATUS_LABELS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """What the master needs of one model variable."""
+
+    name: str
+    value_reference: int
+    type: str  # Real, Integer, Boolean, String, Enumeration
+    causality: str
+    variability: str
+    unit: str = ""
+    start: str | None = None
+    depends_on: tuple[str, ...] = ()  # inputs this output depends on directly
+
+
+class SlaveError(RuntimeError):
+    """An FMI call of one unit failed."""
+
+    def __init__(self, instance: str, function: str, status: int | None, log: str = "", time: float | None = None):
+        self.instance, self.function, self.status, self.log, self.time = instance, function, status, log, time
+        label = STATUS_LABELS.get(status, "failure") if status is not None else "failure"
+        at = f" at t = {time:.6g} s" if time is not None else ""
+        tail = f": {log}" if log else ""
+        super().__init__(f"{instance}: {function} returned {label}{at}{tail}")
+
+
+class Port(Protocol):
+    values: list  # or a ctypes array
+
+    def read(self): ...
+
+    def write(self) -> None: ...
+
+
+class Slave(Protocol):
+    """What the master drives; FMUSlave (fmpy) and the tests' mock slaves implement it."""
+
+    name: str
+    variables: dict[str, VariableInfo]
+
+    def instantiate(self) -> None: ...
+
+    def setup_experiment(self, start_time: float, stop_time: float | None) -> None: ...
+
+    def enter_initialization_mode(self) -> None: ...
+
+    def exit_initialization_mode(self) -> None: ...
+
+    def port(self, names: list[str]) -> Port: ...
+
+    def set_start(self, name: str, value) -> None: ...
+
+    def do_step(self, t: float, h: float) -> None: ...
+
+    def terminate(self) -> None: ...
+
+    def free(self) -> None: ...
+
+
+class _Transfer:
+    """Values of one source port copied into one target port (one FMI call each)."""
+
+    def __init__(self, src: Port, dst: Port, pairs: list[tuple[int, int]]):
+        self.src, self.dst, self.pairs = src, dst, pairs
+
+    def run(self) -> None:
+        v = self.src.read()
+        d = self.dst.values
+        for i, j in self.pairs:
+            d[j] = v[i]
+        self.dst.write()
+
+
+class Master:
+    """Fixed-step co-simulation of ``slaves`` wired as ``system``.
+
+    slaves: instance name → Slave (already created, not instantiated).
+    order: connections in dependency order (harness.checks.plan_system).
+    record: "instance.variable" names of Real outputs to record.
+    """
+
+    def __init__(self, system: System, slaves: dict[str, Slave], order, record: list[str], algorithm: str = "gauss-seidel"):
+        if algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+        self.system, self.slaves, self.algorithm = system, slaves, algorithm
+        self.record = list(record)
+        self._order = list(order)
+        self._stepped = False
+
+    # -- set-up ------------------------------------------------------------------
+    def _build_transfers(self) -> None:
+        """Group consecutive connections with the same source and target unit."""
+        groups: list[tuple[str, str, list]] = []
+        for c in self._order:
+            if groups and groups[-1][0] == c.source and groups[-1][1] == c.target:
+                groups[-1][2].append(c)
+            else:
+                groups.append((c.source, c.target, [c]))
+        self._transfers = []
+        for src, dst, conns in groups:
+            s_names = list(dict.fromkeys(c.source_variable for c in conns))
+            d_names = [c.target_variable for c in conns]
+            sp = self.slaves[src].port(s_names)
+            dp = self.slaves[dst].port(d_names)
+            pairs = [(s_names.index(c.source_variable), j) for j, c in enumerate(conns)]
+            self._transfers.append(_Transfer(sp, dp, pairs))
+        # recording: one port per unit
+        by_unit: dict[str, list[str]] = {}
+        for name in self.record:
+            inst, var = name.split(".", 1)
+            by_unit.setdefault(inst, []).append(var)
+        self._rec_ports = [(inst, self.slaves[inst].port(vars_), vars_) for inst, vars_ in by_unit.items()]
+
+    def _propagate(self) -> None:
+        for tr in self._transfers:
+            tr.run()
+
+    def _read_record(self, row: np.ndarray) -> None:
+        i = 0
+        for _, port, vars_ in self._rec_ports:
+            v = port.read()
+            row[i : i + len(vars_)] = v[: len(vars_)]
+            i += len(vars_)
+
+    # -- running -----------------------------------------------------------------
+    def run(self, progress: Callable[[int, int], None] | None = None) -> Result:
+        """Initialize, step to the stop time, and return the Result (partial on failure)."""
+        exp = self.system.experiment
+        n = exp.n_steps
+        t0, h = exp.start_time, exp.step
+        data = np.full((n + 1, len(self.record)), np.nan)
+        done = 0
+        t_now = t0
+        error = None
+        instantiated: list[Slave] = []
+        try:
+            for comp in self.system.components:
+                s = self.slaves[comp.name]
+                s.instantiate()
+                instantiated.append(s)
+                s.setup_experiment(t0, exp.stop_time)
+                for var, value in comp.start_values.items():
+                    s.set_start(var, value)
+            for s in instantiated:
+                s.enter_initialization_mode()
+            self._build_transfers()
+            self._propagate()
+            for s in instantiated:
+                s.exit_initialization_mode()
+            self._propagate()
+            self._read_record(data[0])
+            done = 1
+            units = list(self.slaves.values())
+            jacobi = self.algorithm == "jacobi"
+            for k in range(n):
+                t = t_now = t0 + k * h
+                for s in units:
+                    s.do_step(t, h)
+                t_now = t0 + (k + 1) * h
+                if jacobi:
+                    # read every output once at t_{k+1}, then write all inputs
+                    for tr in self._transfers:
+                        tr.src.read()
+                        d, v = tr.dst.values, tr.src.values
+                        for i, j in tr.pairs:
+                            d[j] = v[i]
+                    self._read_record(data[k + 1])
+                    for tr in self._transfers:
+                        tr.dst.write()
+                else:
+                    self._propagate()
+                    self._read_record(data[k + 1])
+                done = k + 2
+                if progress is not None:
+                    progress(k + 1, n)
+        except SlaveError as exc:
+            if exc.time is None:
+                exc = SlaveError(exc.instance, exc.function, exc.status, exc.log, time=t_now)
+            error = str(exc)
+        finally:
+            for s in instantiated:
+                try:
+                    s.terminate()
+                except SlaveError:
+                    pass
+            for s in self.slaves.values():
+                s.free()
+        time = t0 + np.arange(done) * h
+        columns = {name: data[:done, i].copy() for i, name in enumerate(self._record_names())}
+        units = {name: self._unit_of(name) for name in columns}
+        return Result(time=time, columns=columns, units=units, engine="harness", error=error)
+
+    def _record_names(self) -> list[str]:
+        names = []
+        by_unit: dict[str, list[str]] = {}
+        for name in self.record:
+            inst, var = name.split(".", 1)
+            by_unit.setdefault(inst, []).append(var)
+        for inst, vars_ in by_unit.items():
+            names += [f"{inst}.{v}" for v in vars_]
+        return names
+
+    def _unit_of(self, name: str) -> str:
+        inst, var = name.split(".", 1)
+        return self.slaves[inst].variables[var].unit

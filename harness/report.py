@@ -1,0 +1,168 @@
+"""``pmarm reproduce``: every experiment of Section VI, claim by claim, under both
+readings of the coefficients' length unit (PHYSICS.md), with figures like the paper's.
+
+Each experiment runs through the FMUs on the chosen engine (default: our harness) and,
+as a cross-check of the FMU exchange, on the in-process reference; the report gives
+the largest difference between the two. A claim that fails is reported as failing,
+with the measured Section V assumptions (5.1)–(5.2) that explain it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from pmarm_models.assumptions import measure_assumptions
+from pmarm_models.equilibrium import PAPER_PRINTED
+from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
+
+from .experiments import FIGURES, PAPER_EXPERIMENTS, experiment_data
+from .plots import plot_effort, plot_error_comparison, plot_path
+from .result import Result, write_atomic
+from .run import run_scenario, summarize
+from .scenario import scenario_from_dict
+
+__all__ = ["reproduce", "CLAIMS"]
+
+LENGTH_UNITS = ("m", "cm")
+CLAIMS = {
+    "bound": "after the transient each joint's tracking error stays within Γ/μ = 0.2 rad (5.14), (6.3)",
+    "elbow_larger": "the elbow error is larger than the shoulder error",
+    "pressures": "all four muscle pressures stay within 206.844–620.532 kPa",
+}
+
+
+def _why(claim: str, s: dict, a: dict) -> str:
+    """The reason a claim failed, from the measured assumptions."""
+    if claim == "bound":
+        reasons = []
+        for i, joint in enumerate(("shoulder", "elbow")):
+            if not a["drift_bound_holds"][i]:
+                reasons.append(f"(5.1) violated at the {joint}: max|â{i+1} − a{i+1}| = {a['max_drift_error'][i]:.1f} > A{i+1} = {a['A'][i]:g} rad/s²")
+        if not a["gain_bound_holds"]:
+            D = a["max_Delta"]
+            reasons.append(f"(5.2) violated: max|Δ| = [[{D[0][0]:.2f}, {D[0][1]:.2f}], [{D[1][0]:.2f}, {D[1][1]:.2f}]] > δ = diag(0.5, 0.5)")
+        if not s["pressures_in_band"]:
+            reasons.append("the pressures leave the model's valid band")
+        return "; ".join(reasons) or "no Section V assumption measured as violated; the bound is asymptotic (5.14) and the transient is longer than the window"
+    if claim == "elbow_larger":
+        e = s["max_error_after_transient_rad"]
+        return f"shoulder {e[0]:.4f} rad ≥ elbow {e[1]:.4f} rad: (5.14) bounds each joint alone and does not order them"
+    lo, hi = s["pressure_min_kPa"], s["pressure_max_kPa"]
+    side = []
+    if lo < P_MIN_KPA:
+        side.append(f"min {lo:.1f} < {P_MIN_KPA}")
+    if hi > P_MAX_KPA:
+        side.append(f"max {hi:.1f} > {P_MAX_KPA}")
+    return "the commanded Δp drives a muscle out of the band (" + ", ".join(side) + "); Section IV's nominal pressures leave too little margin for this plant"
+
+
+def _held(s: dict) -> dict[str, bool]:
+    return {"bound": s["within_bound"], "elbow_larger": s["elbow_error_exceeds_shoulder"], "pressures": s["pressures_in_band"]}
+
+
+def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, echo: Callable[[str], None] = print) -> dict:
+    """Run everything; write out/report.md, out/reproduction.json and the figures."""
+    from .cli import write_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rep: dict = {"engine": engine, "length_units": {}, "claims": CLAIMS}
+    for lu in LENGTH_UNITS:
+        runs: dict[str, dict] = {}
+        results: dict[str, Result] = {}
+        for name, section, path, cset, mass in PAPER_EXPERIMENTS:
+            sc = scenario_from_dict(experiment_data(name, lu), name)
+            r = run_scenario(sc, engine=engine, fmu_dir=fmu_dir)
+            if r.error is not None:
+                raise RuntimeError(f"{name} ({lu}): {r.error}")
+            ref = run_scenario(sc, engine="reference") if engine != "reference" else r
+            s = summarize(r, sc)
+            s.pop("scenario")
+            loop = sc.closed_loop()
+            a = measure_assumptions(
+                loop, *(list(r[f"plant.{v}"]) for v in ("theta1", "theta2", "dtheta1", "dtheta2")),
+                list(r["controller.dp_s"]), list(r["controller.dp_e"]),
+            )
+            diff = max(float(np.max(np.abs(r[f"plant.theta{j}"] - ref[f"plant.theta{j}"]))) for j in (1, 2))
+            held = _held(s)
+            runs[name] = {
+                "section": section, "path": path, "coefficients": cset, "mass_kg": mass,
+                "summary": s, "assumptions": a, "claims": held,
+                "why": {c: _why(c, s, a) for c, ok in held.items() if not ok},
+                "max_theta_difference_vs_reference_rad": diff,
+            }
+            results[name] = r
+            e = s["max_error_after_transient_rad"]
+            echo(f"[{lu}] {name:18s} late error {e[0]:.4f} / {e[1]:.4f} rad, P {s['pressure_min_kPa']:.1f}–{s['pressure_max_kPa']:.1f} kPa, claims {'/'.join('ok' if v else 'FAIL' for v in held.values())}")
+        fig_dir = out / ("figures" if lu == "m" else "figures_cm")
+        figs = _figures(results, fig_dir)
+        first = next(iter(runs.values()))
+        rep["length_units"][lu] = {"runs": runs, "figures": [str(f.relative_to(out)) for f in figs],
+                                   "nominal_pressures_kPa": first["summary"]["nominal_pressures_kPa"]}
+    write_json(out / "reproduction.json", rep)
+    write_atomic(out / "report.md", lambda f: f.write(_markdown(rep)))
+    echo(f"{out / 'report.md'}")
+    return rep
+
+
+def _figures(results: dict[str, Result], fig_dir: Path) -> list[Path]:
+    files = []
+    for fig, (kind, what) in FIGURES.items():
+        f = fig_dir / f"{fig}.png"
+        if kind == "path":
+            plot_path(results[what], f"Spatial tracking, {what.replace('_', ', ')}", f)
+        elif kind == "effort":
+            plot_effort(results[what], f"Control effort, {what.replace('_', ', ')}", f)
+        else:
+            sets = {f"coefficient {n.split('_')[1]}": results[n] for n in results if n.startswith(what + "_") and not n.endswith("kg")}
+            plot_error_comparison(sets, 2, 0.2, f"Elbow tracking errors, {what} path, 10 kg", f)
+        files.append(f)
+    return files
+
+
+def _markdown(rep: dict) -> str:
+    L = ["# Reproduction of Lilly & Quesada, Section VI", ""]
+    L.append(f"Engine: **{rep['engine']}** (the three FMUs co-simulated by our fmpy master) — every run also "
+             "ran on the in-process reference; the column Δθ gives the largest difference between the two.")
+    L.append("")
+    L.append("## Section IV: nominal pressures")
+    L.append("")
+    L.append("| reading | P0bs | P0ts (4.3) | P0be (4.8) | P0te | paper prints P0ts / P0be |")
+    L.append("|---|---|---|---|---|---|")
+    for lu, d in rep["length_units"].items():
+        p = d["nominal_pressures_kPa"]
+        L.append(f"| x in {lu} | {p[0]:.1f} | {p[1]:.1f} | {p[2]:.1f} | {p[3]:.1f} | {PAPER_PRINTED['P0ts']} / {PAPER_PRINTED['P0be']} |")
+    L.append("")
+    L.append("Neither reading gives the printed 449.6 / 310.5 kPa: the formulas (4.3)–(4.10) with the ideal "
+             "coefficients and 10 kg links give the values above; we use the computed values (PHYSICS.md).")
+    L.append("")
+    L.append("## Claims")
+    L.append("")
+    for c, text in rep["claims"].items():
+        L.append(f"- **{c}**: {text}")
+    for lu, d in rep["length_units"].items():
+        L.append("")
+        L.append(f"### Coefficients' length unit: {lu}" + (" (default reading)" if lu == "m" else " (physical variant: K, B ×100)"))
+        L.append("")
+        L.append("| experiment | late error shoulder / elbow [rad] | pressures [kPa] | bound | elbow > shoulder | pressures in band | Δθ vs reference [rad] |")
+        L.append("|---|---|---|---|---|---|---|")
+        for name, r in d["runs"].items():
+            s, h = r["summary"], r["claims"]
+            e = s["max_error_after_transient_rad"]
+            mark = lambda ok: "held" if ok else "**failed**"  # noqa: E731
+            L.append(f"| {name} | {e[0]:.4f} / {e[1]:.4f} | {s['pressure_min_kPa']:.1f}–{s['pressure_max_kPa']:.1f} | "
+                     f"{mark(h['bound'])} | {mark(h['elbow_larger'])} | {mark(h['pressures'])} | {r['max_theta_difference_vs_reference_rad']:.1e} |")
+        fails = [(n, c, w) for n, r in d["runs"].items() for c, w in r["why"].items()]
+        if fails:
+            L.append("")
+            L.append("Why the failed claims fail:")
+            L.append("")
+            for n, c, w in fails:
+                L.append(f"- {n}, {c}: {w}")
+        L.append("")
+        for f in d["figures"]:
+            L.append(f"![{Path(f).stem}]({f})")
+        L.append("")
+    return "\n".join(L) + "\n"

@@ -1,0 +1,273 @@
+"""Scenario files (TOML) and their validation; a Scenario becomes a closed loop.
+
+Sections (every key optional; defaults are the dataclasses' of pmarm_models, Section VI):
+
+    [arm]          the plant's links: l1 l2 lc1 lc2 m1 m2 g          (ArmParameters)
+    [actuator]     n_s n_e r_s r_e, length_unit = "m" | "cm"         (ActuatorParameters)
+    [shoulder]     set = "ideal"|"set1"|"set2"|"set3"|"custom";
+    [elbow]        with "custom", the numbers F0 F1 K0 K1 B0i B1i B0d B1d
+    [nominal]      P0bs P0te theta1_eq theta2_eq (P0ts, P0be from Section IV), or
+                   explicit P0ts / P0be; clamp_pressures = false
+    [controller]   mu1 mu2 Gamma1 Gamma2 gain_mode k1 k2 A1 A2 delta11.. eta1 eta2
+                   (SlidingModeParameters), model_m1 model_m2 (its masses, default
+                   10 kg), model_set = "ideal" (its muscle coefficients)
+    [path]         kind = "spline"|"line"|"circle", or csv = "file.csv" (t,x,y; relative
+                   to the scenario file), time_offset
+    [experiment]   start_time stop_time step substeps transient coupling, engine
+
+Keys are generated from the dataclass fields; a wrong key or value is a one-line error
+naming the section, the key and what was expected.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import tomllib
+import typing
+from pathlib import Path
+from typing import Any, Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
+
+from pmarm_models.actuation import ActuatorParameters, NominalPressures
+from pmarm_models.arm import ArmParameters
+from pmarm_models.equilibrium import P0BS_PAPER, P0TE_PAPER, THETA_EQ, nominal_pressures
+from pmarm_models.errors import ModelError
+from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficient_set
+from pmarm_models.paths import PATH_KINDS, Path as ModelPath, SampledPath, make_path
+from pmarm_models.plant import PlantModel
+from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment
+from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
+
+__all__ = ["ENGINES", "ScenarioError", "Scenario", "load_scenario", "scenario_from_dict", "read_path_csv"]
+
+ENGINES = ("harness", "reference", "libcosim", "ecos")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or flag is invalid; the message names the key."""
+
+
+def _fields_model(name: str, cls, *, exclude: tuple[str, ...] = (), extra: dict | None = None):
+    """A strict pydantic model whose keys are the dataclass fields (all optional)."""
+    hints = typing.get_type_hints(cls)
+    spec: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.name in exclude:
+            continue
+        spec[f.name] = (Optional[hints[f.name]], None)
+    spec.update(extra or {})
+    return create_model(name, __config__=ConfigDict(extra="forbid", strict=False), **spec)
+
+
+_Muscle = _fields_model(
+    "MuscleSection",
+    MuscleCoefficients,
+    exclude=("length_unit",),
+    extra={"set": (Literal[COEFFICIENT_SETS + ("custom",)], "ideal")},  # type: ignore[valid-type]
+)
+_Arm = _fields_model("ArmSection", ArmParameters)
+_Actuator = _fields_model(
+    "ActuatorSection",
+    ActuatorParameters,
+    exclude=("shoulder", "elbow"),
+    extra={"length_unit": (Literal["m", "cm"], "m")},
+)
+_Controller = _fields_model(
+    "ControllerSection",
+    SlidingModeParameters,
+    extra={
+        "model_m1": (float, 10.0),
+        "model_m2": (float, 10.0),
+        "model_set": (Literal[COEFFICIENT_SETS], "ideal"),  # type: ignore[valid-type]
+    },
+)
+_Experiment = _fields_model(
+    "ExperimentSection",
+    Experiment,
+    extra={"engine": (Literal[ENGINES], "harness")},  # type: ignore[valid-type]
+)
+
+
+class _Nominal(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    P0bs: float = P0BS_PAPER
+    P0te: float = P0TE_PAPER
+    P0ts: Optional[float] = None
+    P0be: Optional[float] = None
+    theta1_eq: float = THETA_EQ[0]
+    theta2_eq: float = THETA_EQ[1]
+    clamp_pressures: bool = False
+
+
+class _PathSection(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    kind: Optional[Literal[PATH_KINDS]] = None  # type: ignore[valid-type]
+    csv: Optional[str] = None
+    time_offset: float = 0.0
+
+
+class Scenario(BaseModel):
+    """A validated scenario (TOML or flags)."""
+
+    model_config = ConfigDict(extra="forbid")
+    name: str = "scenario"
+    description: str = ""
+    arm: _Arm = Field(default_factory=_Arm)  # type: ignore[valid-type]
+    actuator: _Actuator = Field(default_factory=_Actuator)  # type: ignore[valid-type]
+    shoulder: _Muscle = Field(default_factory=_Muscle)  # type: ignore[valid-type]
+    elbow: _Muscle = Field(default_factory=_Muscle)  # type: ignore[valid-type]
+    nominal: _Nominal = Field(default_factory=_Nominal)
+    controller: _Controller = Field(default_factory=_Controller)  # type: ignore[valid-type]
+    path: _PathSection = Field(default_factory=_PathSection)
+    experiment: _Experiment = Field(default_factory=_Experiment)  # type: ignore[valid-type]
+    base_dir: str = Field(default=".", exclude=True)
+
+    # -- to pmarm_models -----------------------------------------------------------
+    def _given(self, section: BaseModel) -> dict:
+        return {k: v for k, v in section.model_dump().items() if v is not None}
+
+    def _muscle(self, section, joint: int, length_unit: str) -> MuscleCoefficients:
+        """Coefficients of one joint's group (joint 0 shoulder, 1 elbow)."""
+        d = self._given(section)
+        name = d.pop("set", "ideal")
+        if name == "custom":
+            return MuscleCoefficients(**d, length_unit=length_unit)
+        if d:
+            raise ScenarioError(
+                f"muscle coefficients {', '.join(sorted(d))} given with set = {name!r}: use set = \"custom\" to give numbers"
+            )
+        return coefficient_set(name, length_unit)[joint]
+
+    @property
+    def engine(self) -> str:
+        return self.experiment.engine
+
+    @property
+    def path_label(self) -> str:
+        return self.path.csv or self.path.kind or "spline"
+
+    def model_path(self) -> ModelPath:
+        if self.path.csv and self.path.kind:
+            raise ScenarioError("[path]: give either kind or csv, not both")
+        if self.path.csv:
+            t, x, y = read_path_csv(Path(self.base_dir) / self.path.csv)
+            return SampledPath(t, x, y)
+        return make_path(self.path.kind or "spline")
+
+    def closed_loop(self) -> ClosedLoop:
+        """The pmarm_models closed loop this scenario describes."""
+        try:
+            lu = self.actuator.length_unit
+            act_kw = {k: v for k, v in self._given(self.actuator).items() if k != "length_unit"}
+            plant_act = ActuatorParameters(
+                **act_kw, shoulder=self._muscle(self.shoulder, 0, lu), elbow=self._muscle(self.elbow, 1, lu)
+            )
+            plant_arm = ArmParameters(**self._given(self.arm))
+            c = self._given(self.controller)
+            m1, m2, mset = c.pop("model_m1"), c.pop("model_m2"), c.pop("model_set")
+            lengths = {k: v for k, v in self._given(self.arm).items() if k not in ("m1", "m2")}
+            model_arm = ArmParameters(**lengths, m1=m1, m2=m2)
+            ms, me = coefficient_set(mset, lu)
+            model_act = ActuatorParameters(**act_kw, shoulder=ms, elbow=me)
+            n = self.nominal
+            eq = nominal_pressures(model_arm, model_act, (n.theta1_eq, n.theta2_eq), n.P0bs, n.P0te)
+            nominal = NominalPressures(
+                P0bs=n.P0bs,
+                P0ts=eq.P0ts if n.P0ts is None else n.P0ts,
+                P0be=eq.P0be if n.P0be is None else n.P0be,
+                P0te=n.P0te,
+            )
+            e = self._given(self.experiment)
+            e.pop("engine", None)
+            exp = Experiment(**e)
+            path = self.model_path()
+            if self.path.time_offset:
+                path = _Offset(path, self.path.time_offset)
+            return ClosedLoop(
+                plant=PlantModel(plant_arm, plant_act, nominal, clamp=n.clamp_pressures),
+                controller=SlidingModeParameters(**c),
+                model=ControllerModel(model_arm, model_act, nominal),
+                path=path,
+                experiment=exp,
+            )
+        except ModelError as exc:
+            raise ScenarioError(str(exc)) from None
+        except TypeError as exc:
+            raise ScenarioError(f"invalid scenario: {exc}") from None
+
+    def to_toml(self) -> str:
+        """The scenario as TOML (the keys that were given, plus section headers)."""
+        import tomli_w
+
+        d = self.model_dump(exclude_none=True, exclude={"base_dir"})
+        return tomli_w.dumps(d)
+
+
+class _Offset(ModelPath):
+    """A path evaluated at t + offset."""
+
+    def __init__(self, path: ModelPath, offset: float):
+        self.inner, self.offset, self.kind = path, offset, path.kind
+
+    def point(self, t: float):
+        return self.inner.point(t + self.offset)
+
+
+def read_path_csv(path: Path) -> tuple[list[float], list[float], list[float]]:
+    """Samples (t, x, y) of a path CSV with header t,x,y (units s, m, m)."""
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+    except OSError as exc:
+        raise ScenarioError(f"path CSV {path}: {exc.strerror}") from None
+    if not rows:
+        raise ScenarioError(f"path CSV {path} is empty")
+    head = [h.strip().split(" ")[0].lower() for h in rows[0]]
+    if head[:3] != ["t", "x", "y"]:
+        raise ScenarioError(f"path CSV {path}: header must be t,x,y, got {','.join(rows[0])}")
+    t, x, y = [], [], []
+    for i, r in enumerate(rows[1:], start=2):
+        if not r:
+            continue
+        try:
+            a, b, c = (float(v) for v in r[:3])
+        except ValueError:
+            raise ScenarioError(f"path CSV {path} line {i}: expected three numbers, got {','.join(r)}") from None
+        if not all(math.isfinite(v) for v in (a, b, c)):
+            raise ScenarioError(f"path CSV {path} line {i}: values must be finite")
+        t.append(a), x.append(b), y.append(c)
+    return t, x, y
+
+
+def _format_validation(exc: ValidationError, origin: str) -> str:
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"])
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    return f"{origin}: {loc}: {msg}" + (f" (got {err['input']!r})" if err["type"] != "extra_forbidden" and "input" in err and not isinstance(err["input"], dict) else "")
+
+
+def scenario_from_dict(data: dict, origin: str = "scenario", base_dir: Path | str = ".") -> Scenario:
+    try:
+        sc = Scenario.model_validate({**data, "base_dir": str(base_dir)})
+    except ValidationError as exc:
+        raise ScenarioError(_format_validation(exc, origin)) from None
+    sc.closed_loop()  # validate the physics now (ranges, path file), not mid-run
+    return sc
+
+
+def load_scenario(path: Path) -> Scenario:
+    """Read and validate a TOML scenario file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario {path}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+    return scenario_from_dict(data, str(path), path.parent)
