@@ -42,3 +42,22 @@ def experiment_data(name: str, length_unit: str = "m") -> dict:
                 "experiment": {"stop_time": 5.0, "step": 0.01, "transient": 1.0},
             }
     raise KeyError(name)
+
+
+def example_toml(name: str) -> str:
+    """The TOML of examples/<name>.toml (regenerate with ``python -m harness.experiments``)."""
+    import tomli_w
+
+    d = experiment_data(name)
+    head = f"# {d['description']}\n# Run: pmarm run examples/{name}.toml --out out/{name}\n"
+    return head + tomli_w.dumps(d)
+
+
+if __name__ == "__main__":
+    from pathlib import Path
+
+    out = Path(__file__).resolve().parent.parent / "examples"
+    out.mkdir(exist_ok=True)
+    for n, *_ in PAPER_EXPERIMENTS:
+        (out / f"{n}.toml").write_text(example_toml(n))
+        print(out / f"{n}.toml")
