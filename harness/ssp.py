@@ -169,7 +169,7 @@ def write_ssp(
         ``start_values`` (these win); all of them go into the instance's .ssv.
 
     Raises ValueError for unknown instances/variables, connections that are not
-    output → input of one type, start values on variables that are neither
+    output → input of one type (or feed an input twice), start values on variables that are neither
     parameters nor inputs (libcosim would drop them), and unsupported types.
     """
     path = Path(path)
@@ -204,6 +204,7 @@ def write_ssp(
 
     # used variables per instance, in a stable order
     used: dict[str, dict[str, Any]] = {n: {} for n in names}
+    targets: set[tuple[str, str]] = set()
     for conn in system.connections:
         if conn.source not in used or conn.target not in used:
             raise ValueError(f"connection {conn}: unknown instance")
@@ -214,6 +215,9 @@ def write_ssp(
             raise ValueError(f"connection {conn}: {conn.target_variable} is {dst.causality}, not an input")
         if src.type != dst.type:
             raise ValueError(f"connection {conn}: type {src.type} -> {dst.type}")
+        if (conn.target, conn.target_variable) in targets:
+            raise ValueError(f"connection {conn}: input {conn.target}.{conn.target_variable} is already connected")
+        targets.add((conn.target, conn.target_variable))
         used[conn.source][src.name] = src
         used[conn.target][dst.name] = dst
 
@@ -485,7 +489,9 @@ def read_ssp(path: Path, workdir: Path) -> System:
 
     Components (FMU paths point into ``workdir``), connections, component-level
     parameter bindings (→ ``Component.start_values``; with several bindings on one
-    component, later ones override earlier ones) and the experiment (see
+    component, later ones override earlier ones here, while libcosim applies only
+    the first and Ecos only the one it is given by name — write_ssp writes one) and
+    the experiment (see
     :func:`read_experiment`). Nested systems, system-level parameter bindings
     (neither libcosim nor Ecos applies them), non-FMU components, parameter
     mappings and Enumeration/Binary parameters raise ValueError.

@@ -63,11 +63,29 @@ __all__ = ["ENGINE", "run"]
 ENGINE = "ecos"
 
 
+def _pip_tbb() -> Path | None:
+    """libtbb.so.12 of the PyPI package ``tbb`` (installed into ``<prefix>/lib``), if any."""
+    import sys
+
+    candidate = Path(sys.prefix) / "lib" / "libtbb.so.12"
+    return candidate if candidate.is_file() else None
+
+
 def _import_ecospy():
     try:
         import ecospy
     except OSError as e:  # typically libtbb.so.12 missing
-        raise EngineError(ENGINE, f"cannot load libecosc ({e}); install libtbb12 (apt-get install -y libtbb12)") from e
+        tbb = _pip_tbb() if "libtbb" in str(e) else None
+        if tbb is None:
+            raise EngineError(
+                ENGINE,
+                f"cannot load libecosc ({e}); install libtbb12 (apt-get install -y libtbb12) "
+                "or the PyPI package tbb into this environment",
+            ) from e
+        import ctypes
+
+        ctypes.CDLL(str(tbb), mode=ctypes.RTLD_GLOBAL)  # satisfies libecosc's DT_NEEDED by soname
+        import ecospy
     return ecospy
 
 
@@ -103,7 +121,7 @@ def run(
             dict(ssp_path=str(ssp_path), variables=list(variables), stop_time=stop_time, step=step),
             timeout=timeout,
         )
-    ecospy = _import_ecospy()
+    _import_ecospy()
     from ecospy import EcosLib, EcosSimulation
 
     ssp_path = Path(ssp_path).resolve()

@@ -63,7 +63,7 @@ import numpy as np
 
 from harness.engines import EngineError, child_main, resolve_variables, run_isolated, unit_of
 from harness.result import Result
-from harness.ssp import NS_OSP, OSP_ANNOTATION_TYPE, read_experiment
+from harness.ssp import NS_OSP, NS_SSC, NS_SSD, OSP_ANNOTATION_TYPE, _open_ssd, read_experiment
 from harness.system import ExperimentSetup
 
 __all__ = ["ENGINE", "run"]
@@ -73,8 +73,7 @@ _NS = 1_000_000_000
 
 
 def _has_osp_step(ssp_path: Path) -> bool:
-    from harness.ssp import NS_SSC, NS_SSD, _open_ssd
-
+    """Whether the SSD carries the OSP FixedStepAlgorithm annotation libcosim reads."""
     root = _open_ssd(ssp_path)
     de = root.find(f"{{{NS_SSD}}}DefaultExperiment")
     if de is None:
