@@ -1,0 +1,1 @@
+"""Native-host support for pythonfmu FMUs (see shim.py)."""

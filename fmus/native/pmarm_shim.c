@@ -1,0 +1,303 @@
+/*
+ * pmarm_shim.c - make pythonfmu FMUs loadable by hosts that are not Python.
+ *
+ * pythonfmu's FMU binary (libpythonfmu-export.so) leaves every Python C-API
+ * symbol undefined and expects the host process to provide them.  A plain C
+ * or C++ host (FMI Compliance Checker, ecos, ...) therefore fails with
+ * "undefined symbol: _Py_NoneStruct".
+ *
+ * This shim becomes binaries/linux64/<modelIdentifier>.so.  On the first
+ * fmi2Instantiate it
+ *   1. checks whether Python is already in the process
+ *      (dlsym(RTLD_DEFAULT, "Py_IsInitialized")); if so it does nothing else,
+ *   2. otherwise dlopens libpython RTLD_NOW|RTLD_GLOBAL (path recorded at
+ *      build time, overridable with $PMARM_LIBPYTHON) and, if the interpreter
+ *      is not initialized yet, points the embedded interpreter at the build
+ *      interpreter: PYTHONHOME (unless the user set it) and the recorded
+ *      site-packages appended to PYTHONPATH,
+ *   3. dlopens pythonfmu's original library, kept beside the shim under
+ *      PMARM_ORIGINAL_NAME, and forwards every FMI 2.0 co-simulation call.
+ * Nothing is ever unloaded (see release_python_state for the exit path).
+ *
+ * Build (see shim.py):
+ *   cc -shared -fPIC -O2 -fvisibility=hidden -Ifmi2 \
+ *      -DPMARM_LIBPYTHON='"..."' -DPMARM_PYTHONHOME='"..."' \
+ *      -DPMARM_SITE_PACKAGES='"..."' pmarm_shim.c -o shim.so \
+ *      -Wl,-z,nodelete -ldl -pthread
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#ifndef PMARM_LIBPYTHON
+#define PMARM_LIBPYTHON "libpython3.so"
+#endif
+#ifndef PMARM_PYTHONHOME
+#define PMARM_PYTHONHOME ""
+#endif
+#ifndef PMARM_SITE_PACKAGES
+#define PMARM_SITE_PACKAGES ""
+#endif
+#ifndef PMARM_ORIGINAL_NAME
+#define PMARM_ORIGINAL_NAME "pythonfmu-export.so"
+#endif
+
+#define PMARM_OVERRIDE_VAR "PMARM_LIBPYTHON"
+
+/* Co-simulation functions returning fmi2Status: X(name, params, args). */
+#define PMARM_STATUS_FUNCTIONS(X)                                                              \
+    X(SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]),  \
+      (c, on, n, cat))                                                                         \
+    X(SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,       \
+                        fmi2Boolean stopDef, fmi2Real t1), (c, tolDef, tol, t0, stopDef, t1))  \
+    X(EnterInitializationMode, (fmi2Component c), (c))                                        \
+    X(ExitInitializationMode, (fmi2Component c), (c))                                         \
+    X(Terminate, (fmi2Component c), (c))                                                      \
+    X(Reset, (fmi2Component c), (c))                                                          \
+    X(GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),      \
+      (c, vr, n, v))                                                                           \
+    X(GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]),\
+      (c, vr, n, v))                                                                           \
+    X(GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]),\
+      (c, vr, n, v))                                                                           \
+    X(GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]),  \
+      (c, vr, n, v))                                                                           \
+    X(SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),\
+      (c, vr, n, v))                                                                           \
+    X(SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n,                  \
+                   const fmi2Integer v[]), (c, vr, n, v))                                      \
+    X(SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n,                  \
+                   const fmi2Boolean v[]), (c, vr, n, v))                                      \
+    X(SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n,                   \
+                  const fmi2String v[]), (c, vr, n, v))                                        \
+    X(GetFMUstate, (fmi2Component c, fmi2FMUstate* s), (c, s))                                \
+    X(SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))                                 \
+    X(FreeFMUstate, (fmi2Component c, fmi2FMUstate* s), (c, s))                               \
+    X(SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t* size), (c, s, size))  \
+    X(SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t size),        \
+      (c, s, b, size))                                                                         \
+    X(DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t size,                 \
+                            fmi2FMUstate* s), (c, b, size, s))                                 \
+    X(GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,    \
+                                 const fmi2ValueReference k[], size_t nk,                      \
+                                 const fmi2Real dk[], fmi2Real du[]),                          \
+      (c, u, nu, k, nk, dk, du))                                                               \
+    X(SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,     \
+                                const fmi2Integer order[], const fmi2Real v[]),                \
+      (c, vr, n, order, v))                                                                    \
+    X(GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,    \
+                                 const fmi2Integer order[], fmi2Real v[]),                     \
+      (c, vr, n, order, v))                                                                    \
+    X(DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior), (c, t, h, noPrior)) \
+    X(CancelStep, (fmi2Component c), (c))                                                     \
+    X(GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status* v), (c, s, v))         \
+    X(GetRealStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Real* v), (c, s, v))       \
+    X(GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer* v), (c, s, v)) \
+    X(GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v), (c, s, v)) \
+    X(GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String* v), (c, s, v))
+
+/* Entry points of the original pythonfmu library. */
+static struct {
+    fmi2GetTypesPlatformTYPE* GetTypesPlatform;
+    fmi2GetVersionTYPE* GetVersion;
+    fmi2InstantiateTYPE* Instantiate;
+    fmi2FreeInstanceTYPE* FreeInstance;
+#define PMARM_FIELD(name, params, args) fmi2##name##TYPE* name;
+    PMARM_STATUS_FUNCTIONS(PMARM_FIELD)
+#undef PMARM_FIELD
+} orig;
+
+static pthread_once_t load_once = PTHREAD_ONCE_INIT;
+static int loaded;            /* 1 once the original library is usable */
+static int embedded;          /* 1 if this shim set up the embedded interpreter */
+static void* original;        /* dlopen handle of the original library (kept) */
+static char load_error[2048]; /* reason when loaded == 0 */
+
+/* Directory containing this shim (with trailing '/'), found via dladdr. */
+static int shim_dir(char* buf, size_t size)
+{
+    Dl_info info;
+    if (!dladdr(load_error, &info) || !info.dli_fname) return -1; /* any object of ours */
+    const char* slash = strrchr(info.dli_fname, '/');
+    size_t len = slash ? (size_t)(slash - info.dli_fname + 1) : 0;
+    if (len + 1 > size) return -1;
+    memcpy(buf, info.dli_fname, len);
+    buf[len] = '\0';
+    return 0;
+}
+
+/* Append `dir` to the colon-separated environment variable `name`. */
+static void append_path_env(const char* name, const char* dir)
+{
+    const char* old = getenv(name);
+    if (!old || !*old) {
+        setenv(name, dir, 1);
+        return;
+    }
+    size_t n = strlen(old) + strlen(dir) + 2;
+    char* value = malloc(n);
+    if (!value) return;
+    snprintf(value, n, "%s:%s", old, dir);
+    setenv(name, value, 1);
+    free(value);
+}
+
+/* Make libpython's symbols global and prepare the interpreter's home. */
+static int load_python(void)
+{
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) return 0; /* Python host: nothing to do */
+
+    const char* lib = getenv(PMARM_OVERRIDE_VAR);
+    const char* origin = "recorded at build time";
+    if (lib && *lib) {
+        origin = "from $" PMARM_OVERRIDE_VAR;
+    } else {
+        lib = PMARM_LIBPYTHON;
+    }
+    void* handle = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
+    if (!handle) {
+        const char* why = dlerror();
+        snprintf(load_error, sizeof load_error,
+                 "pmarm shim: cannot load the Python library '%s' (%s): %s. "
+                 "Set %s to the path of a shared libpython3 to override.",
+                 lib, origin, why ? why : "unknown error", PMARM_OVERRIDE_VAR);
+        return -1;
+    }
+
+    int (*is_initialized)(void) = NULL;
+    *(void**)&is_initialized = dlsym(handle, "Py_IsInitialized"); /* POSIX cast idiom */
+    if (!is_initialized) {
+        snprintf(load_error, sizeof load_error,
+                 "pmarm shim: '%s' (%s) is not a Python library (no Py_IsInitialized). "
+                 "Set %s to the path of a shared libpython3 to override.",
+                 lib, origin, PMARM_OVERRIDE_VAR);
+        return -1;
+    }
+    if (!is_initialized()) {
+        /* pythonfmu calls Py_Initialize itself; it reads these variables. */
+        if (*PMARM_PYTHONHOME && !getenv("PYTHONHOME")) setenv("PYTHONHOME", PMARM_PYTHONHOME, 1);
+        if (*PMARM_SITE_PACKAGES) append_path_env("PYTHONPATH", PMARM_SITE_PACKAGES);
+        embedded = 1;
+    }
+    return 0; /* the handle is kept for the life of the process */
+}
+
+/*
+ * Work around a pythonfmu shutdown bug (a use-after-free at process exit).
+ * pythonfmu keeps its interpreter state in a static shared_ptr whose C++
+ * destructor runs from exit(), and resets the same shared_ptr again from an
+ * __attribute__((destructor)) that runs later, in _dl_fini: the freed control
+ * block is released twice and the heap is corrupted (seen as "free():
+ * corrupted unsorted chunks" at exit once numpy is loaded).  The library is
+ * never really dlclosed (its GNU-unique symbols make it NODELETE), so the
+ * order cannot be fixed by dlclose.  This exit handler, registered after the
+ * original is loaded and so run before its static destructors, calls the
+ * original's own finalizePythonInterpreter() (which just drops the global
+ * reference; live instances keep the interpreter until they are freed), so
+ * the later destructors only see an empty shared_ptr.  The shim is linked
+ * with -z nodelete so that this handler stays valid until exit.
+ */
+static void release_python_state(void)
+{
+    void (*finalize)(void) = NULL;
+    *(void**)&finalize = dlsym(original, "finalizePythonInterpreter");
+    if (finalize) finalize();
+}
+
+/* Runs once: load Python, then the original library and its entry points. */
+static void load_all(void)
+{
+    char path[4096];
+    if (load_python() != 0) return;
+
+    if (shim_dir(path, sizeof path - strlen(PMARM_ORIGINAL_NAME)) != 0) {
+        snprintf(load_error, sizeof load_error, "pmarm shim: cannot locate its own directory");
+        return;
+    }
+    strcat(path, PMARM_ORIGINAL_NAME);
+    void* handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!handle) {
+        const char* why = dlerror();
+        snprintf(load_error, sizeof load_error, "pmarm shim: cannot load '%s': %s", path,
+                 why ? why : "unknown error");
+        return;
+    }
+
+#define PMARM_RESOLVE(name)                                                    \
+    if (!(*(void**)&orig.name = dlsym(handle, "fmi2" #name))) {                \
+        snprintf(load_error, sizeof load_error,                                \
+                 "pmarm shim: '%s' does not export fmi2" #name, path);         \
+        dlclose(handle);                                                       \
+        return;                                                                \
+    }
+#define PMARM_RESOLVE_X(name, params, args) PMARM_RESOLVE(name)
+    PMARM_RESOLVE(GetTypesPlatform)
+    PMARM_RESOLVE(GetVersion)
+    PMARM_RESOLVE(Instantiate)
+    PMARM_RESOLVE(FreeInstance)
+    PMARM_STATUS_FUNCTIONS(PMARM_RESOLVE_X)
+#undef PMARM_RESOLVE_X
+#undef PMARM_RESOLVE
+    original = handle;
+    atexit(release_python_state);
+    loaded = 1;
+}
+
+/* ---- exported FMI 2.0 co-simulation API ------------------------------- */
+
+/* Answered locally before any instance exists (no need to load Python). */
+FMI2_Export const char* fmi2GetTypesPlatform(void)
+{
+    return loaded ? orig.GetTypesPlatform() : fmi2TypesPlatform;
+}
+
+FMI2_Export const char* fmi2GetVersion(void)
+{
+    return loaded ? orig.GetVersion() : fmi2Version;
+}
+
+FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                                          fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                                          const fmi2CallbackFunctions* functions,
+                                          fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    pthread_once(&load_once, load_all);
+    if (!loaded) {
+        if (functions && functions->logger) {
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
+                              "logStatusFatal", "%s", load_error);
+        } else {
+            fprintf(stderr, "%s\n", load_error);
+        }
+        return NULL;
+    }
+    fmi2Component c = orig.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
+                                       functions, visible, loggingOn);
+    if (!c && embedded && functions && functions->logger) {
+        /* pythonfmu 0.7 reports no reason (e.g. an ImportError) here. */
+        const char* home = getenv("PYTHONHOME");
+        const char* path = getenv("PYTHONPATH");
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                          "pmarm shim: pythonfmu could not instantiate the model; often a module "
+                          "it imports is missing for the embedded Python (PYTHONHOME=%s, "
+                          "PYTHONPATH=%s; .pth files there are not read)",
+                          home ? home : "", path ? path : "");
+    }
+    return c;
+}
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c)
+{
+    if (loaded) orig.FreeInstance(c);
+}
+
+/* An instance exists only if loading succeeded, hence the fmi2Error fallback. */
+#define PMARM_FORWARD(name, params, args) \
+    FMI2_Export fmi2Status fmi2##name params { return loaded ? orig.name args : fmi2Error; }
+PMARM_STATUS_FUNCTIONS(PMARM_FORWARD)
+#undef PMARM_FORWARD
