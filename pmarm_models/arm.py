@@ -147,7 +147,9 @@ def inverse_kinematics(x: float, y: float, p: ArmParameters, t: float | None = N
             f"expected strictly between {abs(p.l1 - p.l2):.6g} and {p.l1 + p.l2:.6g} m"
         )
     theta2 = math.acos(c2)
-    theta1 = math.atan2(y, x) - math.atan2(p.l2 * math.sin(theta2), p.l1 + p.l2 * math.cos(theta2))
+    # θ1 = atan2(y, x) − atan2(k2, k1), combined into one atan2 so it stays in (−π, π]
+    k1, k2 = p.l1 + p.l2 * math.cos(theta2), p.l2 * math.sin(theta2)
+    theta1 = math.atan2(k1 * y - k2 * x, k1 * x + k2 * y)
     if not (THETA1_RANGE[0] < theta1 < THETA1_RANGE[1]):
         raise WorkspaceError(
             f"path point ({x:.6g}, {y:.6g}) m{at} needs shoulder angle {theta1:.6g} rad, "

@@ -68,7 +68,12 @@ class PlantModel:
     def step(self, s: State, dp: Vec2, direction: Direction, h: float, substeps: int = 1) -> State:
         """State after h [s] with Δp held, by ``substeps`` classical RK4 steps."""
         dt = h / substeps
-        f = self.derivatives
+
+        def f(state: State, dp: Vec2, direction: Direction) -> State:
+            if not all(math.isfinite(v) for v in state):
+                raise NonFiniteStateError(f"the plant state became non-finite: {state}")
+            return self.derivatives(state, dp, direction)
+
         for _ in range(substeps):
             k1 = f(s, dp, direction)
             s2 = tuple(si + 0.5 * dt * ki for si, ki in zip(s, k1))

@@ -9,8 +9,9 @@ inflation status of its own earlier commands (c_{-1} = 0); the command is held o
 coupling = "gauss-seidel" (the default): the plant receives Δp_k at t_k, no delay.
 coupling = "jacobi": every unit steps from t_k with the inputs transferred at the end of
 the previous step, so the plant receives the controller's output as it was read after
-the controller's previous step: d_{k+1} = law(u_k, s_{k+1}) (inputs of t_k, status
-after committing c_k); d_0 = c_0 from the initialization. A one-step delay.
+the controller's previous step: d_{k+1} = law(inputs of t_k, the controller's
+inflation status after committing c_k); d_0 = c_0 from the initialization. A one-step
+delay.
 
 Rows of the time series are the values delivered at t_k (k = 0..N): the state, the
 reference, the command applied over [t_k, t_{k+1}] and the pressures and torques under
