@@ -198,7 +198,7 @@ class Port:
     def write(self) -> None:
         if self._string:
             try:
-                self.slave._fmu.setString(list(self.vr), [s.encode("utf-8") if isinstance(s, str) else s for s in self.values])
+                self.slave._fmu.setString(list(self.vr), [str(s) for s in self.values])
             except Exception:
                 raise SlaveError(self.slave.name, "fmi2SetString", 3, self.slave.last_log) from None
             return

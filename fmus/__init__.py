@@ -1,0 +1,11 @@
+"""fmus: the three FMI 2.0 co-simulation units over pmarm_models, and their build.
+
+Runtime modules (bundled into every FMU, standard library + pmarm_models + pythonfmu):
+``parameters`` (dataclasses ⇄ FMU parameters, start values), ``interface`` (every
+variable of each unit: units, descriptions, ranges, ModelStructure dependencies),
+``_slave`` (the FMI plumbing shared by the adapters) and the adapters
+``pmarm_plant`` (PMArmPlant), ``sliding_mode_controller`` (SlidingModeController),
+``trajectory_source`` (TrajectorySource). Build time only: ``build`` (lxml).
+
+Nothing is imported here, so that importing a runtime module stays cheap.
+"""

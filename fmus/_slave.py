@@ -1,0 +1,255 @@
+"""The FMI plumbing shared by the three adapters (pythonfmu 0.7), written once.
+
+:class:`PmarmSlave` registers the variables of its :class:`~fmus.interface.Interface`,
+stores parameters and inputs, builds the unit's model objects from the parameters
+(lazily during initialization mode, once for good in ``exit_initialization_mode``),
+serves outputs from a cache that the subclass fills in one call into pmarm_models,
+and implements FMU state get/set/serialize.
+
+How pythonfmu 0.7.0 maps Python to FMI statuses (read in its C++ wrapper
+``pythonfmu-export/src/pythonfmu/PySlaveInstance.cpp`` and ``fmi2.cpp``, and checked
+with fmpy):
+
+* ``do_step`` returning False → fmi2Discard, with fmi2LastSuccessfulTime = the step's
+  start; True → fmi2OK.
+* any Python exception escaping a callback → fmi2Fatal, and the wrapper drops its
+  references to the slave (the instance is unusable afterwards).
+* ``self.log(msg, status)`` is queued and handed to the host's logger after the call
+  (only when the instance was created with loggingOn); the message is a printf format
+  for the host, hence '%' is doubled here.
+
+So the adapters never raise in ``do_step``, getters or setters: a failed step logs an
+error naming the cause and the time and returns False (nothing is committed, the unit
+stays at the step's start time, where a smaller step may succeed); a failed output
+evaluation logs an error and reads as NaN (and the next ``do_step`` fails). Only
+``exit_initialization_mode`` raises (pmarm_models.ParameterError / WorkspaceError with
+the parameter, or the time and the point): pythonfmu cannot return fmi2Error from
+Python, and fmi2Fatal at least stops every master there.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+from pmarm_models import __version__ as PMARM_VERSION
+from pmarm_models.errors import ModelError
+from pmarm_models.reference import Experiment
+
+from .interface import Interface, Variable
+from .parameters import Value
+
+__all__ = ["PmarmSlave", "STATE_FORMAT"]
+
+STATE_FORMAT = 1  # version of the dict returned by _get_fmu_state
+_FMI_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+_COERCE = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+_NAN_OF = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}
+_DEFAULT_EXPERIMENT = Experiment()
+# Numerical failures of the model, reported as a failed step, never as a Python crash
+_MODEL_FAILURES = (ModelError, ArithmeticError, ValueError)
+
+
+class _Failed:
+    """An output evaluation that failed: the error, kept for the next do_step."""
+
+    __slots__ = ("error",)
+
+    def __init__(self, error: BaseException):
+        self.error = error
+
+
+class PmarmSlave(Fmi2Slave):
+    """Base of the pmarm adapters. Subclasses set ``interface`` and implement
+
+    * ``_configure(params) -> object``: the model objects from the parameter values
+      (one call into fmus.parameters; raises ParameterError);
+    * ``_reset_unit()``: the unit's status at the start time (after ``_configure``;
+      may raise, e.g. a path point out of reach at the start time);
+    * ``_evaluate() -> dict``: every output and calculated parameter at the current
+      inputs and status (one call into pmarm_models; may raise a ModelError);
+    * ``_step(t, h)``: advance from t to t + h, committing only on success (may raise);
+    * ``_unit_state() -> dict`` / ``_restore_unit_state(dict)``: the status beyond
+      parameters, inputs and time, as JSON-compatible values (restored after the
+      parameters, with ``self.config`` built when the state is initialized).
+    """
+
+    interface: ClassVar[Interface]
+    author = "pmarm"
+    license = "MIT"
+    version = PMARM_VERSION
+    default_experiment = DefaultExperiment(
+        start_time=_DEFAULT_EXPERIMENT.start_time,
+        stop_time=_DEFAULT_EXPERIMENT.stop_time,
+        step_size=_DEFAULT_EXPERIMENT.step,
+    )
+
+    def __init__(self, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.modelName = self.interface.model_name
+        self.params: dict[str, Value] = {v.name: v.start for v in self.interface.of("parameter")}
+        self.inputs: dict[str, float] = {v.name: float(v.start) for v in self.interface.of("input")}
+        self.time = _DEFAULT_EXPERIMENT.start_time
+        self.initialized = False
+        self.config: Any = None  # model objects built from self.params
+        self._outputs: dict[str, Value] | _Failed | None = None  # cache of _evaluate()
+        self._warned_time = False
+        for v in self.interface.variables:
+            self.register_variable(self._fmi_variable(v))
+
+    # -- registration ------------------------------------------------------------------------
+    def _fmi_variable(self, v: Variable):
+        kw: dict[str, Any] = dict(
+            causality=_CAUSALITY[v.causality], variability=_VARIABILITY[v.variability], description=v.description
+        )
+        name = v.name
+        if v.causality == "parameter":
+            kw["getter"] = lambda: self.params[name]
+            kw["setter"] = lambda value: self._set_parameter(name, v.type, value)
+        elif v.causality == "input":
+            kw["getter"] = lambda: self.inputs[name]
+            kw["setter"] = lambda value: self._set_input(name, value)
+        else:
+            kw["getter"] = lambda: self._output(name, v.type)
+        return _FMI_TYPES[v.type](name, **kw)
+
+    # -- values ------------------------------------------------------------------------------
+    def _set_parameter(self, name: str, fmi_type: str, value: Any) -> None:
+        if self.initialized:
+            self._error(f"parameter {name} is fixed: it can only be set before exitInitializationMode; "
+                        f"the value {value!r} is ignored")
+            return
+        self.params[name] = _COERCE[fmi_type](value)
+        self.config = None
+        self._outputs = None
+
+    def _set_input(self, name: str, value: float) -> None:
+        self.inputs[name] = float(value)
+        self._outputs = None
+
+    def _output(self, name: str, fmi_type: str) -> Value:
+        out = self._outputs
+        if out is None:
+            out = self._outputs = self._evaluate_safely()
+        if isinstance(out, _Failed):
+            return _NAN_OF[fmi_type]
+        return out[name]
+
+    def _evaluate_safely(self) -> dict[str, Value] | _Failed:
+        try:
+            if self.config is None:
+                self.config = self._configure(self.params)
+                if not self.initialized:
+                    self._reset_unit()
+            return self._evaluate()
+        except _MODEL_FAILURES as exc:
+            self._error(f"outputs at t = {self.time:.6g} s cannot be computed: {exc}; they read as NaN")
+            return _Failed(exc)
+
+    def _invalidate(self) -> None:
+        self._outputs = None
+
+    def _evaluated(self) -> dict[str, Value]:
+        """The current outputs, computed if needed; raises the evaluation's error."""
+        out = self._outputs
+        if out is None:
+            out = self._outputs = self._evaluate_safely()
+        if isinstance(out, _Failed):
+            raise out.error
+        return out
+
+    # -- logging -----------------------------------------------------------------------------
+    def _log(self, status: Fmi2Status, message: str) -> None:
+        self.log(f"{self.modelName} {self.instance_name!r}: {message}".replace("%", "%%"), status)
+
+    def _error(self, message: str) -> None:
+        self._log(Fmi2Status.error, message)
+
+    def _warning(self, message: str) -> None:
+        self._log(Fmi2Status.warning, message)
+
+    # -- FMI life cycle ----------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time: float | None = None, tolerance: float | None = None):
+        self.time = float(start_time)
+        self._invalidate()
+
+    def exit_initialization_mode(self):
+        try:
+            self.config = self._configure(self.params)
+            self._reset_unit()
+        except _MODEL_FAILURES as exc:
+            self._error(f"initialization at t = {self.time:.6g} s failed: {exc}")
+            raise
+        self.initialized = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if not self.initialized:
+            self._error("doStep before exitInitializationMode")
+            return False
+        if not (step_size > 0 and math.isfinite(step_size) and math.isfinite(current_time)):
+            self._error(f"doStep from t = {current_time!r} s with step {step_size!r} s: expected a finite "
+                        "time and a positive finite step")
+            return False
+        if not self._warned_time and abs(current_time - self.time) > 1e-9 * max(1.0, abs(current_time)):
+            self._warning(f"doStep from t = {current_time:.9g} s but the unit is at t = {self.time:.9g} s "
+                          "(FMI: currentCommunicationPoint must be the end of the previous step)")
+            self._warned_time = True
+        try:
+            self._step(current_time, step_size)
+        except _MODEL_FAILURES as exc:
+            self._error(f"doStep from t = {current_time:.6g} s to {current_time + step_size:.6g} s failed: {exc}")
+            return False
+        self.time = current_time + step_size
+        self._invalidate()
+        return True
+
+    # -- FMU state (pythonfmu calls these for fmi2Get/Set/SerializeFMUstate) ------------------
+    def _get_fmu_state(self) -> dict[str, Any]:
+        return {
+            "format": STATE_FORMAT,
+            "model": self.modelName,
+            "params": dict(self.params),
+            "inputs": dict(self.inputs),
+            "time": self.time,
+            "initialized": self.initialized,
+            "unit": self._unit_state(),
+        }
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        if state.get("format") != STATE_FORMAT or state.get("model") != self.modelName:
+            raise ModelError(f"not a {self.modelName} state (format {STATE_FORMAT}): "
+                             f"model {state.get('model')!r}, format {state.get('format')!r}")
+        params = {n: _COERCE[self.interface.variable(n).type](v) for n, v in state["params"].items()}
+        if params != self.params or self.config is None:
+            self.params = params
+            self.config = None
+            if state["initialized"]:
+                self.config = self._configure(self.params)
+        self.inputs = {n: float(v) for n, v in state["inputs"].items()}
+        self.time = float(state["time"])
+        self.initialized = bool(state["initialized"])
+        self._restore_unit_state(state["unit"])
+        self._invalidate()
+
+    # -- for subclasses ----------------------------------------------------------------------
+    def _configure(self, params: dict[str, Value]) -> Any:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _reset_unit(self) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _evaluate(self) -> dict[str, Value]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _step(self, t: float, h: float) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _unit_state(self) -> dict[str, Any]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _restore_unit_state(self, state: dict[str, Any]) -> None:  # pragma: no cover - interface
+        raise NotImplementedError

@@ -1,0 +1,107 @@
+"""PMArmPlant: the pneumatic-muscle arm as an FMI 2.0 co-simulation unit (thin adapter).
+
+Inputs dp_s, dp_e [kPa] → ``pmarm_models.plant.PlantModel`` → outputs. Coupling
+semantics (those of ``pmarm_models.reference``):
+
+* theta1, theta2, dtheta1, dtheta2 are the state (no direct feedthrough); x, y follow
+  from the state.
+* P_bs, P_ts, P_be, P_te, tau_s, tau_e and pressure_in_band are direct feedthrough of
+  the current dp_s, dp_e: ``PlantModel.outputs(state, dp, d)`` with
+  ``d = update_direction(previous_applied, dp, direction)`` evaluated, not committed.
+* doStep(t, h): ``direction = update_direction(previous_applied, dp, direction)``,
+  ``previous_applied = dp``, ``state = PlantModel.step(state, dp, direction, h, substeps)``.
+  The direction starts at ``INITIAL_DIRECTION``, previous_applied at (0, 0).
+* Commanded pressures outside [206.844, 620.532] kPa: pressure_in_band is false and the
+  log gets one warning per excursion (at the step where it starts); with
+  ``clamp_pressures`` the applied pressures are limited to the band.
+* A non-finite input or state fails the step (fmi2Discard, error logged with the time);
+  the unit stays at the step's start.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from pythonfmu.enums import Fmi2Status
+
+from pmarm_models.actuation import INITIAL_DIRECTION, pressures, update_direction
+from pmarm_models.errors import NonFiniteStateError
+from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
+from pmarm_models.plant import in_band
+
+from fmus import parameters
+from fmus.interface import PLANT
+from fmus._slave import PmarmSlave
+
+_PRESSURES = ("P_bs", "P_ts", "P_be", "P_te")
+
+
+class PMArmPlant(PmarmSlave):
+    interface = PLANT
+    description = PLANT.description
+
+    def __init__(self, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.s = tuple(float(self.params[f"{n}_0"]) for n in ("theta1", "theta2", "dtheta1", "dtheta2"))
+        self.direction = INITIAL_DIRECTION
+        self.previous = (0.0, 0.0)
+        self.excursion = False
+
+    def _configure(self, params):
+        return parameters.plant_from(params)  # (PlantModel, initial state, substeps)
+
+    def _reset_unit(self) -> None:
+        self.s = self.config[1]
+        self.direction = INITIAL_DIRECTION
+        self.previous = (0.0, 0.0)
+        self.excursion = False
+
+    def _dp(self) -> tuple[float, float]:
+        return (self.inputs["dp_s"], self.inputs["dp_e"])
+
+    def _evaluate(self):
+        model = self.config[0]
+        s, dp = self.s, self._dp()
+        y = model.outputs(s, dp, update_direction(self.previous, dp, self.direction))
+        return {
+            "theta1": s[0], "theta2": s[1], "dtheta1": s[2], "dtheta2": s[3],
+            "x": y.x, "y": y.y,
+            "P_bs": y.P[0], "P_ts": y.P[1], "P_be": y.P[2], "P_te": y.P[3],
+            "tau_s": y.tau[0], "tau_e": y.tau[1],
+            "pressure_in_band": y.in_band,
+            "P0ts_used": model.nominal.P0ts, "P0be_used": model.nominal.P0be,
+        }
+
+    def _step(self, t: float, h: float) -> None:
+        model, _, substeps = self.config
+        dp = self._dp()
+        if not (math.isfinite(dp[0]) and math.isfinite(dp[1])):
+            raise NonFiniteStateError(f"the input (dp_s, dp_e) = ({dp[0]!r}, {dp[1]!r}) kPa is not finite")
+        direction = update_direction(self.previous, dp, self.direction)
+        s = model.step(self.s, dp, direction, h, substeps)
+        self.s, self.direction, self.previous = s, direction, dp
+        self._flag_band(model, dp, t)
+
+    def _flag_band(self, model, dp, t: float) -> None:
+        """One warning when the commanded pressures leave the band, one note when they return."""
+        P = pressures(model.nominal, dp)
+        if in_band(P):
+            if self.excursion:
+                self._log(Fmi2Status.ok, f"the commanded pressures are back in the valid band from t = {t:.6g} s")
+                self.excursion = False
+        elif not self.excursion:
+            outside = ", ".join(f"{n} = {p:.6g} kPa" for n, p in zip(_PRESSURES, P) if not P_MIN_KPA <= p <= P_MAX_KPA)
+            what = "clamped to the band" if model.clamp else "applied unclamped: the muscle model is outside its validity"
+            self._warning(f"from t = {t:.6g} s the commanded pressures leave the valid band "
+                          f"[{P_MIN_KPA}, {P_MAX_KPA}] kPa: {outside} ({what})")
+            self.excursion = True
+
+    def _unit_state(self):
+        return {"s": list(self.s), "direction": list(self.direction), "previous": list(self.previous),
+                "excursion": self.excursion}
+
+    def _restore_unit_state(self, state) -> None:
+        self.s = tuple(float(v) for v in state["s"])
+        self.direction = tuple(int(v) for v in state["direction"])
+        self.previous = tuple(float(v) for v in state["previous"])
+        self.excursion = bool(state["excursion"])

@@ -1,0 +1,30 @@
+"""Shared fixtures: the three FMUs, built once per test session."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # `fmus` and `pmarm_models` importable from any working directory
+    sys.path.insert(0, str(REPO))
+
+# The sampled path embedded in TrajectorySource (resources/path.csv): t = 0 … 3 s, in
+# reach until x ≈ 0.87 m (t ≈ 1.6 s), then on to x = 2 m, out of the arm's reach.
+SAMPLED_PATH_T = [k / 10 for k in range(31)]
+SAMPLED_PATH_X = [0.3 + 0.1 * t if t <= 1 else 0.4 + 0.8 * (t - 1) for t in SAMPLED_PATH_T]
+SAMPLED_PATH_Y = [0.3 for _ in SAMPLED_PATH_T]
+
+
+@pytest.fixture(scope="session")
+def built_fmus(tmp_path_factory) -> dict[str, Path]:
+    """{model name: .fmu}: PMArmPlant, SlidingModeController, TrajectorySource."""
+    from fmus.build import build_fmus
+    from fmus.parameters import write_path_csv
+    from pmarm_models.paths import SampledPath
+
+    root = tmp_path_factory.mktemp("fmus")
+    csv = root / "sampled_path.csv"
+    write_path_csv(SampledPath(SAMPLED_PATH_T, SAMPLED_PATH_X, SAMPLED_PATH_Y), csv)
+    return build_fmus(root / "out", path_csv=csv)
