@@ -9,7 +9,6 @@ the unit's last log message.
 """
 from __future__ import annotations
 
-import ctypes
 import shutil
 import tempfile
 from collections import deque
@@ -34,6 +33,7 @@ from .master import STATUS_LABELS, SlaveError, VariableInfo
 __all__ = ["FMUSlave", "model_variables"]
 
 _OK_OR_WARNING = 1
+_FATAL = 4
 
 
 def model_variables(fmu: Path, model_description=None) -> dict[str, VariableInfo]:
@@ -85,21 +85,20 @@ class FMUSlave:
         self._get_bool, self._set_bool = f["fmi2GetBoolean"], f["fmi2SetBoolean"]
         self._do_step = f["fmi2DoStep"]
         self._c = None
+        self._fatal = False
         self._callbacks = fmi2CallbackFunctions()
         self._logger = fmi2CallbackLoggerTYPE(self._on_log)
         self._callbacks.logger = self._logger
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:  # fmpy's C proxy expands printf-style messages
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(self._callbacks))
-        except Exception:  # pragma: no cover - fmpy without its logging proxy
-            pass
+        # No fmpy.logging.addLoggerProxy: it keeps ONE process-wide pointer to the last
+        # logger it wrapped, so with several instances every message would reach the
+        # last one (and a dangling pointer once that slave is gone). Messages arrive as
+        # printf formats; ours carry no arguments, so only "%%" needs undoing.
 
     # -- logging and status ------------------------------------------------------
     def _on_log(self, env, instance, status, category, message) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
+        text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
         label = STATUS_LABELS.get(status, str(status))
         self.log.append(f"[{label}] {text}")
 
@@ -110,9 +109,13 @@ class FMUSlave:
                 return line
         return self.log[-1] if self.log else ""
 
-    def _check(self, function: str, status: int) -> None:
+    def _check(self, function: str, status: int, time: float | None = None) -> None:
         if status > _OK_OR_WARNING:
-            raise SlaveError(self.name, function, status, self.last_log)
+            if status == _FATAL:
+                # FMI 2.0: after fmi2Fatal no function of the instance may be called
+                # (pythonfmu has dropped it: fmi2Terminate would crash the process)
+                self._fatal = True
+            raise SlaveError(self.name, function, status, self.last_log, time=time)
 
     # -- lifecycle ---------------------------------------------------------------
     def instantiate(self, logging_on: bool = True) -> None:
@@ -138,18 +141,19 @@ class FMUSlave:
     def do_step(self, t: float, h: float) -> None:
         status = self._do_step(self._c, t, h, 1)
         if status > _OK_OR_WARNING:
-            raise SlaveError(self.name, "fmi2DoStep", status, self.last_log, time=t)
+            self._check("fmi2DoStep", status, time=t)
 
     def terminate(self) -> None:
-        if self._c is not None:
+        if self._c is not None and not self._fatal:
             self._fmu._functions["fmi2Terminate"](self._c)
 
     def free(self) -> None:
         try:
-            if self._c is not None:
+            if self._c is not None and not self._fatal:
                 self._fmu._functions["fmi2FreeInstance"](self._c)
-                self._c = None
-            self._fmu.freeLibrary()
+            self._c = None
+            if not self._fatal:
+                self._fmu.freeLibrary()
         finally:
             if self._own_dir:
                 shutil.rmtree(self._dir, ignore_errors=True)

@@ -128,10 +128,21 @@ class Master:
     record: "instance.variable" names of Real outputs to record.
     """
 
-    def __init__(self, system: System, slaves: dict[str, Slave], order, record: list[str], algorithm: str = "gauss-seidel"):
+    def __init__(
+        self,
+        system: System,
+        slaves: dict[str, Slave],
+        order,
+        record: list[str],
+        algorithm: str = "gauss-seidel",
+        record_every: int = 1,
+    ):
         if algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+        if not (isinstance(record_every, int) and record_every >= 1):
+            raise ValueError(f"record_every must be a whole number of steps >= 1, got {record_every!r}")
         self.system, self.slaves, self.algorithm = system, slaves, algorithm
+        self.record_every = record_every
         self.record = list(record)
         self._order = list(order)
         self._stepped = False
@@ -177,8 +188,11 @@ class Master:
         exp = self.system.experiment
         n = exp.n_steps
         t0, h = exp.start_time, exp.step
-        data = np.full((n + 1, len(self.record)), np.nan)
-        done = 0
+        m = self.record_every
+        rows = [k for k in range(n + 1) if k % m == 0 or k == n]  # recorded step numbers
+        row_of = {k: i for i, k in enumerate(rows)}
+        data = np.full((len(rows), len(self.record)), np.nan)
+        done = 0  # rows recorded
         t_now = t0
         error = None
         instantiated: list[Slave] = []
@@ -213,13 +227,18 @@ class Master:
                         d, v = tr.dst.values, tr.src.values
                         for i, j in tr.pairs:
                             d[j] = v[i]
-                    self._read_record(data[k + 1])
+                    i = row_of.get(k + 1)
+                    if i is not None:
+                        self._read_record(data[i])
                     for tr in self._transfers:
                         tr.dst.write()
                 else:
                     self._propagate()
-                    self._read_record(data[k + 1])
-                done = k + 2
+                    i = row_of.get(k + 1)
+                    if i is not None:
+                        self._read_record(data[i])
+                if i is not None:
+                    done = i + 1
                 if progress is not None:
                     progress(k + 1, n)
         except SlaveError as exc:
@@ -234,7 +253,7 @@ class Master:
                     pass
             for s in self.slaves.values():
                 s.free()
-        time = t0 + np.arange(done) * h
+        time = t0 + np.asarray(rows[:done], dtype=float) * h
         columns = {name: data[:done, i].copy() for i, name in enumerate(self._record_names())}
         units = {name: self._unit_of(name) for name in columns}
         return Result(time=time, columns=columns, units=units, engine="harness", error=error)

@@ -121,6 +121,7 @@ def run_system(
     algorithm: str = "gauss-seidel",
     record: list[str] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    record_every: int = 1,
 ) -> Result:
     """Check and run ``system`` with our master (fmpy)."""
     from .fmu_slave import FMUSlave
@@ -131,7 +132,7 @@ def run_system(
             slaves[c.name] = FMUSlave(c.name, c.fmu)
         variables = {n: s.variables for n, s in slaves.items()}
         order = plan_system(system, variables)
-        master = Master(system, slaves, order, record or _record_list(variables), algorithm)
+        master = Master(system, slaves, order, record or _record_list(variables), algorithm, record_every)
     except BaseException:
         for s in slaves.values():
             s.free()
@@ -167,13 +168,14 @@ def run_scenario(
     """Run ``scenario`` on ``engine`` (default: the scenario's)."""
     engine = engine or scenario.engine
     loop = scenario.closed_loop()
+    every = scenario.record_every
     if engine == "reference":
-        return _reference_result(loop)
+        return _subsample(_reference_result(loop), every)
     csv_path = Path(scenario.base_dir) / scenario.path.csv if scenario.path.csv else None
     fmus = ensure_fmus(fmu_dir, path_csv=csv_path)
     system = paper_system(loop, fmus, sampled_path_file="path.csv" if csv_path else None)
     if engine == "harness":
-        return run_system(system, loop.experiment.coupling, progress=progress)
+        return run_system(system, loop.experiment.coupling, progress=progress, record_every=every)
     if engine in ("libcosim", "ecos"):
         from .ssp import write_ssp
 
@@ -185,8 +187,19 @@ def run_scenario(
                 from .engines.libcosim_engine import run as run_engine
             else:
                 from .engines.ecos_engine import run as run_engine
-            return run_engine(ssp, record, stop_time=system.experiment.stop_time, step=system.experiment.step)
+            r = run_engine(ssp, record, stop_time=system.experiment.stop_time, step=system.experiment.step)
+            return _subsample(r, every)
     raise RunError(f"unknown engine {engine!r}: expected harness, reference, libcosim or ecos")
+
+
+def _subsample(r: Result, every: int) -> Result:
+    """Every ``every``-th row, and the last."""
+    if every == 1:
+        return r
+    idx = list(range(0, len(r.time), every))
+    if idx[-1] != len(r.time) - 1:
+        idx.append(len(r.time) - 1)
+    return Result(r.time[idx], {k: v[idx] for k, v in r.columns.items()}, r.units, r.engine, r.error)
 
 
 def _reference_result_names() -> list[str]:

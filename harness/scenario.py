@@ -86,7 +86,10 @@ _Controller = _fields_model(
 _Experiment = _fields_model(
     "ExperimentSection",
     Experiment,
-    extra={"engine": (Literal[ENGINES], "harness")},  # type: ignore[valid-type]
+    extra={
+        "engine": (Literal[ENGINES], "harness"),  # type: ignore[valid-type]
+        "record_interval": (Optional[float], None),  # seconds between recorded rows (default: every step)
+    },
 )
 
 
@@ -145,6 +148,17 @@ class Scenario(BaseModel):
         return self.experiment.engine
 
     @property
+    def record_every(self) -> int:
+        """Communication steps between recorded rows ([experiment] record_interval)."""
+        ri, step = self.experiment.record_interval, self.experiment.step or Experiment().step
+        if ri is None:
+            return 1
+        m = round(ri / step)
+        if m < 1 or abs(m * step - ri) > 1e-9 * max(1.0, ri):
+            raise ScenarioError(f"experiment.record_interval = {ri} s must be a whole multiple of the step {step} s")
+        return m
+
+    @property
     def path_label(self) -> str:
         return self.path.csv or self.path.kind or "spline"
 
@@ -181,6 +195,7 @@ class Scenario(BaseModel):
             )
             e = self._given(self.experiment)
             e.pop("engine", None)
+            e.pop("record_interval", None)
             exp = Experiment(**e)
             path = self.model_path()
             if self.path.time_offset:
@@ -256,6 +271,7 @@ def scenario_from_dict(data: dict, origin: str = "scenario", base_dir: Path | st
     except ValidationError as exc:
         raise ScenarioError(_format_validation(exc, origin)) from None
     sc.closed_loop()  # validate the physics now (ranges, path file), not mid-run
+    sc.record_every  # noqa: B018 - validates record_interval
     return sc
 
 
