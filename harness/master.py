@@ -27,6 +27,8 @@ Coupling semantics (proved by tests/test_master.py with mock slaves):
 """
 from __future__ import annotations
 
+import ctypes
+import time
 from dataclasses import dataclass
 from typing import Callable, Protocol
 
@@ -111,12 +113,18 @@ class _Transfer:
 
     def __init__(self, src: Port, dst: Port, pairs: list[tuple[int, int]]):
         self.src, self.dst, self.pairs = src, dst, pairs
+        if pairs == [(i, i) for i in range(len(pairs))] and len(src.values) == len(pairs):
+            dst.values = src.values  # same order: one shared buffer, no copy per step
+            self.pairs = []
 
-    def run(self) -> None:
-        v = self.src.read()
-        d = self.dst.values
+    def copy(self) -> None:
+        d, v = self.dst.values, self.src.values
         for i, j in self.pairs:
             d[j] = v[i]
+
+    def run(self) -> None:
+        self.src.read()
+        self.copy()
         self.dst.write()
 
 
@@ -143,6 +151,7 @@ class Master:
             raise ValueError(f"record_every must be a whole number of steps >= 1, got {record_every!r}")
         self.system, self.slaves, self.algorithm = system, slaves, algorithm
         self.record_every = record_every
+        self.loop_seconds: float | None = None  # wall time of the stepping loop, after a run
         self.record = list(record)
         self._order = list(order)
         self._stepped = False
@@ -169,7 +178,12 @@ class Master:
         for name in self.record:
             inst, var = name.split(".", 1)
             by_unit.setdefault(inst, []).append(var)
-        self._rec_ports = [(inst, self.slaves[inst].port(vars_), vars_) for inst, vars_ in by_unit.items()]
+        self._rec_ports = []
+        for inst, vars_ in by_unit.items():
+            port = self.slaves[inst].port(vars_)
+            # a NumPy view of a ctypes buffer: one copy into the row, no list
+            view = np.ctypeslib.as_array(port.values) if isinstance(port.values, ctypes.Array) else None
+            self._rec_ports.append((port, view, len(vars_)))
 
     def _propagate(self) -> None:
         for tr in self._transfers:
@@ -177,10 +191,10 @@ class Master:
 
     def _read_record(self, row: np.ndarray) -> None:
         i = 0
-        for _, port, vars_ in self._rec_ports:
+        for port, view, n in self._rec_ports:
             v = port.read()
-            row[i : i + len(vars_)] = v[: len(vars_)]
-            i += len(vars_)
+            row[i : i + n] = view if view is not None else v
+            i += n
 
     # -- running -----------------------------------------------------------------
     def run(self, progress: Callable[[int, int], None] | None = None) -> Result:
@@ -215,6 +229,7 @@ class Master:
             done = 1
             units = list(self.slaves.values())
             jacobi = self.algorithm == "jacobi"
+            loop_start = time.perf_counter()
             for k in range(n):
                 t = t_now = t0 + k * h
                 for s in units:
@@ -224,9 +239,7 @@ class Master:
                     # read every output once at t_{k+1}, then write all inputs
                     for tr in self._transfers:
                         tr.src.read()
-                        d, v = tr.dst.values, tr.src.values
-                        for i, j in tr.pairs:
-                            d[j] = v[i]
+                        tr.copy()
                     i = row_of.get(k + 1)
                     if i is not None:
                         self._read_record(data[i])
@@ -241,6 +254,7 @@ class Master:
                     done = i + 1
                 if progress is not None:
                     progress(k + 1, n)
+            self.loop_seconds = time.perf_counter() - loop_start
         except SlaveError as exc:
             if exc.time is None:
                 exc = SlaveError(exc.instance, exc.function, exc.status, exc.log, time=t_now)
@@ -253,10 +267,10 @@ class Master:
                     pass
             for s in self.slaves.values():
                 s.free()
-        time = t0 + np.asarray(rows[:done], dtype=float) * h
+        times = t0 + np.asarray(rows[:done], dtype=float) * h
         columns = {name: data[:done, i].copy() for i, name in enumerate(self._record_names())}
         units = {name: self._unit_of(name) for name in columns}
-        return Result(time=time, columns=columns, units=units, engine="harness", error=error)
+        return Result(time=times, columns=columns, units=units, engine="harness", error=error)
 
     def _record_names(self) -> list[str]:
         names = []
