@@ -317,3 +317,25 @@ def variable_table(fmu_path: Path) -> str:
             typed.get("unit") or "", default, sv.get("description"),
         )) + " |")
     return "\n".join(lines) + "\n"
+
+
+def variables_document(fmus: dict[str, Path]) -> str:
+    """docs/FMUS.md: the variable tables of the built units (regenerate with
+    ``python -m fmus.build docs/FMUS.md``)."""
+    head = (
+        "# The FMUs' variables\n\n"
+        "Generated from the built FMUs' modelDescription.xml by `python -m fmus.build docs/FMUS.md`;\n"
+        "a test checks that this file matches the FMUs.\n"
+    )
+    order = ("PMArmPlant", "SlidingModeController", "TrajectorySource")
+    return head + "".join("\n" + variable_table(fmus[name]) + "\n" for name in order)
+
+
+if __name__ == "__main__":
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        text = variables_document(build_fmus(Path(tmp)))
+    Path(sys.argv[1]).write_text(text)
+    print(sys.argv[1])

@@ -784,3 +784,11 @@ print(json.dumps(out))
     assert out["bundled"], out["files"]
     for model in MODELS:
         assert all(math.isfinite(v) for v in out[model])
+
+
+def test_docs_fmus_md_matches_the_built_fmus(built_fmus):
+    """docs/FMUS.md (linked from the README) is the built units' variable tables."""
+    from fmus.build import variables_document
+
+    doc = Path(__file__).resolve().parent.parent / "docs" / "FMUS.md"
+    assert doc.read_text() == variables_document(built_fmus), "regenerate: python -m fmus.build docs/FMUS.md"
