@@ -47,7 +47,7 @@ from pmarm_models.muscle import (
     MuscleCoefficients,
     coefficient_set,
 )
-from pmarm_models.paths import PATH_KINDS, Path, SampledPath, joint_reference, make_path
+from pmarm_models.paths import PATH_KINDS, OffsetPath, Path, SampledPath, joint_reference, make_path
 from pmarm_models.plant import PlantModel, State
 from pmarm_models.reference import ClosedLoop, Experiment
 from pmarm_models.signals import PLANT_STATE_OUTPUTS
@@ -487,7 +487,10 @@ def trajectory_values(path: Path, arm: ArmParameters, sampled_path_file: str | N
                       time_offset: float = 0.0) -> dict[str, Value]:
     """The trajectory's parameters for ``path``; a SampledPath needs the name of its CSV
     in the FMU's resources (default :data:`SAMPLED_PATH_FILE`), written with
-    :func:`write_path_csv` and embedded with ``build_fmus(path_csv=...)``."""
+    :func:`write_path_csv` and embedded with ``build_fmus(path_csv=...)``. An
+    OffsetPath becomes its inner path and ``time_offset``."""
+    if isinstance(path, OffsetPath):
+        path, time_offset = path.inner, time_offset + path.offset
     if isinstance(path, SampledPath):
         kind, file = SAMPLED, sampled_path_file or SAMPLED_PATH_FILE
     elif path.kind in PATH_KINDS and type(make_path(path.kind)) is type(path):

@@ -5,6 +5,7 @@ User errors (bad scenario, bad flag, missing file, a run that stops) print one l
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -145,49 +146,56 @@ def _run_options(f):
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/run"), show_default=True)
 def run(scenario, path, path_csv, coefficients, mass, length_unit, coupling, engine, ssp, fmu_dir, no_plots, out) -> None:
     """Run one scenario: OUT/results.csv, OUT/summary.json, OUT/*.png."""
-    from .run import RunError, run_scenario, summarize
+    from .run import RunError, run_scenario
 
+    from .checks import SystemCheckError
+
+    cb, close = _progress_bar("run")
     try:
         sc = scenario_with_flags(scenario, path, path_csv, coefficients, mass, engine, length_unit, coupling)
         if ssp is not None:
-            result = _run_ssp(ssp, sc)
+            result, loop, described = _run_ssp(ssp, sc, cb)
+            label = f"{ssp.name}, m = {loop.plant.arm.m1:g} kg"
         else:
-            cb, close = _progress_bar(f"{sc.engine}")
-            try:
-                result = run_scenario(sc, fmu_dir=fmu_dir, progress=cb)
-            finally:
-                close()
-    except (ScenarioError, RunError, ModelError) as exc:
+            result = run_scenario(sc, fmu_dir=fmu_dir, progress=cb)
+            loop, described = sc.closed_loop(), sc.model_dump(exclude={"base_dir"})
+            label = f"{sc.path_label}, {sc.shoulder.set}/{sc.elbow.set}, m = {loop.plant.arm.m1:g} kg"
+    except (ScenarioError, RunError, ModelError, SystemCheckError) as exc:
         raise UserError(str(exc)) from None
-    _write_run(result, sc, out, plots=not no_plots)
+    finally:
+        close()
+    _write_run(result, loop, described, f"{label}, {result.engine}", out, plots=not no_plots)
 
 
-def _run_ssp(ssp: Path, sc: Scenario):
+def _run_ssp(ssp: Path, sc: Scenario, progress):
+    """Run an SSP's system with our master; the loop it describes from its start values."""
     import tempfile
 
-    from .run import run_system
+    from .run import loop_from_system, run_system
     from .ssp import read_ssp
 
     with tempfile.TemporaryDirectory(prefix="pmarm-ssp-") as tmp:
         system = read_ssp(ssp, Path(tmp))
-        return run_system(system, sc.closed_loop().experiment.coupling)
+        loop = loop_from_system(system, Path(tmp))
+        result = run_system(system, sc.closed_loop().experiment.coupling, progress=progress, record_every=sc.record_every)
+    # what ran is the SSP: the transient window and the coupling come from the flags/scenario
+    loop = dataclasses.replace(loop, experiment=dataclasses.replace(loop.experiment, transient=sc.closed_loop().experiment.transient))
+    return result, loop, {"ssp": str(ssp)}
 
 
-def _write_run(result, sc: Scenario, out: Path, plots: bool) -> None:
-    from .run import summarize
+def _write_run(result, loop, described: dict, title: str, out: Path, plots: bool) -> None:
+    from .run import summarize_loop
 
     out.mkdir(parents=True, exist_ok=True)
     result.to_csv(out / "results.csv")
     try:
-        summary = summarize(result, sc)
+        summary = summarize_loop(result, loop, described)
     except ModelError as exc:  # a run that stopped before the transient ended
         summary = {"completed": False, "error": result.error or str(exc), "engine": result.engine}
     write_json(out / "summary.json", summary)
     if result.error is None and plots:
         from .plots import save_run_figures
 
-        loop = sc.closed_loop()
-        title = f"{sc.path_label}, {sc.shoulder.set}/{sc.elbow.set}, m = {loop.plant.arm.m1:g} kg, {result.engine}"
         save_run_figures(result, loop.controller.error_bound, title, out)
     if result.error is not None:
         raise click.ClickException(f"run stopped: {result.error} (partial results in {out})")

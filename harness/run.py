@@ -19,6 +19,7 @@ from pmarm_models.reference import ClosedLoop, metrics, simulate
 from pmarm_models.errors import ModelError
 
 from .checks import plan_system
+from .engines import EngineError
 from .master import Master
 from .result import Result
 from .scenario import Scenario
@@ -33,7 +34,9 @@ __all__ = [
     "paper_system",
     "run_system",
     "run_scenario",
+    "loop_from_system",
     "summarize",
+    "summarize_loop",
 ]
 
 # instance name -> FMU file of the paper's system
@@ -187,7 +190,12 @@ def run_scenario(
                 from .engines.libcosim_engine import run as run_engine
             else:
                 from .engines.ecos_engine import run as run_engine
-            r = run_engine(ssp, record, stop_time=system.experiment.stop_time, step=system.experiment.step)
+            try:
+                r = run_engine(ssp, record, stop_time=system.experiment.stop_time, step=system.experiment.step)
+            except EngineError as exc:
+                if exc.result is None:
+                    raise RunError(str(exc)) from None
+                r = exc.result  # what was computed until the stop, with .error set
             return _subsample(r, every)
     raise RunError(f"unknown engine {engine!r}: expected harness, reference, libcosim or ecos")
 
@@ -209,9 +217,49 @@ def _reference_result_names() -> list[str]:
     return names
 
 
+def loop_from_system(system: System, workdir: Path) -> ClosedLoop:
+    """The closed loop an (SSP) system describes, from its units' start values.
+
+    Missing parameters take the FMUs' defaults; a sampled path is read from the
+    TrajectorySource's resources (unpacked into ``workdir``).
+    """
+    import zipfile
+
+    from fmus import parameters as fp
+    from pmarm_models.reference import Experiment
+
+    def values(inst: str, table) -> dict:
+        return {**fp.defaults(table), **system.component(inst).start_values}
+
+    resources = Path(workdir) / "trajectory-resources"
+    with zipfile.ZipFile(system.component("trajectory").fmu) as z:
+        for name in z.namelist():
+            if name.startswith("resources/") and name.endswith(".csv"):
+                z.extract(name, resources)
+    try:
+        plant, s0, substeps = fp.plant_from(values("plant", fp.PLANT_PARAMETERS))
+        law, model = fp.controller_from(values("controller", fp.CONTROLLER_PARAMETERS))
+        path, _, offset = fp.trajectory_from(values("trajectory", fp.TRAJECTORY_PARAMETERS), str(resources / "resources"))
+    except ModelError as exc:
+        raise RunError(f"the system's start values do not describe a pmarm loop: {exc}") from None
+    e = system.experiment
+    from pmarm_models.paths import OffsetPath
+
+    return ClosedLoop(
+        plant=plant, controller=law, model=model,
+        path=OffsetPath(path, offset) if offset else path,
+        experiment=Experiment(start_time=e.start_time, stop_time=e.stop_time, step=e.step, substeps=substeps),
+        initial_state=s0,
+    )
+
+
 def summarize(result: Result, scenario: Scenario) -> dict:
     """summary.json: the metrics of ARCHITECTURE.md, the engine, and the scenario."""
-    loop = scenario.closed_loop()
+    return summarize_loop(result, scenario.closed_loop(), scenario.model_dump(exclude={"base_dir"}))
+
+
+def summarize_loop(result: Result, loop: ClosedLoop, described: dict) -> dict:
+    """summary.json for ``result`` of ``loop``; ``described``: what ran (the scenario)."""
     e1 = result["plant.theta1"] - result["trajectory.theta1_ref"]
     e2 = result["plant.theta2"] - result["trajectory.theta2_ref"]
     P = [result[f"plant.{n}"] for n in ("P_bs", "P_ts", "P_be", "P_te")]
@@ -230,5 +278,5 @@ def summarize(result: Result, scenario: Scenario) -> dict:
         "completed": result.error is None,
         "error": result.error,
         "steps_recorded": int(len(result.time)),
-        "scenario": scenario.model_dump(exclude={"base_dir"}),
+        "scenario": described,
     }

@@ -20,9 +20,7 @@ naming the section, the key and what was expected.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
-import math
 import tomllib
 import typing
 from pathlib import Path
@@ -35,12 +33,14 @@ from pmarm_models.arm import ArmParameters
 from pmarm_models.equilibrium import P0BS_PAPER, P0TE_PAPER, THETA_EQ, nominal_pressures
 from pmarm_models.errors import ModelError
 from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficient_set
-from pmarm_models.paths import PATH_KINDS, Path as ModelPath, SampledPath, make_path
+from pmarm_models.paths import PATH_KINDS, OffsetPath, Path as ModelPath, make_path
+
+from fmus.parameters import read_path_csv
 from pmarm_models.plant import PlantModel
 from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
 
-__all__ = ["ENGINES", "ScenarioError", "Scenario", "load_scenario", "scenario_from_dict", "read_path_csv"]
+__all__ = ["ENGINES", "ScenarioError", "Scenario", "load_scenario", "scenario_from_dict"]
 
 ENGINES = ("harness", "reference", "libcosim", "ecos")
 
@@ -166,8 +166,7 @@ class Scenario(BaseModel):
         if self.path.csv and self.path.kind:
             raise ScenarioError("[path]: give either kind or csv, not both")
         if self.path.csv:
-            t, x, y = read_path_csv(Path(self.base_dir) / self.path.csv)
-            return SampledPath(t, x, y)
+            return read_path_csv(Path(self.base_dir) / self.path.csv)
         return make_path(self.path.kind or "spline")
 
     def closed_loop(self) -> ClosedLoop:
@@ -199,7 +198,7 @@ class Scenario(BaseModel):
             exp = Experiment(**e)
             path = self.model_path()
             if self.path.time_offset:
-                path = _Offset(path, self.path.time_offset)
+                path = OffsetPath(path, self.path.time_offset)
             return ClosedLoop(
                 plant=PlantModel(plant_arm, plant_act, nominal, clamp=n.clamp_pressures),
                 controller=SlidingModeParameters(**c),
@@ -218,42 +217,6 @@ class Scenario(BaseModel):
 
         d = self.model_dump(exclude_none=True, exclude={"base_dir"})
         return tomli_w.dumps(d)
-
-
-class _Offset(ModelPath):
-    """A path evaluated at t + offset."""
-
-    def __init__(self, path: ModelPath, offset: float):
-        self.inner, self.offset, self.kind = path, offset, path.kind
-
-    def point(self, t: float):
-        return self.inner.point(t + self.offset)
-
-
-def read_path_csv(path: Path) -> tuple[list[float], list[float], list[float]]:
-    """Samples (t, x, y) of a path CSV with header t,x,y (units s, m, m)."""
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
-    except OSError as exc:
-        raise ScenarioError(f"path CSV {path}: {exc.strerror}") from None
-    if not rows:
-        raise ScenarioError(f"path CSV {path} is empty")
-    head = [h.strip().split(" ")[0].lower() for h in rows[0]]
-    if head[:3] != ["t", "x", "y"]:
-        raise ScenarioError(f"path CSV {path}: header must be t,x,y, got {','.join(rows[0])}")
-    t, x, y = [], [], []
-    for i, r in enumerate(rows[1:], start=2):
-        if not r:
-            continue
-        try:
-            a, b, c = (float(v) for v in r[:3])
-        except ValueError:
-            raise ScenarioError(f"path CSV {path} line {i}: expected three numbers, got {','.join(r)}") from None
-        if not all(math.isfinite(v) for v in (a, b, c)):
-            raise ScenarioError(f"path CSV {path} line {i}: values must be finite")
-        t.append(a), x.append(b), y.append(c)
-    return t, x, y
 
 
 def _format_validation(exc: ValidationError, origin: str) -> str:

@@ -23,6 +23,7 @@ __all__ = [
     "LinePath",
     "CirclePath",
     "SampledPath",
+    "OffsetPath",
     "make_path",
     "joint_reference",
 ]
@@ -162,6 +163,18 @@ class SampledPath(Path):
         x, dx, ddx = self._sx(t)
         y, dy, ddy = self._sy(t)
         return PathPoint(x, y, dx, dy, ddx, ddy)
+
+
+class OffsetPath(Path):
+    """``inner`` evaluated at t + offset: the path time runs ``offset`` seconds ahead."""
+
+    def __init__(self, inner: Path, offset: float):
+        if not math.isfinite(offset):
+            raise ParameterError(f"time offset must be finite, got {offset!r}")
+        self.inner, self.offset, self.kind = inner, float(offset), inner.kind
+
+    def point(self, t: float) -> PathPoint:
+        return self.inner.point(t + self.offset)
 
 
 def make_path(kind: str) -> Path:

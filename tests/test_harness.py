@@ -63,6 +63,17 @@ def test_jacobi_is_the_one_step_delayed_loop_and_gauss_seidel_is_not(name, fmu_d
             assert np.max(np.abs(e[late])) <= 0.2
 
 
+def test_time_offset_shifts_the_path_in_the_fmus_as_in_the_reference(fmu_dir):
+    data = experiment_data("line_set1")
+    data["path"]["time_offset"] = 0.75
+    sc = scenario_from_dict(data)
+    h = run_scenario(sc, engine="harness", fmu_dir=fmu_dir)
+    r = run_scenario(sc, engine="reference")
+    assert _max_diff(h, r, r.columns) <= 1e-9
+    unshifted = run_scenario(scenario_from_dict(experiment_data("line_set1")), engine="reference")
+    assert h["trajectory.y_ref"][0] != pytest.approx(unshifted["trajectory.y_ref"][0], abs=1e-3)
+
+
 def test_record_interval_keeps_every_nth_row(fmu_dir):
     data = experiment_data("circle_set2")
     full = run_scenario(scenario_from_dict(data), engine="harness", fmu_dir=fmu_dir)

@@ -1,5 +1,8 @@
 """Shared helpers for the native-host tests: toy pythonfmu FMUs, a C compiler,
-the C host of host.c and an environment without Python hints."""
+the C host of host.c, the ecos command line and an environment without Python hints.
+
+The plain functions find_cc, compile_host, ecos_cli, run_ecos_cli, read_ecos_csv_columns,
+unpack and native_env are also imported by tests/test_exchange.py."""
 from __future__ import annotations
 
 import os
@@ -150,10 +153,9 @@ def cc() -> str:
     return find_cc()
 
 
-@pytest.fixture(scope="session")
-def host_exe(cc, tmp_path_factory) -> Path:
-    """tests/native/host.c compiled warning-free, linked only with -ldl."""
-    exe = tmp_path_factory.mktemp("host") / "host"
+def compile_host(cc: str, dest: Path) -> Path:
+    """tests/native/host.c compiled warning-free into dest/host, linked only with -ldl."""
+    exe = Path(dest) / "host"
     proc = subprocess.run(
         [cc, "-O2", "-Wall", "-Wextra", "-Werror", f"-I{FMI2_HEADERS}", str(HERE / "host.c"),
          "-o", str(exe), "-ldl"],
@@ -161,6 +163,61 @@ def host_exe(cc, tmp_path_factory) -> Path:
     )
     assert proc.returncode == 0, f"compiling host.c failed:\n{proc.stderr}"
     return exe
+
+
+@pytest.fixture(scope="session")
+def host_exe(cc, tmp_path_factory) -> Path:
+    """tests/native/host.c compiled warning-free, linked only with -ldl."""
+    return compile_host(cc, tmp_path_factory.mktemp("host"))
+
+
+def ecos_cli(dest: Path) -> Path:
+    """The `ecos` command line of the ecospy wheel (with its `proxyfmu`), copied into
+    dest with the run bit set (the wheel ships them without it); fails the test when
+    a system library is missing (libtbb12)."""
+    import ecospy
+
+    src = Path(ecospy.__file__).parent / "binaries"
+    for name in ("ecos", "proxyfmu"):
+        shutil.copy2(src / name, Path(dest) / name)
+        os.chmod(Path(dest) / name, 0o755)
+    exe = Path(dest) / "ecos"
+    ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True)
+    missing = [line.strip() for line in ldd.stdout.splitlines() if "not found" in line]
+    if missing:
+        pytest.fail(f"ecos needs system libraries: {missing} (Debian: apt-get install -y libtbb12)")
+    return exe
+
+
+def run_ecos_cli(ecos: Path, ssp: Path, cwd: Path, step: float, stop_time: float,
+                 parameter_set: str | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """`ecos simulate` of ssp in cwd (the CSV goes to cwd/<stem of ssp>.csv) with
+    native_env(): no LD_PRELOAD, no Python variables, TMPDIR = cwd/tmp (ecos unpacks
+    the FMUs to $TMPDIR/ecos_* and leaves them there).  ecos accumulates time and
+    skips a last step that would pass stopTime by rounding, so it is asked for
+    stop_time + step/2."""
+    cwd = Path(cwd)
+    (cwd / "tmp").mkdir(parents=True, exist_ok=True)
+    cmd = [str(ecos), "simulate", "--path", str(ssp), "--stepSize", repr(step),
+           "--stopTime", repr(stop_time + step / 2), "--logLevel", "warn"]
+    if parameter_set is not None:
+        cmd += ["--parameterSet", parameter_set]
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          env=native_env(TMPDIR=str(cwd / "tmp")))
+
+
+def read_ecos_csv_columns(path: Path, names: list[str]) -> dict[str, "np.ndarray"]:
+    """The named columns (e.g. "time", "plant::theta1[REAL]") of an ecos CSV as floats;
+    other columns (also [STR] ones, which are not numbers) are not parsed."""
+    import numpy as np
+
+    lines = Path(path).read_text().strip().splitlines()
+    header = [h.strip() for h in lines[0].split(",")]
+    missing = [n for n in names if n not in header]
+    assert not missing, f"{path}: no columns {missing}; header: {header}"
+    index = [header.index(n) for n in names]
+    rows = [line.split(",") for line in lines[1:]]
+    return {n: np.array([float(r[i]) for r in rows]) for n, i in zip(names, index)}
 
 
 @pytest.fixture(scope="session")
