@@ -20,8 +20,14 @@ class SystemCheckError(ValueError):
     """The system is wired wrongly; the message names what and where."""
 
 
-def plan_system(system: System, variables: dict[str, dict[str, VariableInfo]]) -> list[Connection]:
-    """Validate ``system`` against the units' variables; connections in dependency order."""
+def plan_system(
+    system: System, variables: dict[str, dict[str, VariableInfo]], require_connected_inputs: bool = True
+) -> list[Connection]:
+    """Validate ``system`` against the units' variables; connections in dependency order.
+
+    require_connected_inputs: False for a description that may stay open (an SSP
+    export): unconnected inputs keep their start values.
+    """
     names = [c.name for c in system.components]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
@@ -51,7 +57,7 @@ def plan_system(system: System, variables: dict[str, dict[str, VariableInfo]]) -
 
     for comp in system.components:
         for name, v in variables[comp.name].items():
-            if v.causality == "input" and (comp.name, name) not in fed:
+            if require_connected_inputs and v.causality == "input" and (comp.name, name) not in fed:
                 raise SystemCheckError(f"input {comp.name}.{name} is not connected")
         for name in comp.start_values:
             v = var(comp.name, name, f"start value of {comp.name}")

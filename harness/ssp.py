@@ -202,36 +202,35 @@ def write_ssp(
         except KeyError:
             raise ValueError(f"{instance} ({system.component(instance).fmu}) has no variable {name!r}") from None
 
+    # the wiring checks of every engine (harness.checks): names, causality, types,
+    # inputs fed twice or not at all, start values only on parameters and inputs
+    from dataclasses import replace
+
+    from .checks import plan_system
+    from .fmu_slave import model_variables
+
+    with_values = replace(
+        system,
+        components=tuple(replace(c, start_values={**c.start_values, **parameter_values.get(c.name, {})}) for c in system.components),
+    )
+    plan_system(
+        with_values,
+        {c.name: model_variables(Path(c.fmu), mds[c.name]) for c in system.components},
+        require_connected_inputs=False,
+    )
+
     # used variables per instance, in a stable order
     used: dict[str, dict[str, Any]] = {n: {} for n in names}
-    targets: set[tuple[str, str]] = set()
     for conn in system.connections:
-        if conn.source not in used or conn.target not in used:
-            raise ValueError(f"connection {conn}: unknown instance")
         src, dst = var(conn.source, conn.source_variable), var(conn.target, conn.target_variable)
-        if src.causality != "output":
-            raise ValueError(f"connection {conn}: {conn.source_variable} is {src.causality}, not an output")
-        if dst.causality != "input":
-            raise ValueError(f"connection {conn}: {conn.target_variable} is {dst.causality}, not an input")
-        if src.type != dst.type:
-            raise ValueError(f"connection {conn}: type {src.type} -> {dst.type}")
-        if (conn.target, conn.target_variable) in targets:
-            raise ValueError(f"connection {conn}: input {conn.target}.{conn.target_variable} is already connected")
-        targets.add((conn.target, conn.target_variable))
         used[conn.source][src.name] = src
         used[conn.target][dst.name] = dst
 
     starts: dict[str, dict[str, Any]] = {}
     for c in system.components:
         values = {**c.start_values, **parameter_values.get(c.name, {})}
-        for name in values:
-            v = var(c.name, name)
-            if v.causality not in ("parameter", "input"):
-                raise ValueError(
-                    f"{c.name}.{name}: start value on a variable of causality {v.causality!r}; "
-                    "SSP parameter sets apply to parameters and inputs only (libcosim drops the rest)"
-                )
-            used[c.name][name] = v
+        for name in values:  # checked above: parameters and inputs only (libcosim drops the rest)
+            used[c.name][name] = var(c.name, name)
         starts[c.name] = values
 
     # FMU files -> archive names (one copy per distinct file)

@@ -200,13 +200,13 @@ def test_shared_fmu_copied_once(toy_fmus, tmp_path):
     "change, message",
     [
         (dict(components_src={"nope": 1.0}), "no variable 'nope'"),
-        (dict(components_src={"y": 1.0}), "causality 'output'"),
+        (dict(components_src={"y": 1.0}), "start value for src.y: a .* output cannot be set"),
         (dict(components_src={"n0": 1.5}), "not integral"),
         (dict(components_src={"a": float("nan")}), "non-finite"),
         (dict(connection=Connection("src", "y", "hold", "y")), "not an input"),
-        (dict(connection=Connection("src", "count", "hold", "u")), "type Integer -> Real"),
+        (dict(connection=Connection("src", "count", "hold", "u")), "type mismatch, Integer output to Real input"),
         (dict(connection=Connection("src", "y", "ghost", "u")), "unknown instance"),
-        (dict(connection=Connection("hold", "y", "hold", "u")), "already connected"),
+        (dict(connection=Connection("hold", "y", "hold", "u")), "fed twice"),
         (dict(parameter_values={"ghost": {"k": 1}}), "unknown instances"),
     ],
 )
