@@ -117,6 +117,19 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
     raise EngineError(engine, message, result=result)
 
 
+def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, step, timeout) -> "Result":
+    """The engines' default: check the request here, run ``module`` in a child process."""
+    if not Path(ssp_path).exists():
+        raise EngineError(engine, f"no such SSP: {ssp_path}")
+    resolve_variables(Path(ssp_path), variables)  # fail fast on bad names
+    return run_isolated(
+        module,
+        engine,
+        dict(ssp_path=str(ssp_path), variables=list(variables), stop_time=stop_time, step=step),
+        timeout=timeout,
+    )
+
+
 def child_main(run, engine: str, argv: list[str]) -> None:
     """Entry point of the child process: ``argv`` = [request.pkl, response.pkl]."""
     request, response = Path(argv[0]), Path(argv[1])

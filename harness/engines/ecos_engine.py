@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.engines import EngineError, child_main, resolve_variables, run_isolated, unit_of
+from harness.engines import EngineError, child_main, resolve_variables, run_ssp_isolated, unit_of
 from harness.result import Result
 from harness.ssp import parameter_set_names, read_experiment
 from harness.system import ExperimentSetup
@@ -112,15 +112,7 @@ def run(
     timeout: seconds to wait for the child process (None: no limit).
     """
     if not in_process:
-        if not Path(ssp_path).exists():
-            raise EngineError(ENGINE, f"no such SSP: {ssp_path}")
-        resolve_variables(Path(ssp_path), variables)  # fail fast on bad names
-        return run_isolated(
-            "harness.engines.ecos_engine",
-            ENGINE,
-            dict(ssp_path=str(ssp_path), variables=list(variables), stop_time=stop_time, step=step),
-            timeout=timeout,
-        )
+        return run_ssp_isolated("harness.engines.ecos_engine", ENGINE, ssp_path, variables, stop_time, step, timeout)
     _import_ecospy()
     from ecospy import EcosLib, EcosSimulation
 

@@ -61,7 +61,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.engines import EngineError, child_main, resolve_variables, run_isolated, unit_of
+from harness.engines import EngineError, child_main, resolve_variables, run_ssp_isolated, unit_of
 from harness.result import Result
 from harness.ssp import NS_OSP, NS_SSC, NS_SSD, OSP_ANNOTATION_TYPE, _open_ssd, read_experiment
 from harness.system import ExperimentSetup
@@ -131,15 +131,7 @@ def run(
     timeout: seconds to wait for the child process (None: no limit).
     """
     if not in_process:
-        if not Path(ssp_path).exists():
-            raise EngineError(ENGINE, f"no such SSP: {ssp_path}")
-        resolve_variables(Path(ssp_path), variables)  # fail fast on bad names
-        return run_isolated(
-            "harness.engines.libcosim_engine",
-            ENGINE,
-            dict(ssp_path=str(ssp_path), variables=list(variables), stop_time=stop_time, step=step),
-            timeout=timeout,
-        )
+        return run_ssp_isolated("harness.engines.libcosim_engine", ENGINE, ssp_path, variables, stop_time, step, timeout)
     try:
         from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
