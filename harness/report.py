@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from pmarm_models.assumptions import measure_assumptions
+from pmarm_models.assumptions import SERIES as ASSUMPTION_SERIES, measure_assumptions
 from pmarm_models.equilibrium import PAPER_PRINTED
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
 
@@ -34,18 +34,25 @@ CLAIMS = {
 
 
 def _why(claim: str, s: dict, a: dict) -> str:
-    """The reason a claim failed, from the measured assumptions."""
+    """The reason a claim failed, from the measured sliding condition and assumptions."""
     if claim == "bound":
+        late = a["late"]
         reasons = []
         for i, joint in enumerate(("shoulder", "elbow")):
-            if not a["drift_bound_holds"][i]:
-                reasons.append(f"(5.1) violated at the {joint}: max|â{i+1} − a{i+1}| = {a['max_drift_error'][i]:.1f} > A{i+1} = {a['A'][i]:g} rad/s²")
-        if not a["gain_bound_holds"]:
-            D = a["max_Delta"]
-            reasons.append(f"(5.2) violated: max|Δ| = [[{D[0][0]:.2f}, {D[0][1]:.2f}], [{D[1][0]:.2f}, {D[1][1]:.2f}]] > δ = diag(0.5, 0.5)")
+            f = late["fraction_outside_boundary_layer"][i]
+            if f > 0:
+                reasons.append(
+                    f"the {joint}'s σ{i + 1} leaves the boundary layer for {100 * f:.0f} % of t ≥ {s['transient_s']:g} s "
+                    f"(max |σ{i + 1}| = {late['max_abs_sigma'][i]:.2f} > Γ{i + 1} = {a['Gamma'][i]:g}), so (5.14) does not apply: "
+                    f"the switching gain k{i + 1} does not dominate a drift error |â{i + 1} − a{i + 1}| up to {late['max_drift_error'][i]:.1f} rad/s² "
+                    f"(A{i + 1} = {a['A'][i]:g}) while the true gain is down to {late['min_gain_fraction'][i]:.2f} of the model's (1 + Δ{i + 1}{i + 1})"
+                )
         if not s["pressures_in_band"]:
-            reasons.append("the pressures leave the model's valid band")
-        return "; ".join(reasons) or "no Section V assumption measured as violated; the bound is asymptotic (5.14) and the transient is longer than the window"
+            reasons.append("and the pressures leave the model's valid band")
+        return "; ".join(reasons) or (
+            "σ stays in the boundary layer after the transient, but the error is still decaying from the transient "
+            "(the bound (5.14) is asymptotic)"
+        )
     if claim == "elbow_larger":
         e = s["max_error_after_transient_rad"]
         return f"shoulder {e[0]:.4f} rad ≥ elbow {e[1]:.4f} rad: (5.14) bounds each joint alone and does not order them"
@@ -56,6 +63,13 @@ def _why(claim: str, s: dict, a: dict) -> str:
     if hi > P_MAX_KPA:
         side.append(f"max {hi:.1f} > {P_MAX_KPA}")
     return "the commanded Δp drives a muscle out of the band (" + ", ".join(side) + "); Section IV's nominal pressures leave too little margin for this plant"
+
+
+def _series(r: Result) -> dict[str, list[float]]:
+    """The signals measure_assumptions reads, from a result's instance columns."""
+    inst = {n: ("trajectory" if n.endswith("_ref") else "controller" if n in ("dp_s", "dp_e", "k1", "k2") else "plant")
+            for n in ASSUMPTION_SERIES if n != "time"}
+    return {"time": list(r.time), **{n: list(r[f"{i}.{n}"]) for n, i in inst.items()}}
 
 
 def _held(s: dict) -> dict[str, bool]:
@@ -81,10 +95,7 @@ def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, e
             s = summarize(r, sc)
             s.pop("scenario")
             loop = sc.closed_loop()
-            a = measure_assumptions(
-                loop, *(list(r[f"plant.{v}"]) for v in ("theta1", "theta2", "dtheta1", "dtheta2")),
-                list(r["controller.dp_s"]), list(r["controller.dp_e"]),
-            )
+            a = measure_assumptions(loop, _series(r))
             diff = max(float(np.max(np.abs(r[f"plant.theta{j}"] - ref[f"plant.theta{j}"]))) for j in (1, 2))
             held = _held(s)
             runs[name] = {
@@ -154,6 +165,25 @@ def _markdown(rep: dict) -> str:
             mark = lambda ok: "held" if ok else "**failed**"  # noqa: E731
             L.append(f"| {name} | {e[0]:.4f} / {e[1]:.4f} | {s['pressure_min_kPa']:.1f}–{s['pressure_max_kPa']:.1f} | "
                      f"{mark(h['bound'])} | {mark(h['elbow_larger'])} | {mark(h['pressures'])} | {r['max_theta_difference_vs_reference_rad']:.1e} |")
+        n_runs = len(d["runs"])
+        n51 = sum(all(r["assumptions"]["late"]["drift_bound_holds"]) for r in d["runs"].values())
+        n52 = sum(r["assumptions"]["late"]["gain_bound_holds"] for r in d["runs"].values())
+        L.append("")
+        L.append(f"Section V's assumptions with the paper's constants (A = (12.5, 15), δ = diag(0.5, 0.5)), measured "
+                 f"for t ≥ 1 s: (5.1) holds in {n51} of {n_runs} runs, (5.2) in {n52} of {n_runs} — they are violated "
+                 "also where every claim holds, so they are sufficient, not necessary. What separates the failing runs "
+                 "is whether σ stays in the boundary layer |σ_i| ≤ Γ_i after the transient (`pmarm_models.assumptions`):")
+        L.append("")
+        L.append("| experiment | (5.1) max|â−a| late [rad/s²] | (5.2) max|Δ| late | min 1+Δ_ii | max |σ| late | |σ| > Γ (late) |")
+        L.append("|---|---|---|---|---|---|")
+        for name, r in d["runs"].items():
+            la = r["assumptions"]["late"]
+            D = la["max_Delta"]
+            L.append(f"| {name} | {la['max_drift_error'][0]:.1f} / {la['max_drift_error'][1]:.1f} | "
+                     f"[[{D[0][0]:.2f}, {D[0][1]:.2f}], [{D[1][0]:.2f}, {D[1][1]:.2f}]] | "
+                     f"{la['min_gain_fraction'][0]:.2f} / {la['min_gain_fraction'][1]:.2f} | "
+                     f"{la['max_abs_sigma'][0]:.2f} / {la['max_abs_sigma'][1]:.2f} | "
+                     f"{100 * la['fraction_outside_boundary_layer'][0]:.0f} % / {100 * la['fraction_outside_boundary_layer'][1]:.0f} % |")
         fails = [(n, c, w) for n, r in d["runs"].items() for c, w in r["why"].items()]
         if fails:
             L.append("")
