@@ -268,6 +268,11 @@ def export_ssp(scenario, path, path_csv, coefficients, mass, length_unit, coupli
     click.echo(str(out))
 
 
+from .sweep import sweep  # noqa: E402  (the command module imports cli lazily)
+
+cli.add_command(sweep)
+
+
 def main() -> None:
     try:
         cli(standalone_mode=True)

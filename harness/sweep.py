@@ -20,8 +20,8 @@ The FMUs (and a path CSV) travel to the workers as a worker plugin holding their
 every worker, also one that joins or is restarted later, unpacks them into its own local
 directory; no shared filesystem is assumed (the workers need the pmarm package, as
 they run the harness). A simulation that fails (non-finite plant state, a path point
-out of reach, an FMU error) is a result: its row is stored with the message, never
-retried. A worker that dies has its tasks rescheduled by Dask
+out of reach, an FMU error) is a result: its row is stored with the message and not
+retried (``retry_failed`` / ``--retry-failed`` asks for it). A worker that dies has its tasks rescheduled by Dask
 (``distributed.scheduler.allowed-failures``); a task that still cannot finish is stored
 as "lost" and is computed again by the next run.
 
@@ -29,14 +29,15 @@ Store and resume: :mod:`harness.sweep_store` (DIR/sweep.sqlite). Each finished r
 committed at once; a run computes only the rows that the store lacks, and refuses a
 store made with another seed, spread, engine or scenario.
 
-Outputs: DIR/summary.json (:func:`analyze`) and the figures of
+Outputs: DIR/summary.json (:func:`analyze`: counts, fraction within the bound, claims,
+worst samples, failures, the sensitivity ranking), DIR/sensitivity.csv (Spearman ρ of
+each drawn coefficient with each joint's late error) and the figures of
 :mod:`harness.sweep_plots`, all written atomically.
 """
 from __future__ import annotations
 
 import copy
 import hashlib
-import json
 import logging
 import math
 import os
@@ -56,18 +57,17 @@ from typing import Callable, Iterator, Mapping, Sequence
 import click
 import numpy as np
 
-from pmarm_models.muscle import IDEAL, P_MAX_KPA, P_MIN_KPA
+from pmarm_models.muscle import IDEAL
 from pmarm_models.paths import PATH_KINDS
 
-from .result import write_atomic
-from .scenario import Scenario, ScenarioError
+from .scenario import Scenario, ScenarioError, scenario_from_dict
+from .sweep_analysis import SUMMARY_NAME, analyze, spearman, write_outputs
 from .sweep_store import (
     COEFFICIENT_COLUMNS,
     COEFFICIENTS,
     FLAG_COLUMNS,
     FORMAT,
     JOINTS,
-    METRIC_COLUMNS,
     STORE_NAME,
     StoreMismatch,
     SweepStore,
@@ -82,18 +82,16 @@ __all__ = [
     "draw_plant",
     "plan_sweep",
     "run_sweep",
+    "default_workers",
     "analyze",
     "spearman",
     "sweep",
 ]
 
 SWEEP_ENGINES = ("harness", "reference")
-SUMMARY_NAME = "summary.json"
 PATH_CSV = "path.csv"  # the scenario's path samples, as unpacked on a worker
 TASK_RETRIES = 1  # re-runs of a task that raised (infrastructure, not simulation, errors)
-WORST = 10  # worst samples listed in summary.json
-FAILURES_LISTED = 20
-CONNECT_TIMEOUT_S = 30.0
+CONNECT_TIMEOUT_S = 10.0
 
 log = logging.getLogger(__name__)
 
@@ -123,7 +121,8 @@ class RowSpec:
 
     coefficients: the 16 values in COEFFICIENT_COLUMNS order. fault: for tests only
     (``"unstable"`` multiplies shoulder F1 by 1e3 so the plant diverges;
-    ``"exit-once:FILE"`` kills the worker process on the first attempt, FILE marking it).
+    ``"exit-once:FILE"`` kills the worker process on the first attempt, FILE marking it;
+    ``"exit-always"`` kills every worker that runs the row).
     """
 
     sample_id: int
@@ -305,8 +304,6 @@ def plan_sweep(
     with tempfile.TemporaryDirectory(prefix="pmarm-sweep-check-") as tmp:
         if csv_bytes is not None:
             (Path(tmp) / PATH_CSV).write_bytes(csv_bytes)
-        from .scenario import scenario_from_dict
-
         for p in plan.paths:
             for m in plan.masses:
                 data = _scenario_data(job, RowSpec(0, p, m, nominal))
@@ -337,17 +334,19 @@ def _materialize(files: Mapping[str, bytes], dest: Path) -> Path:
 
 
 def _apply_test_fault(spec: RowSpec) -> None:
+    """The test-only faults that kill the process running the row (see RowSpec)."""
+    if spec.fault == "exit-always":
+        os._exit(70)  # a worker dying mid-task, as a crash or the OOM killer would
     if spec.fault and spec.fault.startswith("exit-once:"):
         marker = Path(spec.fault.split(":", 1)[1])
         if not marker.exists():
             marker.write_text(f"sample {spec.sample_id} killed its worker (pid {os.getpid()})\n")
-            os._exit(70)  # a worker dying mid-task, as a crash or the OOM killer would
+            os._exit(70)
 
 
 def _simulate_row(job: _Job, spec: RowSpec, fmu_dir: Path | None, base_dir: Path | None) -> dict:
     """Run one row; the outcome columns (status, metrics or error, elapsed_s)."""
     from .run import run_scenario, summarize
-    from .scenario import scenario_from_dict
 
     _apply_test_fault(spec)
     t0 = time.perf_counter()
@@ -459,10 +458,23 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+# A worker's event loop wakes for the statistical profiler (every 10 ms), its tick (20 ms)
+# and monitors; each wake takes the GIL from the simulation. A sweep needs none of them
+# often (on this 2-core machine rows ran up to ~20 % slower in a worker with the
+# defaults; noisy, but never faster).
+_QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
 @contextmanager
 def _dask_client(workers: int, scheduler: str | None):
     """A Client on a fresh LocalCluster (closed on every path), or on ``scheduler``."""
-    import distributed
+    import distributed  # before dask.config.set: distributed's defaults must be loaded
+    import dask
 
     if scheduler:
         try:
@@ -476,7 +488,7 @@ def _dask_client(workers: int, scheduler: str | None):
                 raise SweepError(f"the Dask scheduler at {scheduler} has no workers") from None
             yield client
         return
-    with distributed.LocalCluster(
+    with dask.config.set(_QUIET_WORKERS), distributed.LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
         processes=True,
@@ -591,7 +603,7 @@ def run_sweep(
             _execute(plan, todo, store, report, workers, scheduler, fmu_dir, on_row, progress)
         rows = store.rows(plan.keys())
     report.summary = analyze(rows, plan)
-    _write_outputs(out, report.summary, rows, plan, plots)
+    write_outputs(out, report.summary, rows, plan, plots)
     return report
 
 
@@ -632,10 +644,8 @@ def _execute(plan, todo, store, report, workers, scheduler, fmu_dir, on_row, pro
                     done(spec, outcome)
         return
 
-    from distributed import as_completed
-
-    token = uuid.uuid4().hex[:8]
-    plugin = f"pmarm-sweep-{hashlib.sha256(b''.join(files.values())).hexdigest()[:12]}" if files else None
+    token = uuid.uuid4().hex[:8]  # this run's: task keys and plugin never meet another sweep's
+    plugin = f"pmarm-sweep-{hashlib.sha256(b''.join(files.values())).hexdigest()[:12]}-{token}" if files else None
     with _dask_client(workers, scheduler) as client:
         registered = False
         try:
@@ -646,7 +656,7 @@ def _execute(plan, todo, store, report, workers, scheduler, fmu_dir, on_row, pro
             report.workers = sum(client.nthreads().values())
             job = _Job(plan.base, plan.engine, plan.csv_label, plugin)
             with computing():
-                _run_futures(client, as_completed, job, todo, token, 4 * report.workers + 4, done)
+                _run_futures(client, job, todo, token, 4 * report.workers + 4, done)
         finally:
             if registered and scheduler:  # a shared cluster keeps no trace of this sweep
                 try:
@@ -655,190 +665,45 @@ def _execute(plan, todo, store, report, workers, scheduler, fmu_dir, on_row, pro
                     log.warning("could not unregister the worker plugin %s: %s", plugin, exc)
 
 
-def _run_futures(client, as_completed, job: _Job, todo: list[RowSpec], token: str, window: int, done) -> None:
-    """Submit a sliding window of row tasks; store each as it completes."""
-    from distributed import KilledWorker
+def _run_futures(client, job: _Job, todo: list[RowSpec], token: str, window: int, done) -> None:
+    """Keep ``window`` row tasks in flight; store each row as it completes.
+
+    Results come with the completions (gathered in the background, in batches), and
+    each batch is replaced by as many new tasks with one call: a few Dask messages per
+    row, not a round trip each.
+    """
+    from concurrent.futures import CancelledError
+
+    from distributed import as_completed
 
     pending = iter(todo)
     spec_of: dict[str, RowSpec] = {}
-    ac = as_completed(loop=client.loop)
+    ac = as_completed(loop=client.loop, with_results=True, raise_errors=False)
 
     def submit(n: int) -> None:
-        for spec in islice(pending, n):
-            key = f"pmarm-row-{spec.sample_id}-{spec.path}-{spec.mass:g}-{token}"
-            fut = client.submit(_run_on_worker, job, spec, key=key, retries=TASK_RETRIES, pure=False)
-            spec_of[fut.key] = spec
-            ac.add(fut)
+        specs = list(islice(pending, n))
+        if not specs:
+            return
+        keys = [f"pmarm-row-{s.sample_id}-{s.path}-{s.mass:g}-{token}" for s in specs]
+        futures = client.map(_run_on_worker, [job] * len(specs), specs, key=keys, retries=TASK_RETRIES, pure=False)
+        for f, spec in zip(futures, specs):
+            spec_of[f.key] = spec
+        ac.update(futures)
 
     submit(window)
-    for fut in ac:
-        spec = spec_of.pop(fut.key)
-        try:
-            outcome = fut.result()
-        except KilledWorker as exc:
-            outcome = {"status": "lost", "error": f"workers died running this row: {exc}"}
-        except Exception as exc:  # the task itself broke (not the simulation): retry next run
-            outcome = {"status": "lost", "error": f"{type(exc).__name__}: {exc}"}
-        fut.release()
-        done(spec, outcome)
-        submit(1)
-
-
-# -- analysis ---------------------------------------------------------------------------
-def _ranks(x: np.ndarray) -> np.ndarray:
-    """Ranks 0..n-1 with ties given their average rank."""
-    _, inverse, counts = np.unique(x, return_inverse=True, return_counts=True)
-    end = np.cumsum(counts)
-    return ((end - counts + end - 1) / 2.0)[inverse]
-
-
-def spearman(x: Sequence[float], y: Sequence[float]) -> float:
-    """Spearman's rank correlation ρ of two samples (NaN when either is constant)."""
-    rx, ry = _ranks(np.asarray(x, dtype=float)), _ranks(np.asarray(y, dtype=float))
-    rx, ry = rx - rx.mean(), ry - ry.mean()
-    den = math.sqrt(float(rx @ rx) * float(ry @ ry))
-    return float(rx @ ry / den) if den > 0 else float("nan")
-
-
-def _sensitivity(ok: list[dict]) -> dict | None:
-    """Coefficients ranked by |ρ| with each joint's late error."""
-    n = len(ok)
-    if n < 3:
-        return None
-    out: dict = {
-        "method": "Spearman rank correlation of each drawn coefficient with each joint's late error "
-        "(max |error| for t >= transient), over the completed rows; p from the normal approximation",
-        "n": n,
-    }
-    for joint in JOINTS:
-        err = [r[f"late_error_{joint}_rad"] for r in ok]
-        ranked = []
-        for col in COEFFICIENT_COLUMNS:
-            rho = spearman([r[col] for r in ok], err)
-            p = math.erfc(abs(rho) * math.sqrt(n - 1) / math.sqrt(2.0)) if math.isfinite(rho) else None
-            ranked.append({"coefficient": col, "rho": rho if math.isfinite(rho) else None, "p_normal_approx": p})
-        ranked.sort(key=lambda d: -abs(d["rho"]) if d["rho"] is not None else 0.0)
-        out[joint] = ranked
-    out["dominant"] = {j: out[j][0]["coefficient"] for j in JOINTS}
-    return out
-
-
-def _fraction(k: int, n: int) -> float | None:
-    return k / n if n else None
-
-
-def _claims(ok: list[dict], n_finished: int) -> dict:
-    within = sum(r["within_bound"] for r in ok)
-    claims = {
-        k: {"holds": int(sum(r[k] for r in ok)), "of": len(ok), "fraction": _fraction(int(sum(r[k] for r in ok)), len(ok))}
-        for k in FLAG_COLUMNS
-    }
-    return {"fraction_within_bound": _fraction(int(within), n_finished), "claims": claims}
-
-
-def _stats(values: list[float]) -> dict | None:
-    if not values:
-        return None
-    a = np.asarray(values)
-    return {"min": float(a.min()), "median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
-
-
-def analyze(rows: list[dict], plan: SweepPlan) -> dict:
-    """summary.json of a sweep from its stored rows.
-
-    fraction_within_bound counts over every finished row (a failed simulation is not
-    within the bound); the per-claim fractions count over the completed rows.
-    """
-    bound = list(plan.scenario.closed_loop().controller.error_bound)
-    ok = [r for r in rows if r["status"] == "ok"]
-    failed = [r for r in rows if r["status"] == "failed"]
-    lost = [r for r in rows if r["status"] == "lost"]
-    finished = len(ok) + len(failed)
-
-    def severity(r: dict) -> float:
-        return max(r["late_error_shoulder_rad"] / bound[0], r["late_error_elbow_rad"] / bound[1])
-
-    worst = sorted(ok, key=severity, reverse=True)[:WORST]
-    summary: dict = {
-        "sweep": {
-            "samples": plan.samples,
-            "spread": plan.spread,
-            "seed": plan.seed,
-            "paths": list(plan.paths),
-            "masses_kg": list(plan.masses),
-            "engine": plan.engine,
-            "nominal": "ideal coefficients (Section II), each drawn uniformly within ±spread",
-            "length_unit": plan.scenario.actuator.length_unit,
-        },
-        "planned": plan.n_rows,
-        "count": finished,
-        "completed": len(ok),
-        "failed": len(failed),
-        "missing": plan.n_rows - finished,
-        "lost": len(lost),
-        **_claims(ok, finished),
-        "error_bound_rad": bound,
-        "pressure_band_kPa": [P_MIN_KPA, P_MAX_KPA],
-        "late_error_rad": {j: _stats([r[f"late_error_{j}_rad"] for r in ok]) for j in JOINTS},
-        "pressure_kPa": {
-            "min": _stats([r["pressure_min_kPa"] for r in ok]),
-            "max": _stats([r["pressure_max_kPa"] for r in ok]),
-        },
-        "worst_samples": [
-            {
-                "sample_id": r["sample_id"],
-                "path": r["path"],
-                "mass_kg": r["mass"],
-                "late_error_rad": [r["late_error_shoulder_rad"], r["late_error_elbow_rad"]],
-                "late_error_over_bound": severity(r),
-                "pressure_kPa": [r["pressure_min_kPa"], r["pressure_max_kPa"]],
-                "within_bound": bool(r["within_bound"]),
-                "coefficients": {c: r[c] for c in COEFFICIENT_COLUMNS},
-            }
-            for r in worst
-        ],
-        "failures": [
-            {"sample_id": r["sample_id"], "path": r["path"], "mass_kg": r["mass"], "error": r["error"]}
-            for r in failed[:FAILURES_LISTED]
-        ],
-        "lost_rows": [
-            {"sample_id": r["sample_id"], "path": r["path"], "mass_kg": r["mass"], "error": r["error"]}
-            for r in lost[:FAILURES_LISTED]
-        ],
-        "sensitivity": _sensitivity(ok),
-    }
-    if len(plan.paths) * len(plan.masses) > 1:
-        cases = []
-        for p in plan.paths:
-            for m in plan.masses:
-                sub = [r for r in rows if r["path"] == p and r["mass"] == m]
-                sub_ok = [r for r in sub if r["status"] == "ok"]
-                sub_fin = sum(r["status"] in ("ok", "failed") for r in sub)
-                sens = _sensitivity(sub_ok)
-                cases.append(
-                    {
-                        "path": p,
-                        "mass_kg": m,
-                        "count": sub_fin,
-                        "completed": len(sub_ok),
-                        **_claims(sub_ok, sub_fin),
-                        "late_error_rad": {j: _stats([r[f"late_error_{j}_rad"] for r in sub_ok]) for j in JOINTS},
-                        "dominant": sens["dominant"] if sens else None,
-                    }
-                )
-        summary["by_case"] = cases
-    return summary
-
-
-def _write_outputs(out: Path, summary: dict, rows: list[dict], plan: SweepPlan, plots: bool) -> None:
-    figures: list[str] = []
-    ok = [r for r in rows if r["status"] == "ok"]
-    if plots and ok:
-        from .sweep_plots import save_sweep_figures
-
-        figures = [p.name for p in save_sweep_figures(ok, summary, out)]
-    summary["figures"] = figures
-    write_atomic(out / SUMMARY_NAME, lambda f: (json.dump(summary, f, indent=2), f.write("\n")))
+    for batch in ac.batches():
+        for fut, result in batch:
+            spec = spec_of.pop(fut.key)
+            if isinstance(result, CancelledError) or fut.status == "cancelled":
+                outcome = {"status": "lost", "error": f"the task was cancelled: {result}"}
+            elif fut.status == "error":  # the task broke, not the simulation (KilledWorker, ...)
+                exc = result[1]
+                outcome = {"status": "lost", "error": f"{type(exc).__name__}: {exc}"}
+            else:
+                outcome = result
+            fut.release()
+            done(spec, outcome)
+        submit(len(batch))
 
 
 # -- the command line -------------------------------------------------------------------

@@ -1,0 +1,1 @@
+"""pmarm benchmarks: ``python -m benchmarks`` (what ``make bench`` runs)."""

@@ -1,0 +1,46 @@
+"""``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
+benchmarks/results.json with all results ({"sweep": ..., "master": ...}).
+
+The sweep benchmark's options (--engine, --samples, --target, --repeat) pass through;
+``--only sweep`` or ``--only master`` runs one.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results.json"
+
+
+def main(argv: list[str] | None = None) -> int:
+    from benchmarks import sweep_bench
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", choices=("sweep", "master"))
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    sweep_bench.add_arguments(ap)
+    args = ap.parse_args(argv)
+    results: dict = {}
+    if args.only in (None, "master"):
+        from benchmarks import master_bench
+
+        results["master"] = master_bench.run()
+        print(master_bench.report(results["master"]), end="\n\n", flush=True)
+    if args.only in (None, "sweep"):
+        try:
+            results["sweep"] = sweep_bench.run_from_args(args)
+        except sweep_bench.BenchmarkError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        print(sweep_bench.table(results["sweep"]), flush=True)
+    from harness.result import write_atomic
+
+    write_atomic(args.out, lambda f: (json.dump(results, f, indent=2), f.write("\n")))
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":  # the guard matters: Dask's worker processes re-import __main__
+    sys.exit(main())
