@@ -338,7 +338,6 @@ def test_sweep_on_an_existing_scheduler(tmp_path, no_stray_workers):
 
 @pytest.mark.integration
 def test_harness_engine_ships_the_fmus_to_the_workers(tmp_path, no_stray_workers):
-    pytest.importorskip("fmus.build")
     report = run_sweep(_plan(samples=2, engine="harness"), tmp_path / "h", workers=2, plots=False)
     rows = _by_key(_rows(tmp_path / "h"))
     assert [r["status"] for r in rows.values()] == ["ok", "ok"], [r["error"] for r in rows.values()]
