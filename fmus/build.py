@@ -332,9 +332,6 @@ def variables_document(fmus: dict[str, Path]) -> str:
 
 
 if __name__ == "__main__":
-    import sys
-    import tempfile
-
     with tempfile.TemporaryDirectory() as tmp:
         text = variables_document(build_fmus(Path(tmp)))
     Path(sys.argv[1]).write_text(text)

@@ -18,7 +18,7 @@ from pmarm_models.paths import PATH_KINDS
 from pmarm_models.reference import COUPLINGS
 
 from .result import write_atomic
-from .scenario import ENGINES, Scenario, ScenarioError, load_scenario, scenario_from_dict
+from .scenario import ENGINES, Scenario, ScenarioError, scenario_from_dict
 
 __all__ = ["main", "cli", "scenario_with_flags", "write_json"]
 

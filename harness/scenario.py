@@ -37,7 +37,7 @@ from pmarm_models.paths import PATH_KINDS, OffsetPath, Path as ModelPath, make_p
 
 from fmus.parameters import read_path_csv
 from pmarm_models.plant import PlantModel
-from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment
+from pmarm_models.reference import ClosedLoop, Experiment
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
 
 __all__ = ["ENGINES", "ScenarioError", "Scenario", "load_scenario", "scenario_from_dict"]

@@ -20,9 +20,9 @@ it. At t_N the command is what the controller would apply next.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
-from .actuation import INITIAL_DIRECTION, ActuatorParameters, NominalPressures, update_direction
+from .actuation import INITIAL_DIRECTION, ActuatorParameters, update_direction
 from .arm import ArmParameters
 from .equilibrium import THETA_EQ, nominal_pressures
 from .errors import NonFiniteStateError, ParameterError

@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pmarm_models.arm import ArmParameters, forward_kinematics, inverse_kinematics, jacobian

@@ -21,10 +21,10 @@ from pmarm_models.arm import ArmParameters, forward_kinematics, inverse_kinemati
 from pmarm_models.equilibrium import THETA_EQ, nominal_pressures
 from pmarm_models.errors import NonFiniteStateError, ParameterError, WorkspaceError
 from pmarm_models.muscle import COEFFICIENT_SETS, IDEAL, P_MAX_KPA, P_MIN_KPA, coefficient_set
-from pmarm_models.paths import PATH_KINDS, Path, PathPoint, joint_reference, make_path
+from pmarm_models.paths import PATH_KINDS, Path, PathPoint, joint_reference
 from pmarm_models.plant import PlantModel, in_band
 from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment, metrics, paper_loop, simulate
-from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters, control_law
+from pmarm_models.sliding_mode import SlidingModeParameters, control_law
 
 HALF_PI = math.pi / 2
 PRESSURES = ("P_bs", "P_ts", "P_be", "P_te")

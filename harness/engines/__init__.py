@@ -117,7 +117,7 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
     raise EngineError(engine, message, result=result)
 
 
-def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, step, timeout) -> "Result":
+def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, step, timeout):
     """The engines' default: check the request here, run ``module`` in a child process."""
     if not Path(ssp_path).exists():
         raise EngineError(engine, f"no such SSP: {ssp_path}")
