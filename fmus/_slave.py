@@ -23,8 +23,9 @@ error naming the cause and the time and returns False (nothing is committed, the
 stays at the step's start time, where a smaller step may succeed); a failed output
 evaluation logs an error and reads as NaN (and the next ``do_step`` fails). Only
 ``exit_initialization_mode`` raises (pmarm_models.ParameterError / WorkspaceError with
-the parameter, or the time and the point): pythonfmu cannot return fmi2Error from
-Python, and fmi2Fatal at least stops every master there.
+the parameter, or the time and the point): pythonfmu reports that as fmi2Fatal, and
+the native shim in every built FMU (fmus/native/pmarm_shim.c) turns this one-instance
+failure into the standard fmi2Error, keeping the broken instance safe to free.
 """
 from __future__ import annotations
 

@@ -62,7 +62,7 @@ class BuildError(RuntimeError):
     """An FMU could not be built; the message says which and why."""
 
 
-def build_fmus(out_dir: Path, *, native_shim: bool = False, path_csv: Path | None = None) -> dict[str, Path]:
+def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None = None) -> dict[str, Path]:
     """Build the three FMUs into ``out_dir``; returns {model name: path of the .fmu}.
 
     native_shim: also install ``fmus.native.shim`` (non-Python hosts); BuildError when

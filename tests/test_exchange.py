@@ -515,3 +515,16 @@ def test_validate_names_the_problem_of_a_broken_fmu(corrupt, message, fmus, tmp_
     assert any(line.startswith(f"{bad}: ") and "problem" in line for line in lines), r.output
     assert message in r.output
     assert "1 of 2 FMU(s) failed validation" in r.output
+
+
+def test_c_host_sees_fmi2error_for_a_bad_parameter(c_host, fmus, tmp_path):
+    """No Python in the host: a parameter out of range fails the initialization with the
+    standard fmi2Error (3), not a crash and not fmi2Fatal (host.c runs with logging off)."""
+    fmu = fmus["PMArmPlant"]
+    md = fmpy.read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    cmd = [str(c_host), str(unpack(fmu, tmp_path)), md.coSimulation.modelIdentifier, md.guid, "3", "0.01",
+           f"{vr['m1']}=-1.0", str(vr["theta1"])]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=native_env())
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    assert "exitInit(c) returned status 3" in proc.stderr

@@ -30,7 +30,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
     fmi2Discard,
-    fmi2Fatal,
+    fmi2Error,
     fmi2LastSuccessfulTime,
 )
 from fmpy.validation import validate_fmu
@@ -310,7 +310,6 @@ class Unit:
         unpacked = workdir / f"{name}-{len(list(workdir.iterdir()))}"
         extract(str(fmu), str(unpacked))
         self.log: list[tuple[int, str]] = []
-        self.fatal = False
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(unpacked),
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=_callbacks(self.log), loggingOn=True)
@@ -353,8 +352,7 @@ class Unit:
 
 @pytest.fixture
 def unit(tmp_path, built_fmus):
-    """unit(model, **start) -> Unit; every unit is freed afterwards (not after fmi2Fatal:
-    FMI allows no call then, and pythonfmu has already dropped the instance)."""
+    """unit(model, **start) -> Unit; every unit is terminated and freed afterwards."""
     made: list[Unit] = []
 
     def make(model: str, start_time: float = 0.0, **start) -> Unit:
@@ -364,9 +362,11 @@ def unit(tmp_path, built_fmus):
 
     yield make
     for u in made:
-        if not (u.fatal or u.messages(fmi2Fatal)):
+        try:
             u.fmu.terminate()
-            u.fmu.freeInstance()
+        except FMICallException:  # an instance in error: FMI allows only freeing it
+            pass
+        u.fmu.freeInstance()
 
 
 @pytest.mark.integration
@@ -592,10 +592,10 @@ def test_out_of_reach_at_the_start_fails_the_initialization(unit):
     u = unit("TrajectorySource", path="sampled", time_offset=2.5)
     with pytest.raises(FMICallException) as exc:
         u.exit()
-    u.fatal = True
-    # pythonfmu 0.7 turns any Python exception into fmi2Fatal (it cannot return fmi2Error)
-    assert exc.value.status == fmi2Fatal
+    # pythonfmu 0.7 says fmi2Fatal; the native shim reports the FMI status, fmi2Error
+    assert exc.value.status == fmi2Error
     assert any("out of reach" in m and "t = 2.5 s" in m for m in u.messages(3))
+    _assert_instance_unusable(u)
 
 
 @pytest.mark.integration
@@ -603,9 +603,20 @@ def test_parameter_out_of_range_fails_the_initialization(unit):
     u = unit("PMArmPlant", m1=-1.0)
     with pytest.raises(FMICallException) as exc:
         u.exit()
-    u.fatal = True
-    assert exc.value.status == fmi2Fatal
+    assert exc.value.status == fmi2Error
     assert any("parameter m1 must lie in [0, inf] kg, got -1.0" in m for m in u.messages(3))
+    _assert_instance_unusable(u)
+
+
+def _assert_instance_unusable(u) -> None:
+    """After fmi2Error every call says fmi2Error (the unit's Python side is gone), and
+    fmi2Terminate / fmi2FreeInstance are safe (the fixture calls them)."""
+    with pytest.raises(FMICallException) as exc:
+        u.fmu.getReal([0])
+    assert exc.value.status == fmi2Error
+    with pytest.raises(FMICallException) as exc:
+        u.fmu.doStep(0.0, H)
+    assert exc.value.status == fmi2Error
 
 
 @pytest.mark.integration

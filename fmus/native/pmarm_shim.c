@@ -19,6 +19,15 @@
  *      PMARM_ORIGINAL_NAME, and forwards every FMI 2.0 co-simulation call.
  * Nothing is ever unloaded (see release_python_state for the exit path).
  *
+ * Statuses. pythonfmu 0.7 turns any Python exception of one instance into
+ * fmi2Fatal after releasing that instance's Python objects (without clearing
+ * the pointers, so even its fmi2FreeInstance would release them twice). The
+ * other instances and the interpreter are unharmed: by FMI 2.0 this is
+ * fmi2Error ("the simulation cannot be continued with this FMU instance").
+ * The shim reports it so, answers fmi2Error to every later call on that
+ * instance without entering pythonfmu, and makes its fmi2FreeInstance safe
+ * (the broken instance is left to the process, a small leak).
+ *
  * Build (see shim.py):
  *   cc -shared -fPIC -O2 -fvisibility=hidden -Ifmi2 \
  *      -DPMARM_LIBPYTHON='"..."' -DPMARM_PYTHONHOME='"..."' \
@@ -113,6 +122,41 @@ static struct {
 } orig;
 
 static pthread_once_t load_once = PTHREAD_ONCE_INIT;
+
+/* Instances whose Python side pythonfmu has released (see "Statuses" above). */
+#define PMARM_MAX_BROKEN 256
+static fmi2Component broken[PMARM_MAX_BROKEN];
+static size_t n_broken;
+static pthread_mutex_t broken_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static int is_broken(fmi2Component c)
+{
+    int found = 0;
+    pthread_mutex_lock(&broken_lock);
+    for (size_t i = 0; i < n_broken && !found; ++i) found = broken[i] == c;
+    pthread_mutex_unlock(&broken_lock);
+    return found;
+}
+
+static void mark_broken(fmi2Component c)
+{
+    pthread_mutex_lock(&broken_lock);
+    if (n_broken < PMARM_MAX_BROKEN) broken[n_broken++] = c;
+    pthread_mutex_unlock(&broken_lock);
+}
+
+/* Forget c (after its free): the allocator may hand its address out again. */
+static void forget_broken(fmi2Component c)
+{
+    pthread_mutex_lock(&broken_lock);
+    for (size_t i = 0; i < n_broken; ++i) {
+        if (broken[i] == c) {
+            broken[i] = broken[--n_broken];
+            break;
+        }
+    }
+    pthread_mutex_unlock(&broken_lock);
+}
 static int loaded;            /* 1 once the original library is usable */
 static int embedded;          /* 1 if this shim set up the embedded interpreter */
 static void* original;        /* dlopen handle of the original library (kept) */
@@ -293,11 +337,28 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
 
 FMI2_Export void fmi2FreeInstance(fmi2Component c)
 {
-    if (loaded) orig.FreeInstance(c);
+    if (!loaded || !c) return;
+    if (is_broken(c)) {
+        forget_broken(c); /* its Python objects are gone: freeing would release them again */
+        return;
+    }
+    orig.FreeInstance(c);
 }
 
-/* An instance exists only if loading succeeded, hence the fmi2Error fallback. */
-#define PMARM_FORWARD(name, params, args) \
-    FMI2_Export fmi2Status fmi2##name params { return loaded ? orig.name args : fmi2Error; }
+/* An instance exists only if loading succeeded, hence the fmi2Error fallback;
+ * pythonfmu's per-instance fmi2Fatal becomes fmi2Error (see "Statuses"). */
+static fmi2Status instance_status(fmi2Component c, fmi2Status s)
+{
+    if (s != fmi2Fatal) return s;
+    mark_broken(c);
+    return fmi2Error;
+}
+
+#define PMARM_FORWARD(name, params, args)                                   \
+    FMI2_Export fmi2Status fmi2##name params                                \
+    {                                                                       \
+        if (!loaded || is_broken(c)) return fmi2Error;                      \
+        return instance_status(c, orig.name args);                          \
+    }
 PMARM_STATUS_FUNCTIONS(PMARM_FORWARD)
 #undef PMARM_FORWARD
