@@ -51,8 +51,8 @@ def test_equilibrium_pose_has_zero_acceleration(unit, coefficients, mass):
     assert max(abs(a[0]), abs(a[1])) > 1e-3
 
 
-@settings(max_examples=100, deadline=None)
-@given(
+# random models, poses and chosen pressures for the Section IV formulas
+EQUILIBRIUM_CASES = given(
     coefficients=st.sampled_from(COEFFICIENT_SETS),
     unit=st.sampled_from(["m", "cm"]),
     mass=st.floats(1.0, 40.0),
@@ -61,6 +61,10 @@ def test_equilibrium_pose_has_zero_acceleration(unit, coefficients, mass):
     P0bs=st.floats(220.0, 600.0),
     P0te=st.floats(220.0, 600.0),
 )
+
+
+@settings(max_examples=100, deadline=None)
+@EQUILIBRIUM_CASES
 def test_any_pose_is_held_with_dp_zero(coefficients, unit, mass, th1, th2, P0bs, P0te):
     arm, act = model(coefficients, unit, mass)
     nom = nominal_pressures(arm, act, (th1, th2), P0bs=P0bs, P0te=P0te)
@@ -107,15 +111,7 @@ def static_balance(arm: ArmParameters, act: ActuatorParameters, theta_eq, P0bs, 
 
 
 @settings(max_examples=100, deadline=None)
-@given(
-    coefficients=st.sampled_from(COEFFICIENT_SETS),
-    unit=st.sampled_from(["m", "cm"]),
-    mass=st.floats(1.0, 40.0),
-    th1=st.floats(-1.4, 1.4),
-    th2=st.floats(0.2, math.pi - 0.2),
-    P0bs=st.floats(220.0, 600.0),
-    P0te=st.floats(220.0, 600.0),
-)
+@EQUILIBRIUM_CASES
 def test_formulas_43_48_equal_static_torque_balance(coefficients, unit, mass, th1, th2, P0bs, P0te):
     arm, act = model(coefficients, unit, mass)
     nom = nominal_pressures(arm, act, (th1, th2), P0bs=P0bs, P0te=P0te)
