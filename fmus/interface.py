@@ -186,20 +186,25 @@ def _plant() -> Interface:
         depends=("dp_s", "dp_e"), initial_depends=("dp_s", "dp_e") + _NOM_S + _NOM_E,
     ))
     v += _parameters(_PP)
-    v += [
-        Variable("P0ts_used", "Real", "calculatedParameter", "fixed",
-                 "nominal shoulder tricep pressure in use: P0ts, or (4.3) when nominal_from_equilibrium", "kPa",
-                 initial_depends=_NOM_S),
-        Variable("P0be_used", "Real", "calculatedParameter", "fixed",
-                 "nominal elbow bicep pressure in use: P0be, or (4.8) when nominal_from_equilibrium", "kPa",
-                 initial_depends=_NOM_E),
-    ]
+    v += _nominal_in_use("")
     return Interface(
         "PMArmPlant",
         "Two-link planar arm (A1) driven by four pneumatic-muscle groups (3.1)-(3.5), "
         "Lilly & Quesada; classical RK4 with the pressure differentials held over each step",
         _dedup(v),
     )
+
+
+def _nominal_in_use(prefix: str) -> list[Variable]:
+    """P0ts_used, P0be_used: the nominal pressures a unit works with (plant or controller model)."""
+    return [
+        Variable("P0ts_used", "Real", "calculatedParameter", "fixed",
+                 f"{prefix}nominal shoulder tricep pressure in use: P0ts, or (4.3) when nominal_from_equilibrium",
+                 "kPa", initial_depends=_NOM_S),
+        Variable("P0be_used", "Real", "calculatedParameter", "fixed",
+                 f"{prefix}nominal elbow bicep pressure in use: P0be, or (4.8) when nominal_from_equilibrium",
+                 "kPa", initial_depends=_NOM_E),
+    ]
 
 
 # -- SlidingModeController -------------------------------------------------------------------
@@ -234,14 +239,7 @@ def _controller() -> Interface:
         d, i = deps[name]
         v.append(Variable(name, "Real", "output", "continuous", description, unit, depends=d, initial_depends=i))
     v += _parameters(_CP)
-    v += [
-        Variable("P0ts_used", "Real", "calculatedParameter", "fixed",
-                 "controller model: P0ts in use (P0ts, or (4.3) when nominal_from_equilibrium)", "kPa",
-                 initial_depends=_NOM_S),
-        Variable("P0be_used", "Real", "calculatedParameter", "fixed",
-                 "controller model: P0be in use (P0be, or (4.8) when nominal_from_equilibrium)", "kPa",
-                 initial_depends=_NOM_E),
-    ]
+    v += _nominal_in_use("controller model: ")
     return Interface(
         "SlidingModeController",
         "Two-input sliding-mode law with boundary layers (5.3)-(5.11), Lilly & Quesada; "

@@ -117,6 +117,18 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
     raise EngineError(engine, message, result=result)
 
 
+def finish(engine: str, time, columns: dict, units: dict, error: str | None, where: str):
+    """The engines' Result; a run stopped by ``error`` raises EngineError carrying it."""
+    import numpy as np
+
+    from harness.result import Result
+
+    result = Result(time=np.asarray(time, dtype=float), columns=columns, units=units, engine=engine, error=error)
+    if error is not None:
+        raise EngineError(engine, f"{where} failed: {error.strip()}", result=result)
+    return result
+
+
 def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, step, timeout):
     """The engines' default: check the request here, run ``module`` in a child process."""
     if not Path(ssp_path).exists():

@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.engines import EngineError, child_main, resolve_variables, run_ssp_isolated, unit_of
+from harness.engines import EngineError, child_main, finish, resolve_variables, run_ssp_isolated, unit_of
 from harness.result import Result
 from harness.ssp import parameter_set_names, read_experiment
 from harness.system import ExperimentSetup
@@ -178,16 +178,14 @@ def run(
         sim.free()
 
     data = np.array(rows, dtype=float).reshape(len(rows), len(readers))
-    result = Result(
-        time=np.array(times, dtype=float),
-        columns={column: data[:, j].copy() for j, (column, _, _) in enumerate(readers)},
-        units={column: unit_of(v) for column, _, _, v in table},
-        engine=ENGINE,
-        error=error,
+    return finish(
+        ENGINE,
+        times,
+        {column: data[:, j].copy() for j, (column, _, _) in enumerate(readers)},
+        {column: unit_of(v) for column, _, _, v in table},
+        error,
+        f"step from t={float(times[-1])!r}" if times else "the start",
     )
-    if error is not None:
-        raise EngineError(ENGINE, f"step from t={float(times[-1])!r} failed: {error.strip()}", result=result)
-    return result
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.engines import EngineError, child_main, resolve_variables, run_ssp_isolated, unit_of
+from harness.engines import EngineError, child_main, finish, resolve_variables, run_ssp_isolated, unit_of
 from harness.result import Result
 from harness.ssp import NS_OSP, NS_SSC, NS_SSD, OSP_ANNOTATION_TYPE, _open_ssd, read_experiment
 from harness.system import ExperimentSetup
@@ -212,16 +212,9 @@ def run(
             units[column] = unit_of(v)
         del observer, execution
 
-    result = Result(
-        time=np.array(times_ns, dtype=float) / _NS,
-        columns=columns,
-        units=units,
-        engine=ENGINE,
-        error=error,
-    )
-    if error is not None:
-        raise EngineError(ENGINE, f"step {len(times_ns)} from t={float(result.time[-1])!r} failed: {error.strip()}", result=result)
-    return result
+    time = np.array(times_ns, dtype=float) / _NS
+    where = f"step {len(times_ns)} from t={float(time[-1])!r}" if len(time) else "the start"
+    return finish(ENGINE, time, columns, units, error, where)
 
 
 if __name__ == "__main__":
