@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 1
         print(sweep_bench.table(results["sweep"]), flush=True)
-    from harness.result import write_atomic
+    from harness.results import write_atomic
 
     write_atomic(args.out, lambda f: (json.dump(results, f, indent=2), f.write("\n")))
     print(f"\nwrote {args.out}")

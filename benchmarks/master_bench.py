@@ -4,7 +4,7 @@ Four ways to run the same closed loop (spline path, coefficient set 1, 500 steps
 
 * ``floor``: a hand-written loop making exactly the FMI calls the master makes
   (same batches, preallocated ctypes arrays, no master logic) — what the FMUs cost;
-* ``harness``: our Master (harness.run.run_system), recording every output;
+* ``harness``: our Master (harness.engines.harness.run_system), recording every output;
 * ``fmpy-wrappers``: the same loop through fmpy's convenience calls
   (FMU2Slave.getReal/setReal/doStep, which allocate arrays and lists every call);
 * ``reference``: pmarm_models' in-process closed loop (no FMI at all).
@@ -18,11 +18,13 @@ import time
 
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-from harness.experiments import experiment_data
-from harness.fmu_slave import FMUSlave
-from harness.checks import plan_system
-from harness.master import Master
-from harness.run import _record_list, ensure_fmus, paper_system
+from harness.paper import experiment_data
+from harness.cosim.fmi import FMUSlave
+from harness.cosim.checks import plan_system
+from harness.cosim.execution import Master
+from harness.engines.harness import record_list as _record_list
+from harness.fmu_cache import ensure_fmus
+from harness.paper import paper_system
 from harness.scenario import scenario_from_dict
 from pmarm_models.reference import simulate
 

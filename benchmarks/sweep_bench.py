@@ -41,7 +41,7 @@ def _plan(engine: str, samples: int, seed: int):
 
 
 def _stored(out: Path) -> list[dict]:
-    from harness.sweep_store import STORE_NAME, SweepStore
+    from harness.sweep.store import STORE_NAME, SweepStore
 
     with SweepStore(out / STORE_NAME) as store:
         rows = store.rows()
@@ -54,7 +54,7 @@ def _stored(out: Path) -> list[dict]:
 def _run(plan, workers: int, root: Path) -> tuple[dict, dict]:
     from harness.sweep import run_sweep
 
-    from harness.sweep_store import METRIC_COLUMNS
+    from harness.sweep.store import METRIC_COLUMNS
 
     out = Path(tempfile.mkdtemp(prefix=f"w{workers}-", dir=root))
     t0 = time.perf_counter()
@@ -88,7 +88,7 @@ def run(engine: str = "harness", samples: int | None = None, target_s: float = 1
     load_start = os.getloadavg()
     fmu_build_s = None
     if engine == "harness":
-        from harness.run import ensure_fmus
+        from harness.fmu_cache import ensure_fmus
 
         t0 = time.perf_counter()
         ensure_fmus()  # builds into the cache when missing: not part of any measurement

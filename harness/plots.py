@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA  # noqa: E402
 
-from .result import Result, write_atomic  # noqa: E402
+from .results import Result, write_atomic  # noqa: E402
 
 __all__ = ["plot_path", "plot_effort", "plot_errors", "plot_error_comparison", "save_run_figures"]
 

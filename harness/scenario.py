@@ -10,13 +10,14 @@ Sections (every key optional; defaults are the dataclasses' of pmarm_models, Sec
                    explicit P0ts / P0be; clamp_pressures = false
     [controller]   mu1 mu2 Gamma1 Gamma2 gain_mode k1 k2 A1 A2 delta11.. eta1 eta2
                    (SlidingModeParameters), model_m1 model_m2 (its masses, default
-                   10 kg), model_set = "ideal" (its muscle coefficients)
+                   ArmParameters' m1 m2), model_set = "ideal" (its muscle coefficients)
     [path]         kind = "spline"|"line"|"circle", or csv = "file.csv" (t,x,y; relative
                    to the scenario file), time_offset
     [experiment]   start_time stop_time step substeps transient coupling, engine
 
 Keys are generated from the dataclass fields; a wrong key or value is a one-line error
-naming the section, the key and what was expected.
+naming the section, the key and what was expected. :func:`load_scenario` reads a file
+(or none: the defaults) and applies the command line's overrides on top.
 """
 from __future__ import annotations
 
@@ -40,13 +41,12 @@ from pmarm_models.plant import PlantModel
 from pmarm_models.reference import ClosedLoop, Experiment
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
 
-__all__ = ["ENGINES", "ScenarioError", "Scenario", "load_scenario", "scenario_from_dict"]
+from .engines import ENGINES
+from .errors import ScenarioError
 
-ENGINES = ("harness", "reference", "libcosim", "ecos")
+__all__ = ["ScenarioError", "Scenario", "load_scenario", "scenario_from_dict"]
 
-
-class ScenarioError(ValueError):
-    """A scenario file or flag is invalid; the message names the key."""
+_ARM = ArmParameters()
 
 
 def _fields_model(name: str, cls, *, exclude: tuple[str, ...] = (), extra: dict | None = None):
@@ -78,8 +78,8 @@ _Controller = _fields_model(
     "ControllerSection",
     SlidingModeParameters,
     extra={
-        "model_m1": (float, 10.0),
-        "model_m2": (float, 10.0),
+        "model_m1": (float, _ARM.m1),
+        "model_m2": (float, _ARM.m2),
         "model_set": (Literal[COEFFICIENT_SETS], "ideal"),  # type: ignore[valid-type]
     },
 )
@@ -87,7 +87,7 @@ _Experiment = _fields_model(
     "ExperimentSection",
     Experiment,
     extra={
-        "engine": (Literal[ENGINES], "harness"),  # type: ignore[valid-type]
+        "engine": (Literal[tuple(ENGINES)], "harness"),  # type: ignore[valid-type]
         "record_interval": (Optional[float], None),  # seconds between recorded rows (default: every step)
     },
 )
@@ -157,6 +157,11 @@ class Scenario(BaseModel):
         if m < 1 or abs(m * step - ri) > 1e-9 * max(1.0, ri):
             raise ScenarioError(f"experiment.record_interval = {ri} s must be a whole multiple of the step {step} s")
         return m
+
+    @property
+    def path_csv_file(self) -> Path | None:
+        """The sampled path file ([path] csv, relative to the scenario file), if any."""
+        return Path(self.base_dir) / self.path.csv if self.path.csv else None
 
     @property
     def path_label(self) -> str:
@@ -238,15 +243,55 @@ def scenario_from_dict(data: dict, origin: str = "scenario", base_dir: Path | st
     return sc
 
 
-def load_scenario(path: Path) -> Scenario:
-    """Read and validate a TOML scenario file."""
-    path = Path(path)
+def _read_toml(path: Path) -> dict:
     try:
-        text = path.read_text()
+        text = Path(path).read_text()
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text file (a TOML scenario was expected)") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
-    return scenario_from_dict(data, str(path), path.parent)
+
+
+def load_scenario(
+    path: Path | None = None,
+    *,
+    path_kind: str | None = None,
+    path_csv: Path | None = None,
+    coefficients: str | None = None,
+    mass: float | None = None,
+    engine: str | None = None,
+    length_unit: str | None = None,
+    coupling: str | None = None,
+) -> Scenario:
+    """The scenario file ``path`` (or the defaults) with every given override on top.
+
+    path_kind / path_csv: the path (one replaces the other); coefficients: the plant's
+    set for both joints; mass: m1 = m2 [kg]; engine, length_unit, coupling: as the
+    [experiment] / [actuator] keys.
+    """
+    data: dict = _read_toml(path) if path is not None else {}
+    base = Path(path).parent if path is not None else Path(".")
+    sec = lambda name: data.setdefault(name, {})  # noqa: E731
+    if path_kind is not None:
+        sec("path").pop("csv", None)
+        sec("path")["kind"] = path_kind
+    if path_csv is not None:
+        sec("path").pop("kind", None)
+        sec("path")["csv"] = str(Path(path_csv).resolve())
+    if coefficients is not None:
+        for joint in ("shoulder", "elbow"):
+            data[joint] = {"set": coefficients}
+    if mass is not None:
+        sec("arm")["m1"] = mass
+        sec("arm")["m2"] = mass
+    if engine is not None:
+        sec("experiment")["engine"] = engine
+    if coupling is not None:
+        sec("experiment")["coupling"] = coupling
+    if length_unit is not None:
+        sec("actuator")["length_unit"] = length_unit
+    return scenario_from_dict(data, str(path or "flags"), base)

@@ -1,6 +1,6 @@
 """The monolithic closed loop (the oracle for FMU exchange) and its metrics.
 
-Semantics, identical to the co-simulation of the three FMUs (harness.master):
+Semantics, identical to the co-simulation of the three FMUs (harness.cosim.execution):
 at each communication point t_k = t0 + k h the trajectory gives the reference at t_k,
 the plant its state at t_k, and the controller computes Δp_k from them with the
 inflation status of its own earlier commands (c_{-1} = 0); the command is held over
@@ -30,6 +30,7 @@ from .muscle import P_MAX_KPA, P_MIN_KPA, coefficient_set
 from .paths import Path, joint_reference, make_path
 from .plant import PlantModel, State
 from .sliding_mode import ControllerModel, SlidingModeParameters, control_law
+from .timegrid import grid_steps
 
 __all__ = ["COUPLINGS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "metrics"]
 
@@ -52,23 +53,15 @@ class Experiment:
     coupling: str = "gauss-seidel"
 
     def __post_init__(self) -> None:
-        if not (self.step > 0 and math.isfinite(self.step)):
-            raise ParameterError(f"step must be positive, got {self.step!r}")
-        if not (self.stop_time > self.start_time):
-            raise ParameterError(f"stop_time must exceed start_time {self.start_time}, got {self.stop_time!r}")
+        grid_steps(self.start_time, self.stop_time, self.step)
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise ParameterError(f"substeps must be a whole number >= 1, got {self.substeps!r}")
         if self.coupling not in COUPLINGS:
             raise ParameterError(f"coupling must be one of {', '.join(COUPLINGS)}, got {self.coupling!r}")
-        n = (self.stop_time - self.start_time) / self.step
-        if abs(n - round(n)) > 1e-6:
-            raise ParameterError(
-                f"stop_time - start_time = {self.stop_time - self.start_time} s is not a whole number of steps of {self.step} s"
-            )
 
     @property
     def n_steps(self) -> int:
-        return int(round((self.stop_time - self.start_time) / self.step))
+        return grid_steps(self.start_time, self.stop_time, self.step)
 
     def time(self, k: int) -> float:
         """t_k = t0 + k h (integer step counting, no drift)."""

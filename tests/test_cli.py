@@ -9,20 +9,20 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from harness.cli import cli, scenario_with_flags
-from harness.experiments import PAPER_EXPERIMENTS, example_toml, experiment_data
-from harness.result import Result
+from harness.cli import cli
+from harness.paper import PAPER_EXPERIMENTS, example_toml, experiment_data
+from harness.results import Result
 from harness.scenario import ScenarioError, load_scenario, scenario_from_dict
 from pmarm_models.reference import paper_loop, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
-EXAMPLES = ROOT / "examples"
+EXAMPLES = ROOT / "harness" / "examples"
 
 
 @pytest.mark.parametrize("name", [e[0] for e in PAPER_EXPERIMENTS])
 def test_examples_are_the_paper_experiments(name):
     path = EXAMPLES / f"{name}.toml"
-    assert path.read_text() == example_toml(name), "regenerate with python -m harness.experiments"
+    assert path.read_text() == example_toml(name), "regenerate with python -m harness.paper"
     sc = load_scenario(path)
     _, _, kind, cset, mass = next(e for e in PAPER_EXPERIMENTS if e[0] == name)
     loop = sc.closed_loop()
@@ -48,7 +48,7 @@ def test_scenario_round_trips_through_toml(tmp_path):
 def test_flags_override_the_scenario_file(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(example_toml("spline_set1"))
-    sc = scenario_with_flags(f, path="circle", coefficients="set3", mass=20.0, engine="reference", length_unit="cm", coupling="jacobi")
+    sc = load_scenario(f, path_kind="circle", coefficients="set3", mass=20.0, engine="reference", length_unit="cm", coupling="jacobi")
     loop = sc.closed_loop()
     assert loop.path.kind == "circle"
     assert loop.plant.arm.m1 == loop.plant.arm.m2 == 20.0

@@ -28,9 +28,9 @@ from lxml import etree
 
 import fmpy
 from harness.cli import cli
-from harness.engines import ecos_engine, libcosim_engine
-from harness.experiments import experiment_data
-from harness.result import Result
+from harness.engines import ecos as ecos_engine, libcosim as libcosim_engine
+from harness.paper import experiment_data
+from harness.results import Result
 from harness.scenario import Scenario, scenario_from_dict
 from harness.ssp import NS_OSP, NS_SSC, NS_SSD, NS_SSV, PARAMETER_SET_NAME, read_ssp
 from tests.native.conftest import (
@@ -137,7 +137,7 @@ def exported(fmu_dir, tmp_path_factory):
 @pytest.fixture(scope="session")
 def jacobi(fmu_dir):
     """name -> harness Result of the experiment with coupling "jacobi" (cached)."""
-    from harness.run import run_scenario
+    from harness.engines import run_scenario
 
     cache: dict[str, Result] = {}
 
@@ -306,7 +306,7 @@ def test_foreign_engine_reproduces_harness(engine, name, exported, jacobi):
     """Both engines are Jacobi masters; step size and stop time come from the SSP."""
     columns = ENGINE_COLUMNS[engine]
     ref = jacobi(name)
-    r = ENGINES[engine].run(exported(name), sorted({*columns.values(), "controller.dp_s"}))
+    r = ENGINES[engine].run_ssp(exported(name), sorted({*columns.values(), "controller.dp_s"}))
     assert r.engine == engine and r.error is None
     assert len(r.time) == len(ref.time) == N_ROWS
     np.testing.assert_allclose(r.time, ref.time, rtol=0, atol=1e-9)

@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.engines import EngineError, ecos_engine, libcosim_engine
+from harness.engines import ecos as ecos_engine, libcosim as libcosim_engine
+from harness.errors import EngineError
 from harness.ssp import write_ssp
-from harness.system import Component, Connection, ExperimentSetup, System
+from harness.cosim.system import Component, Connection, ExperimentSetup, System
 
 try:
     from toy_fmus import toy_fmus  # noqa: F401  (pytest fixture)
@@ -72,7 +73,7 @@ def exact(actual, expected):
 
 
 def test_chain_matches_hand_computation(engine, chain_ssp):
-    r = ENGINES[engine].run(chain_ssp, VARIABLES)
+    r = ENGINES[engine].run_ssp(chain_ssp, VARIABLES)
     assert r.engine == engine and r.error is None
     assert r.names == VARIABLES
     exact(r.time, T)  # step 0.25 and stop 1.0 taken from the SSP
@@ -93,15 +94,15 @@ def test_chain_matches_hand_computation(engine, chain_ssp):
 
 
 def test_engines_agree_on_outputs(chain_ssp):
-    a = libcosim_engine.run(chain_ssp, ["src.y", "hold.y", "hold.z"])
-    b = ecos_engine.run(chain_ssp, ["src.y", "hold.y", "hold.z"])
+    a = libcosim_engine.run_ssp(chain_ssp, ["src.y", "hold.y", "hold.z"])
+    b = ecos_engine.run_ssp(chain_ssp, ["src.y", "hold.y", "hold.z"])
     exact(a.time, b.time)
     for n in a.names:
         exact(a[n], b[n])
 
 
 def test_step_and_stop_overrides(engine, chain_ssp):
-    r = ENGINES[engine].run(chain_ssp, ["src.y", "hold.y"], stop_time=2.0, step=0.5)
+    r = ENGINES[engine].run_ssp(chain_ssp, ["src.y", "hold.y"], stop_time=2.0, step=0.5)
     exact(r.time, [0.0, 0.5, 1.0, 1.5, 2.0])
     exact(r["src.y"], [1.0, 2.0, 3.0, 4.0, 5.0])
     exact(r["hold.y"], [3.0, 3.0, 6.0, 9.0, 12.0])
@@ -109,7 +110,7 @@ def test_step_and_stop_overrides(engine, chain_ssp):
 
 def test_in_process(engine, chain_ssp):
     """Both engines load pythonfmu FMUs into the calling Python process."""
-    r = ENGINES[engine].run(chain_ssp, ["hold.y"], in_process=True)
+    r = ENGINES[engine].run_ssp(chain_ssp, ["hold.y"], in_process=True)
     exact(r["hold.y"], HOLD_Y)
 
 
@@ -122,7 +123,7 @@ def test_no_parameter_set_means_fmu_defaults(engine, toy_fmus, tmp_path):
     )
     path = tmp_path / "defaults.ssp"
     write_ssp(system, path)
-    r = ENGINES[engine].run(path, ["src.y", "hold.y", "src.tag"])
+    r = ENGINES[engine].run_ssp(path, ["src.y", "hold.y", "src.tag"])
     exact(r["src.y"], [0.0, 0.25, 0.5])  # a = 1, b = 0
     exact(r["hold.y"], [0.0, 0.0, 0.25])  # k = 1
     exact(r["src.tag"], [104.0] * 3)  # label "none", enabled
@@ -143,15 +144,15 @@ def test_bad_requests(engine, chain_ssp, tmp_path):
 
 def test_boolean_recording(chain_ssp):
     """Ecos records Booleans (as 0/1); libcosim's time-series observer cannot."""
-    exact(ecos_engine.run(chain_ssp, ["src.enabled"])["src.enabled"], [0.0] * 5)
-    with pytest.raises(ValueError, match="Real/Integer"):
-        libcosim_engine.run(chain_ssp, ["src.enabled"])
+    exact(ecos_engine.run_ssp(chain_ssp, ["src.enabled"])["src.enabled"], [0.0] * 5)
+    with pytest.raises(ValueError, match="Real/Integer variables"):
+        libcosim_engine.run_ssp(chain_ssp, ["src.enabled"])
 
 
 def test_libcosim_step_failure_is_an_engine_error(toy_fmus, tmp_path):
     path = make_ssp(toy_fmus, tmp_path / "fail.ssp", fail_at=3)
     with pytest.raises(EngineError, match="Step not complete") as info:
-        libcosim_engine.run(path, ["src.y", "hold.y"])
+        libcosim_engine.run_ssp(path, ["src.y", "hold.y"])
     err = info.value
     assert err.engine == "libcosim"
     # the partial result holds the two completed steps
@@ -168,7 +169,7 @@ def test_ecos_ignores_fmi2error_from_dostep(toy_fmus, tmp_path):
     it: update ecos_engine's docstring and this test.
     """
     path = make_ssp(toy_fmus, tmp_path / "fail.ssp", fail_at=3)
-    r = ecos_engine.run(path, ["src.y"])
+    r = ecos_engine.run_ssp(path, ["src.y"])
     assert r.error is None
     exact(r["src.y"], [1.0, 1.5, 2.0, 2.0, 2.0])
 
@@ -180,7 +181,7 @@ def test_fatal_fmu_error_is_an_engine_error(engine, toy_fmus, tmp_path):
     """
     path = make_ssp(toy_fmus, tmp_path / "fatal.ssp", fail_at=3, fail_raises=True)
     with pytest.raises(EngineError) as info:
-        ENGINES[engine].run(path, ["src.y"])
+        ENGINES[engine].run_ssp(path, ["src.y"])
     assert info.value.engine == engine
     if engine == "libcosim":
         assert "toy failure" in info.value.message

@@ -7,9 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from harness.checks import SystemCheckError, plan_system
-from harness.master import Master, SlaveError, VariableInfo
-from harness.system import Component, Connection, ExperimentSetup, System
+from harness.cosim.checks import plan_system
+from harness.errors import SystemCheckError
+from harness.cosim.execution import Master
+from harness.cosim.slave import VariableInfo
+from harness.errors import SlaveError
+from harness.cosim.system import Component, Connection, ExperimentSetup, System
 
 
 class MockPort:

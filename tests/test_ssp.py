@@ -21,7 +21,7 @@ from harness.ssp import (
     read_ssp,
     write_ssp,
 )
-from harness.system import Component, Connection, ExperimentSetup, System
+from harness.cosim.system import Component, Connection, ExperimentSetup, System
 
 try:
     from toy_fmus import toy_fmus  # noqa: F401  (pytest fixture)

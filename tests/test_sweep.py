@@ -21,15 +21,13 @@ import pytest
 from click.testing import CliRunner
 
 from harness.scenario import scenario_from_dict
-from harness.sweep import (
-    SweepError,
-    draw_plant,
-    plan_sweep,
-    run_sweep,
-    spearman,
-    sweep,
-)
-from harness.sweep_store import COEFFICIENT_COLUMNS, STORE_NAME, StoreMismatch, SweepStore
+from harness.cli import cli
+from harness.errors import StoreMismatch, SweepError
+from harness.sweep.analysis import spearman
+from harness.sweep.execute import run_sweep
+from harness.sweep.plan import draw_plant, plan_sweep
+from harness.sweep.store import COEFFICIENT_COLUMNS, STORE_NAME, SweepStore
+from sweep_faults import ExitAlways, ExitOnce, Unstable
 from pmarm_models.muscle import IDEAL
 
 REPO = Path(__file__).resolve().parents[1]
@@ -188,10 +186,10 @@ def test_in_process_sweep_resumes_and_records_a_failure(tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(plan, tmp_path, workers=0, on_row=stop_after_two, faults={3: "unstable"}, plots=False)
+        run_sweep(plan, tmp_path, workers=0, on_row=stop_after_two, fault=Unstable(3), plots=False)
     first = _by_key(_rows(tmp_path))
     assert sorted(k[0] for k in first) == [0, 1]
-    report = run_sweep(plan, tmp_path, workers=0, faults={3: "unstable"}, plots=False)
+    report = run_sweep(plan, tmp_path, workers=0, fault=Unstable(3), plots=False)
     assert (report.computed, report.skipped) == (3, 2)
     rows = _by_key(_rows(tmp_path))
     assert sorted(k[0] for k in rows) == [0, 1, 2, 3, 4]
@@ -204,7 +202,7 @@ def test_in_process_sweep_resumes_and_records_a_failure(tmp_path):
     assert (s["count"], s["completed"], s["failed"], s["missing"]) == (5, 4, 1, 0)
     assert s["failures"][0]["sample_id"] == 3 and "non-finite" in s["failures"][0]["error"]
     # a failed row is final: the same command computes nothing
-    assert run_sweep(plan, tmp_path, workers=0, faults={3: "unstable"}, plots=False).computed == 0
+    assert run_sweep(plan, tmp_path, workers=0, fault=Unstable(3), plots=False).computed == 0
     # unless asked to retry the failures
     assert run_sweep(plan, tmp_path, workers=0, retry_failed=True, plots=False).computed == 1
 
@@ -278,13 +276,13 @@ def test_interrupted_sweep_resumes_with_exactly_n_rows(tmp_path, no_stray_worker
 @pytest.mark.integration
 def test_failed_sample_is_stored_with_its_message_and_not_retried(tmp_path, no_stray_workers):
     plan = _plan(samples=4)
-    report = run_sweep(plan, tmp_path, workers=2, faults={1: "unstable"}, plots=False)
+    report = run_sweep(plan, tmp_path, workers=2, fault=Unstable(1), plots=False)
     rows = _by_key(_rows(tmp_path))
     failed = rows[(1, "spline", 10.0)]
     assert failed["status"] == "failed"
     assert "plant state became non-finite" in failed["error"]
     assert failed["late_error_shoulder_rad"] is None
-    assert failed["shoulder_F1"] == pytest.approx(draw_plant(7, 1, 0.5)["shoulder_F1"] * 1e3)
+    assert failed["shoulder_F1"] == draw_plant(7, 1, 0.5)["shoulder_F1"]  # the sample's plant; the fault is the test's
     assert [r["status"] for k, r in sorted(rows.items()) if k[0] != 1] == ["ok"] * 3
     assert report.summary["failed"] == 1 and report.summary["fraction_within_bound"] == 0.75
 
@@ -297,7 +295,7 @@ def test_a_dying_worker_has_its_sample_retried(tmp_path, no_stray_workers):
     sc = scenario_from_dict({"path": {"csv": "p.csv"}}, base_dir=tmp_path)
     plan = plan_sweep(sc, 3, 0.5, 7, engine="reference")
     marker = tmp_path / "killed"
-    report = run_sweep(plan, tmp_path / "out", workers=1, faults={1: f"exit-once:{marker}"}, plots=False)
+    report = run_sweep(plan, tmp_path / "out", workers=1, fault=ExitOnce(1, str(marker)), plots=False)
     assert marker.exists(), "the fault did not kill the worker"
     rows = _rows(tmp_path / "out")
     assert [(r["path"], r["status"]) for r in rows] == [("csv:p.csv", "ok")] * 3, [r["error"] for r in rows]
@@ -309,7 +307,7 @@ def test_a_dying_worker_has_its_sample_retried(tmp_path, no_stray_workers):
 @pytest.mark.integration
 def test_a_row_that_keeps_killing_workers_is_lost_then_retried_by_the_next_run(tmp_path, no_stray_workers):
     plan = _plan(samples=2)
-    report = run_sweep(plan, tmp_path, workers=2, faults={1: "exit-always"}, plots=False)
+    report = run_sweep(plan, tmp_path, workers=2, fault=ExitAlways(1), plots=False)
     rows = _by_key(_rows(tmp_path))
     assert rows[(1, "spline", 10.0)]["status"] == "lost"
     assert "KilledWorker" in rows[(1, "spline", 10.0)]["error"]
@@ -356,7 +354,7 @@ def _rows_of(report) -> list[dict]:
 @pytest.mark.integration
 def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "harness.sweep", "--samples", "150", "--seed", "5", "--engine", "reference",
+    cmd = [sys.executable, "-m", "harness.cli", "sweep", "--samples", "150", "--seed", "5", "--engine", "reference",
            "--workers", "2", "--no-plots", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
@@ -411,7 +409,7 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
     ],
 )
 def test_cli_bad_arguments_give_one_line_and_exit_2(tmp_path, args, match):
-    result = CliRunner().invoke(sweep, [*args, "--engine", "reference", "--out", str(tmp_path / "o")])
+    result = CliRunner().invoke(cli, ["sweep", *args, "--engine", "reference", "--out", str(tmp_path / "o")])
     assert result.exit_code == 2, result.output
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and match in lines[0], result.stderr
@@ -419,8 +417,8 @@ def test_cli_bad_arguments_give_one_line_and_exit_2(tmp_path, args, match):
 
 def test_cli_refuses_to_resume_another_sweep(tmp_path):
     base = ["--samples", "2", "--engine", "reference", "--workers", "0", "--no-plots", "--out", str(tmp_path)]
-    assert CliRunner().invoke(sweep, [*base, "--seed", "1"]).exit_code == 0
-    result = CliRunner().invoke(sweep, [*base, "--seed", "2"])
+    assert CliRunner().invoke(cli, ["sweep", *base, "--seed", "1"]).exit_code == 0
+    result = CliRunner().invoke(cli, ["sweep", *base, "--seed", "2"])
     assert result.exit_code == 2
     assert result.stderr.strip() == (
         f"error: {tmp_path / STORE_NAME} was made by another sweep (seed 1, not 2): "
@@ -430,7 +428,7 @@ def test_cli_refuses_to_resume_another_sweep(tmp_path):
 
 def test_cli_in_process_run(tmp_path):
     result = CliRunner().invoke(
-        sweep, ["--samples", "3", "--engine", "reference", "--workers", "0", "--paths", "line", "--masses", "20",
+        cli, ["sweep", "--samples", "3", "--engine", "reference", "--workers", "0", "--paths", "line", "--masses", "20",
                 "--out", str(tmp_path)]
     )
     assert result.exit_code == 0, result.output

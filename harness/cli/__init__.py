@@ -1,0 +1,85 @@
+"""The ``pmarm`` command line (ARCHITECTURE.md's contract): the only user-facing layer.
+
+One module per command, loaded when its command runs (``pmarm --help`` imports none of
+the engines, Dask, scipy or matplotlib). One error boundary, :func:`main`: every
+:class:`harness.errors.PmarmError` becomes one line ``error: ...`` with its exit code (2
+a user error, nothing written; 1 a run that stopped, partial results kept), a Ctrl-C
+exits 130, and no traceback reaches the user.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+__all__ = ["main", "cli"]
+
+# command name -> module of harness.cli holding it (as ``command``)
+COMMANDS = {
+    "build": "build",
+    "run": "run",
+    "reproduce": "reproduce",
+    "validate": "validate",
+    "export-ssp": "export_ssp",
+    "sweep": "sweep",
+    "examples": "examples",
+}
+
+
+class _LazyGroup(click.Group):
+    """A group whose commands are imported on demand, with the one error boundary."""
+
+    def list_commands(self, ctx) -> list[str]:
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        module = COMMANDS.get(name)
+        if module is None:
+            return None
+        return importlib.import_module(f"{__name__}.{module}").command
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        sys.exit(_boundary(lambda: super(_LazyGroup, self).main(args, prog_name, complete_var, standalone_mode=False, **extra)))
+
+
+def _boundary(call) -> int:
+    """Run ``call``; its exit code, every error turned into one line ``error: ...``."""
+    from pmarm_models.errors import ModelError
+
+    from ..errors import PmarmError
+
+    try:
+        rv = call()
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except (KeyboardInterrupt, click.exceptions.Abort):
+        click.echo("interrupted", err=True)
+        return 130
+    except click.ClickException as exc:  # usage errors included: one line, exit 2
+        click.echo(f"error: {_one_line(exc.format_message())}", err=True)
+        return exc.exit_code
+    except PmarmError as exc:
+        click.echo(f"error: {_one_line(str(exc))}", err=True)
+        return exc.exit_code
+    except ModelError as exc:
+        click.echo(f"error: {_one_line(str(exc))}", err=True)
+        return 2
+    return rv if isinstance(rv, int) else 0
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="pmarm")
+def cli() -> None:
+    """pmarm: FMI 2.0 units for the Lilly & Quesada pneumatic-muscle arm, and their harness."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """The entry point ``pmarm``."""
+    cli.main(args=argv, prog_name="pmarm")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())

@@ -1,0 +1,17 @@
+"""``pmarm reproduce``: every experiment of Section VI."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.command("reproduce")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/reproduction"), show_default=True)
+@click.option("--engine", type=click.Choice(["harness", "reference"]), default="harness", show_default=True)
+@click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False))
+def command(out: Path, engine: str, fmu_dir: Path | None) -> None:
+    """Every experiment of Section VI: OUT/report.md, OUT/reproduction.json, figures."""
+    from ..reproduce.run import reproduce
+
+    reproduce(out, engine=engine, fmu_dir=fmu_dir, echo=click.echo)

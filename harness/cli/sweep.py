@@ -1,0 +1,129 @@
+"""``pmarm sweep``: a robustness sweep (harness.sweep) from the command line."""
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from contextlib import contextmanager
+from pathlib import Path
+
+import click
+
+from ..sweep.analysis import SUMMARY_NAME
+from ..sweep.plan import SWEEP_ENGINES
+from ..sweep.store import JOINTS, STORE_NAME
+
+
+@contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM stops the sweep as Ctrl-C does (cluster closed, rows kept)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _echo_summary(out: Path, summary: dict) -> None:
+    f = summary["fraction_within_bound"]
+    late = summary["late_error_rad"]
+    line = (
+        f"{out}: {summary['count']} of {summary['planned']} rows ({summary['completed']} completed, "
+        f"{summary['failed']} failed), within bound: {'n/a' if f is None else f'{100 * f:.1f} %'}"
+    )
+    if late["shoulder"]:
+        line += f", worst late error shoulder {late['shoulder']['max']:.4f} rad, elbow {late['elbow']['max']:.4f} rad"
+    click.echo(line)
+    if summary["failures"]:
+        first = summary["failures"][0]
+        click.echo(f"  {summary['failed']} failed, e.g. sample {first['sample_id']} ({first['path']}, {first['mass_kg']:g} kg): {first['error']}")
+    sens = summary.get("sensitivity")
+    if sens:
+        for joint in JOINTS:
+            top = ", ".join(
+                f"{d['coefficient']} ({d['rho']:+.2f})" for d in sens[joint][:3] if d["rho"] is not None
+            )
+            click.echo(f"  {joint} late error, most influential: {top}")
+
+
+class _Progress:
+    """done / total, rate and ETA on stderr (tqdm), with the count of failed rows."""
+
+    def __init__(self, enabled: bool):
+        self.enabled, self.failed, self.bar = enabled, 0, None
+
+    def __call__(self, done: int, total: int, status: str) -> None:
+        from tqdm import tqdm
+
+        if self.bar is None:
+            self.bar = tqdm(total=total, initial=done - 1, desc="sweep", unit="row", file=sys.stderr,
+                            disable=not self.enabled, dynamic_ncols=True, smoothing=0.05)
+        if status != "ok":
+            self.failed += 1
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+@click.command("sweep")
+@click.argument("scenario", required=False, type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--samples", "-n", type=int, default=100, show_default=True, help="Random plants to draw.")
+@click.option("--spread", type=float, default=0.5, show_default=True, help="Each coefficient uniform within ±spread of its ideal value, in (0, 1).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Sample i is the plant of (seed, i).")
+@click.option("--paths", help="Comma-separated paths, of spline,line,circle (default: the scenario's).")
+@click.option("--masses", help="Comma-separated link masses m1 = m2 [kg] (default: the scenario's).")
+@click.option("--workers", type=int, help="LocalCluster worker processes (default: the core count; 0: in this process, without Dask).")
+@click.option("--scheduler", metavar="ADDRESS", help="Run on an existing Dask scheduler, e.g. tcp://HOST:8786.")
+@click.option("--engine", type=click.Choice(SWEEP_ENGINES), help="Who runs each sample (default: the scenario's, else harness).")
+@click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
+@click.option("--retry-failed", is_flag=True, help="Compute the rows stored as failed again.")
+@click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/sweep"), show_default=True)
+def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, engine, fmu_dir, retry_failed, no_plots, out) -> None:
+    """Robustness sweep: random plants around the ideal muscle, each a full co-simulation.
+
+    Rows are stored in OUT/sweep.sqlite as they finish; the same command resumes an
+    interrupted sweep. Ends with OUT/summary.json and figures.
+    """
+    from ..errors import RunStopped
+    from ..scenario import load_scenario
+    from ..sweep.execute import run_sweep
+    from ..sweep.plan import plan_sweep
+
+    progress = _Progress(enabled=True)
+    try:
+        sc = load_scenario(scenario)
+        if sc.shoulder.set != "ideal" or sc.elbow.set != "ideal":
+            click.echo("note: the sweep draws the plant around the ideal coefficients; [shoulder]/[elbow] are ignored", err=True)
+        plan = plan_sweep(sc, samples, spread, seed, paths, masses, engine)
+        with _sigterm_as_interrupt():
+            report = run_sweep(
+                plan,
+                out,
+                workers=workers,
+                scheduler=scheduler,
+                fmu_dir=fmu_dir,
+                progress=progress,
+                plots=not no_plots,
+                retry_failed=retry_failed,
+            )
+    except KeyboardInterrupt:
+        click.echo(f"interrupted: finished rows are kept in {out / STORE_NAME}; run the same command to resume", err=True)
+        raise SystemExit(130) from None
+    finally:
+        progress.close()
+    _echo_summary(out, report.summary)
+    if report.missing:
+        raise RunStopped(
+            f"{report.missing} row(s) could not be computed (see lost_rows in {out / SUMMARY_NAME}); run the same command to retry them"
+        )

@@ -1,0 +1,30 @@
+"""``pmarm validate``: fmpy's validation of FMUs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.command("validate")
+@click.argument("fmus", nargs=-1, type=click.Path(path_type=Path, exists=True, dir_okay=False))
+def command(fmus: tuple[Path, ...]) -> None:
+    """fmpy validation of the given FMUs (default: the built ones)."""
+    from fmpy.validation import validate_fmu
+
+    from ..errors import RunStopped
+    from ..fmu_cache import ensure_fmus
+
+    paths = list(fmus) or list(ensure_fmus().values())
+    bad = 0
+    for p in paths:
+        problems = validate_fmu(str(p))
+        if problems:
+            bad += 1
+            click.echo(f"{p}: {len(problems)} problem(s)")
+            for msg in problems:
+                click.echo(f"  - {msg}")
+        else:
+            click.echo(f"{p}: valid")
+    if bad:
+        raise RunStopped(f"{bad} of {len(paths)} FMU(s) failed validation")

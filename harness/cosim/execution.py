@@ -1,0 +1,158 @@
+"""The execution (the master): fixed-step co-simulation of connected slaves.
+
+Coupling semantics (proved by tests/test_master.py with mock slaves):
+
+* Time is counted in whole steps: t_k = t0 + k h (never accumulated).
+* Initialization: instantiate, setupExperiment, start values, enterInitializationMode,
+  propagate every connection in dependency order (below), exitInitializationMode.
+* Dependency order. A connection A.y → B.u must be transferred after every connection
+  into an input of A on which y depends directly (direct feedthrough, from the FMU's
+  ModelStructure). The connections are sorted topologically on that graph; a cycle is
+  an algebraic loop and is rejected before anything runs (harness.cosim.checks).
+* "gauss-seidel" (default, :class:`harness.cosim.algorithms.GaussSeidel`): at each t_k, before any unit steps, the connections are
+  transferred in dependency order, so a direct-feedthrough unit (the controller) sees
+  its inputs of t_k before its outputs are read and a unit fed by it (the plant) steps
+  from t_k with the output computed from t_k. Then every unit steps t_k → t_{k+1}.
+  No signal is delayed.
+* "jacobi" (:class:`harness.cosim.algorithms.Jacobi`): every unit steps from t_k with the inputs it holds; after all have stepped,
+  every output is read once at t_{k+1} and only then written to the inputs. An output
+  with direct feedthrough is therefore read before its unit has seen the inputs of
+  t_{k+1}: it reaches its consumers one step late (a one-step delay in the loop).
+  Initialization propagates as above, so the first step sees consistent inputs.
+* Recording: row k holds every recorded output at t_k after the transfers of t_k
+  (gauss-seidel) or as read for the transfer at t_k (jacobi).
+* A unit that returns fmi2Discard, fmi2Error or fmi2Fatal stops the run: the result
+  keeps the rows computed until then and names the unit, the function, the status,
+  the time and the unit's last log message.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+from ..errors import SlaveError
+from ..results import Result
+from .algorithms import ALGORITHMS, algorithm
+from .observers import Recorder
+from .slave import Port, Slave
+from .system import System
+
+__all__ = ["ALGORITHMS", "Master"]
+
+
+class _Transfer:
+    """Values of one source port copied into one target port (one FMI call each)."""
+
+    def __init__(self, src: Port, dst: Port, pairs: list[tuple[int, int]]):
+        self.src, self.dst, self.pairs = src, dst, pairs
+        if pairs == [(i, i) for i in range(len(pairs))] and len(src.values) == len(pairs):
+            dst.values = src.values  # same order: one shared buffer, no copy per step
+            self.pairs = []
+
+    def read(self) -> None:
+        self.src.read()
+
+    def copy(self) -> None:
+        d, v = self.dst.values, self.src.values
+        for i, j in self.pairs:
+            d[j] = v[i]
+
+    def write(self) -> None:
+        self.dst.write()
+
+    def run(self) -> None:
+        self.src.read()
+        self.copy()
+        self.dst.write()
+
+
+def _transfers(slaves: dict[str, Slave], order) -> list[_Transfer]:
+    """One transfer per run of consecutive connections with the same source and target unit."""
+    groups: list[tuple[str, str, list]] = []
+    for c in order:
+        if groups and groups[-1][0] == c.source and groups[-1][1] == c.target:
+            groups[-1][2].append(c)
+        else:
+            groups.append((c.source, c.target, [c]))
+    out = []
+    for src, dst, conns in groups:
+        s_names = list(dict.fromkeys(c.source_variable for c in conns))
+        pairs = [(s_names.index(c.source_variable), j) for j, c in enumerate(conns)]
+        out.append(_Transfer(slaves[src].port(s_names), slaves[dst].port([c.target_variable for c in conns]), pairs))
+    return out
+
+
+class Master:
+    """Fixed-step co-simulation of ``slaves`` wired as ``system``.
+
+    slaves: instance name → Slave (already created, not instantiated).
+    order: connections in dependency order (harness.cosim.checks.plan_system).
+    record: "instance.variable" names of Real outputs to record.
+    algorithm: a name of :data:`ALGORITHMS`; record_every: steps between recorded rows.
+    """
+
+    def __init__(self, system: System, slaves: dict[str, Slave], order, record: list[str],
+                 algorithm: str = "gauss-seidel", record_every: int = 1):
+        self._algorithm = _algorithm(algorithm)
+        self.system, self.slaves, self.algorithm = system, slaves, algorithm
+        self.recorder = Recorder(slaves, list(record), system.experiment.n_steps, record_every)
+        self.loop_seconds: float | None = None  # wall time of the stepping loop, after a run
+        self._order = list(order)
+
+    def _initialize(self, instantiated: list) -> list[_Transfer]:
+        exp = self.system.experiment
+        for comp in self.system.components:
+            s = self.slaves[comp.name]
+            s.instantiate()
+            instantiated.append(s)
+            s.setup_experiment(exp.start_time, exp.stop_time)
+            for var, value in comp.start_values.items():
+                s.set_start(var, value)
+        for s in instantiated:
+            s.enter_initialization_mode()
+        transfers = _transfers(self.slaves, self._order)
+        for tr in transfers:
+            tr.run()
+        for s in instantiated:
+            s.exit_initialization_mode()
+        for tr in transfers:
+            tr.run()
+        return transfers
+
+    def run(self, progress: Callable[[int, int], None] | None = None) -> Result:
+        """Initialize, step to the stop time, and return the Result (partial on failure)."""
+        exp = self.system.experiment
+        n, t0, h = exp.n_steps, exp.start_time, exp.step
+        rec, step = self.recorder, self._algorithm.step
+        observe = rec.observe
+        t_now, error = t0, None
+        instantiated: list[Slave] = []
+        try:
+            transfers = self._initialize(instantiated)
+            rec.open()
+            rec.observe(0)
+            units = list(self.slaves.values())
+            loop_start = time.perf_counter()
+            for k in range(n):
+                t_now = t0 + k * h
+                step(units, transfers, t_now, h, observe, k + 1)
+                t_now = t0 + (k + 1) * h
+                if progress is not None:
+                    progress(k + 1, n)
+            self.loop_seconds = time.perf_counter() - loop_start
+        except SlaveError as exc:
+            if exc.time is None:
+                exc = SlaveError(exc.instance, exc.function, exc.status, exc.log, time=t_now)
+            error = str(exc)
+        finally:
+            for s in instantiated:
+                try:
+                    s.terminate()
+                except SlaveError:
+                    pass
+            for s in self.slaves.values():
+                s.free()
+        return rec.result(t0, h, "harness", error)
+
+
+_algorithm = algorithm

@@ -1,0 +1,191 @@
+"""FMI 2.0 co-simulation slaves on fmpy's raw tier — the one module that imports fmpy.
+
+:class:`FMUSlave` implements the :class:`harness.cosim.slave.Slave` protocol over
+``fmpy.fmi2.FMU2Slave``: every FMI call goes through the raw ctypes function with
+preallocated value-reference and value arrays (no per-step allocation), and every
+status is checked in one place (:meth:`FMUSlave._check`), raised as
+:class:`harness.errors.SlaveError` with the instance, the function, the status and
+the unit's last log message.
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+from collections import deque
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2Boolean,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Integer,
+    fmi2Real,
+    fmi2ValueReference,
+)
+
+from ..errors import STATUS_LABELS, FmuError, SlaveError
+from .slave import VariableInfo, variable_infos
+
+__all__ = ["FMUSlave", "model_variables", "read_model_description"]
+
+_OK_OR_WARNING = 1
+_FATAL = 4
+
+
+def model_variables(fmu: Path, model_description=None) -> dict[str, VariableInfo]:
+    """name → VariableInfo for every variable of the FMU, with feedthrough deps."""
+    return variable_infos(model_description or read_model_description(str(fmu)))
+
+
+class FMUSlave:
+    """One FMU instance (fmpy raw tier)."""
+
+    def __init__(self, name: str, fmu: Path, unpack_dir: Path | None = None, log_lines: int = 20):
+        self.name = name
+        self.fmu = Path(fmu)
+        self.md = read_model_description(str(self.fmu))
+        if self.md.coSimulation is None:
+            raise SlaveError(name, "read_model_description", None, f"{self.fmu} has no co-simulation interface")
+        self.variables = model_variables(self.fmu, self.md)
+        self._own_dir = unpack_dir is None
+        self._dir = Path(tempfile.mkdtemp(prefix=f"pmarm-{name}-")) if unpack_dir is None else Path(unpack_dir)
+        extract(str(self.fmu), str(self._dir))
+        self.log: deque[str] = deque(maxlen=log_lines)
+        self._fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=str(self._dir),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        f = self._fmu._functions  # the raw ctypes functions (no fmpy wrapper)
+        self._get_real, self._set_real = f["fmi2GetReal"], f["fmi2SetReal"]
+        self._get_int, self._set_int = f["fmi2GetInteger"], f["fmi2SetInteger"]
+        self._get_bool, self._set_bool = f["fmi2GetBoolean"], f["fmi2SetBoolean"]
+        self._do_step = f["fmi2DoStep"]
+        self._c = None
+        self._fatal = False
+        self._callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        # No fmpy.logging.addLoggerProxy: it keeps ONE process-wide pointer to the last
+        # logger it wrapped, so with several instances every message would reach the
+        # last one (and a dangling pointer once that slave is gone). Messages arrive as
+        # printf formats; ours carry no arguments, so only "%%" needs undoing.
+
+    # -- logging and status ------------------------------------------------------
+    def _on_log(self, env, instance, status, category, message) -> None:
+        text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
+        label = STATUS_LABELS.get(status, str(status))
+        self.log.append(f"[{label}] {text}")
+
+    @property
+    def last_log(self) -> str:
+        for line in reversed(self.log):
+            if not line.startswith("[ok]"):
+                return line
+        return self.log[-1] if self.log else ""
+
+    def _check(self, function: str, status: int, time: float | None = None) -> None:
+        if status > _OK_OR_WARNING:
+            if status == _FATAL:
+                # FMI 2.0: after fmi2Fatal no function of the instance may be called
+                # (pythonfmu has dropped it: fmi2Terminate would crash the process)
+                self._fatal = True
+            raise SlaveError(self.name, function, status, self.last_log, time=time)
+
+    # -- lifecycle ---------------------------------------------------------------
+    def instantiate(self, logging_on: bool = True) -> None:
+        try:
+            self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        except Exception as exc:
+            raise SlaveError(self.name, "fmi2Instantiate", None, self.last_log or str(exc)) from None
+        self._c = self._fmu.component
+
+    def setup_experiment(self, start_time: float, stop_time: float | None) -> None:
+        f = self._fmu._functions["fmi2SetupExperiment"]
+        self._check(
+            "fmi2SetupExperiment",
+            f(self._c, 0, 0.0, start_time, stop_time is not None, stop_time if stop_time is not None else 0.0),
+        )
+
+    def enter_initialization_mode(self) -> None:
+        self._check("fmi2EnterInitializationMode", self._fmu._functions["fmi2EnterInitializationMode"](self._c))
+
+    def exit_initialization_mode(self) -> None:
+        self._check("fmi2ExitInitializationMode", self._fmu._functions["fmi2ExitInitializationMode"](self._c))
+
+    def do_step(self, t: float, h: float) -> None:
+        status = self._do_step(self._c, t, h, 1)
+        if status > _OK_OR_WARNING:
+            self._check("fmi2DoStep", status, time=t)
+
+    def terminate(self) -> None:
+        if self._c is not None and not self._fatal:
+            self._fmu._functions["fmi2Terminate"](self._c)
+
+    def free(self) -> None:
+        try:
+            if self._c is not None and not self._fatal:
+                self._fmu._functions["fmi2FreeInstance"](self._c)
+            self._c = None
+            if not self._fatal:
+                self._fmu.freeLibrary()
+        finally:
+            if self._own_dir:
+                shutil.rmtree(self._dir, ignore_errors=True)
+
+    # -- values: preallocated ports ---------------------------------------------
+    def port(self, names: list[str]) -> "Port":
+        """A batch of same-typed variables read/written with one FMI call."""
+        return Port(self, names)
+
+    def set_start(self, name: str, value) -> None:
+        p = Port(self, [name])
+        p.values[0] = value
+        p.write()
+
+
+class Port:
+    """Preallocated arrays for one batch of variables of one type."""
+
+    def __init__(self, slave: FMUSlave, names: list[str]):
+        types = {slave.variables[n].type for n in names}
+        if len(types) != 1:
+            raise ValueError(f"a port holds one type, got {types} for {names}")
+        self.slave, self.names, self.type = slave, list(names), types.pop()
+        n = len(names)
+        self.n = n
+        self.vr = (fmi2ValueReference * n)(*[slave.variables[x].value_reference for x in names])
+        ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean, "Enumeration": fmi2Integer}.get(self.type)
+        self._string = self.type == "String"
+        if self._string:
+            self.values = [""] * n
+            return
+        self.values = (ctype * n)()
+        f = slave._fmu._functions
+        key = "Integer" if self.type == "Enumeration" else self.type
+        self._get, self._set = f[f"fmi2Get{key}"], f[f"fmi2Set{key}"]
+        self._get_name, self._set_name = f"fmi2Get{key}", f"fmi2Set{key}"
+
+    def read(self):
+        if self._string:
+            self.values = list(self.slave._fmu.getString(list(self.vr)))
+            return self.values
+        self.slave._check(self._get_name, self._get(self.slave._c, self.vr, self.n, self.values))
+        return self.values
+
+    def write(self) -> None:
+        if self._string:
+            try:
+                self.slave._fmu.setString(list(self.vr), [str(s) for s in self.values])
+            except Exception:
+                raise SlaveError(self.slave.name, "fmi2SetString", 3, self.slave.last_log) from None
+            return
+        self.slave._check(self._set_name, self._set(self.slave._c, self.vr, self.n, self.values))

@@ -1,0 +1,88 @@
+"""What the execution drives: the Slave protocol and what it needs of a variable.
+
+:class:`harness.cosim.fmi.FMUSlave` implements it over fmpy; the tests' mock slaves
+implement it in pure Python, so the algorithms are tested without building FMUs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+__all__ = ["VariableInfo", "Port", "Slave", "variable_infos", "unit_of"]
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """What the execution needs of one model variable."""
+
+    name: str
+    value_reference: int
+    type: str  # Real, Integer, Boolean, String, Enumeration
+    causality: str
+    variability: str
+    unit: str = ""
+    start: str | None = None
+    depends_on: tuple[str, ...] = ()  # inputs this output depends on directly
+
+
+def unit_of(variable) -> str:
+    """The unit of a model variable read by fmpy ("" when none): its own or its declared type's."""
+    if variable.type != "Real":
+        return ""
+    if variable.unit:
+        return variable.unit
+    declared = getattr(variable, "declaredType", None)
+    return (getattr(declared, "unit", None) or "") if declared is not None else ""
+
+
+def variable_infos(model_description) -> dict[str, VariableInfo]:
+    """name → VariableInfo for every variable of an fmpy ModelDescription, with feedthrough."""
+    deps = {u.variable.name: tuple(d.name for d in (u.dependencies or [])) for u in model_description.outputs}
+    return {
+        v.name: VariableInfo(
+            name=v.name,
+            value_reference=v.valueReference,
+            type=v.type,
+            causality=v.causality,
+            variability=v.variability,
+            unit=unit_of(v),
+            start=v.start,
+            depends_on=deps.get(v.name, ()),
+        )
+        for v in model_description.modelVariables
+    }
+
+
+class Port(Protocol):
+    """A batch of same-typed variables of one slave, read and written with one call each."""
+
+    values: list  # or a ctypes array
+
+    def read(self): ...
+
+    def write(self) -> None: ...
+
+
+class Slave(Protocol):
+    """What the execution drives; FMUSlave (fmpy) and the tests' mock slaves implement it."""
+
+    name: str
+    variables: dict[str, VariableInfo]
+
+    def instantiate(self) -> None: ...
+
+    def setup_experiment(self, start_time: float, stop_time: float | None) -> None: ...
+
+    def enter_initialization_mode(self) -> None: ...
+
+    def exit_initialization_mode(self) -> None: ...
+
+    def port(self, names: list[str]) -> Port: ...
+
+    def set_start(self, name: str, value) -> None: ...
+
+    def do_step(self, t: float, h: float) -> None: ...
+
+    def terminate(self) -> None: ...
+
+    def free(self) -> None: ...

@@ -1,0 +1,202 @@
+"""What the foreign engines (libcosim, Ecos) share: the SSP request and the child process.
+
+Each foreign engine module offers ``run_ssp(ssp_path, variables, stop_time=None, step=None) -> Result``
+and starts it with :func:`prepare` (the SSP, the recorded variables, the time grid).
+
+By default a run happens in a child Python process (``python -m
+harness.engines.<engine> REQUEST RESPONSE``), because in-process runs are not safe:
+
+* pythonfmu FMUs import their model script as a top-level module of *this*
+  interpreter; a second FMU whose script has the same module name (e.g. a rebuilt
+  variant) silently gets the first one's cached class (wrong value references →
+  fatal FMU errors; cf. NTNU-IHB/PythonFMU#228);
+* libcosim aborts the process (``std::terminate`` on an uncaught ``cosim::error``)
+  and Ecos can segfault when an FMU fails fatally.
+
+A crash of the child becomes an :class:`EngineError`.  ``in_process=True`` runs in
+this process (what the child does).
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..cosim.slave import unit_of
+from ..cosim.system import ExperimentSetup
+from ..errors import EngineError, SspError
+
+__all__ = ["EngineError", "Prepared", "prepare", "resolve_variables", "run_isolated", "unit_of", "finish", "child_main",
+           "run_paper_system"]
+
+
+def resolve_variables(ssp_path, variables: list[str]) -> list[tuple[str, str, str, object]]:
+    """``"instance.variable"`` names → (column, instance, variable, fmpy ModelVariable).
+
+    The instance is the part before the first dot (variable names may contain dots).
+    Raises SspError for an unknown instance or variable.
+    """
+    from ..ssp import read_model_descriptions
+
+    mds = read_model_descriptions(ssp_path)
+    out = []
+    for column in variables:
+        instance, sep, name = column.partition(".")
+        if not sep or instance not in mds:
+            raise SspError(f"{column!r}: no instance {instance!r} in {ssp_path} (instances: {sorted(mds)})")
+        found = [v for v in mds[instance].modelVariables if v.name == name]
+        if not found:
+            raise SspError(f"{column!r}: instance {instance!r} has no variable {name!r}")
+        out.append((column, instance, name, found[0]))
+    return out
+
+
+def _describe_returncode(rc: int) -> str:
+    if rc < 0:
+        try:
+            return f"was killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            return f"was killed by signal {-rc}"
+    return f"exited with status {rc}"
+
+
+def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None = None):
+    """Run ``module``'s ``run_ssp(**kwargs, in_process=True)`` in a child process.
+
+    Returns its Result; re-raises its SspError / EngineError (with partial
+    result); a crash, a timeout or a missing response becomes EngineError.
+    """
+    root = str(Path(__file__).resolve().parents[2])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    with tempfile.TemporaryDirectory(prefix=f"pmarm-{engine}-") as tmp:
+        request, response = Path(tmp) / "request.pkl", Path(tmp) / "response.pkl"
+        request.write_bytes(pickle.dumps(kwargs))
+        try:
+            proc = subprocess.run(
+                [sys.executable, "-m", module, str(request), str(response)],
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+                env=env,
+                cwd=tmp,
+            )
+        except subprocess.TimeoutExpired:
+            raise EngineError(engine, f"no result within {timeout} s") from None
+        if not response.exists():
+            tail = "\n".join((proc.stderr or proc.stdout or "").strip().splitlines()[-15:])
+            raise EngineError(engine, f"engine process {_describe_returncode(proc.returncode)}: {tail}")
+        answer = pickle.loads(response.read_bytes())
+    if "result" in answer:
+        return answer["result"]
+    kind, message, result = answer["error"]
+    if kind == "SspError":
+        raise SspError(message)
+    raise EngineError(engine, message, result=result)
+
+
+def finish(engine: str, time, columns: dict, units: dict, error: str | None, where: str):
+    """The engines' Result; a run stopped by ``error`` raises EngineError carrying it."""
+    import numpy as np
+
+    from ..results import Result
+
+    result = Result(time=np.asarray(time, dtype=float), columns=columns, units=units, engine=engine, error=error)
+    if error is not None:
+        raise EngineError(engine, f"{where} failed: {error.strip()}", result=result)
+    return result
+
+
+def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, step, timeout):
+    """The engines' default: check the request here, run ``module`` in a child process."""
+    if not Path(ssp_path).exists():
+        raise EngineError(engine, f"no such SSP: {ssp_path}")
+    resolve_variables(Path(ssp_path), variables)  # fail fast on bad names
+    return run_isolated(
+        module,
+        engine,
+        dict(ssp_path=str(ssp_path), variables=list(variables), stop_time=stop_time, step=step),
+        timeout=timeout,
+    )
+
+
+def child_main(run, engine: str, argv: list[str]) -> None:
+    """Entry point of the child process: ``argv`` = [request.pkl, response.pkl]."""
+    request, response = Path(argv[0]), Path(argv[1])
+    kwargs = pickle.loads(request.read_bytes())
+    try:
+        answer = {"result": run(**kwargs, in_process=True)}
+    except EngineError as e:
+        answer = {"error": ("EngineError", e.message, e.result)}
+    except SspError as e:
+        answer = {"error": ("SspError", str(e), None)}
+    except Exception as e:  # anything else the engine bindings throw
+        answer = {"error": ("EngineError", f"{type(e).__name__}: {e}", None)}
+    tmp = response.with_suffix(".tmp")
+    tmp.write_bytes(pickle.dumps(answer))
+    os.replace(tmp, response)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # skip interpreter teardown: unloading FMUs with embedded Python at exit can crash
+    os._exit(0)
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A checked request: the SSP, the variables as (column, instance, name, variable), the grid."""
+
+    ssp_path: Path
+    table: list
+    start_time: float
+    setup: ExperimentSetup
+    step_given: bool
+
+
+def prepare(engine: str, ssp_path, variables, stop_time, step, types: tuple[str, ...]) -> Prepared:
+    """Check a foreign engine's request in the process that runs it.
+
+    types: the variable types the engine can record (SspError for others).
+    stop_time, step: override the SSP's DefaultExperiment stopTime / OSP baseStepSize.
+    """
+    from ..ssp import read_experiment
+
+    ssp_path = Path(ssp_path).resolve()
+    if not ssp_path.exists():
+        raise EngineError(engine, f"no such SSP: {ssp_path}")
+    table = resolve_variables(ssp_path, variables)
+    for column, _, _, v in table:
+        if v.type not in types:
+            raise SspError(f"{column}: {engine} records only {'/'.join(types)} variables, not {v.type}")
+    exp = read_experiment(ssp_path)
+    h = exp.step if step is None else float(step)
+    stop = exp.stop_time if stop_time is None else float(stop_time)
+    setup = ExperimentSetup(start_time=exp.start_time, stop_time=stop, step=h)
+    return Prepared(ssp_path, table, exp.start_time, setup, step is not None)
+
+
+def run_paper_system(run_ssp, engine: str, request):
+    """The paper's system of ``request`` as an SSP in a temporary folder, run by ``run_ssp``.
+
+    Records every output of the three units; a run that stops returns the partial
+    Result (``error`` set), one that cannot start raises EngineError.
+    """
+    from ..fmu_cache import ensure_fmus
+    from ..paper import output_names, paper_system
+    from ..ssp import write_ssp
+
+    fmus = ensure_fmus(request.fmu_dir, path_csv=request.path_csv)
+    system = paper_system(request.loop, fmus, sampled_path_file="path.csv" if request.path_csv else None)
+    with tempfile.TemporaryDirectory(prefix=f"pmarm-{engine}-ssp-") as tmp:
+        ssp = Path(tmp) / "system.ssp"
+        write_ssp(system, ssp)
+        try:
+            return run_ssp(ssp, output_names(), stop_time=system.experiment.stop_time, step=system.experiment.step)
+        except EngineError as exc:
+            if exc.result is None:
+                raise
+            return exc.result  # what was computed until the stop, with .error set

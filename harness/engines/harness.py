@@ -1,0 +1,62 @@
+"""Our engine: the master of :mod:`harness.cosim` over the three FMUs (fmpy)."""
+from __future__ import annotations
+
+from typing import Callable
+
+from ..cosim.checks import plan_system
+from ..cosim.execution import Master
+from ..cosim.system import System
+from ..results import Result
+
+__all__ = ["NAME", "available", "run", "run_system", "record_list"]
+
+NAME = "harness"
+
+
+def available() -> str | None:
+    return None
+
+
+def record_list(variables: dict) -> list[str]:
+    """"instance.variable" of every Real output of the units (variables: instance → VariableInfo table)."""
+    return [
+        f"{inst}.{v.name}"
+        for inst, vs in variables.items()
+        for v in vs.values()
+        if v.causality == "output" and v.type == "Real"
+    ]
+
+
+def run_system(
+    system: System,
+    algorithm: str = "gauss-seidel",
+    record: list[str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    record_every: int = 1,
+) -> Result:
+    """Check and run ``system`` with our master (fmpy)."""
+    from ..cosim.fmi import FMUSlave
+
+    slaves = {}
+    try:
+        for c in system.components:
+            slaves[c.name] = FMUSlave(c.name, c.fmu)
+        variables = {n: s.variables for n, s in slaves.items()}
+        order = plan_system(system, variables)
+        master = Master(system, slaves, order, record or record_list(variables), algorithm, record_every)
+    except BaseException:
+        for s in slaves.values():
+            s.free()
+        raise
+    return master.run(progress)
+
+
+def run(request) -> Result:
+    """The paper's system with the request's loop, from the cache or ``request.fmu_dir``."""
+    from ..fmu_cache import ensure_fmus
+    from ..paper import paper_system
+
+    loop = request.loop
+    fmus = ensure_fmus(request.fmu_dir, path_csv=request.path_csv)
+    system = paper_system(loop, fmus, sampled_path_file="path.csv" if request.path_csv else None)
+    return run_system(system, loop.experiment.coupling, progress=request.progress, record_every=request.record_every)

@@ -1,0 +1,1 @@
+"""``pmarm reproduce``: :mod:`.run` (experiments → numbers) and :mod:`.report` (numbers → markdown)."""

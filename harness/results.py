@@ -1,0 +1,147 @@
+"""One result type (time first, columns ``instance.variable``, units alongside), its
+summary (summary.json, ARCHITECTURE.md), and atomic writing of CSV and JSON files."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Result", "write_atomic", "write_json", "summarize", "subsample"]
+
+
+@dataclass
+class Result:
+    """Time series of one run.
+
+    time: communication points [s], shape (n,).
+    columns: "instance.variable" → values, each shape (n,).
+    units: "instance.variable" → unit string ("" when dimensionless).
+    engine: which engine produced it.
+    error: None for a completed run, else the message that stopped it (the columns
+        then hold what was computed until the stop).
+    """
+
+    time: np.ndarray
+    columns: dict[str, np.ndarray]
+    units: dict[str, str] = field(default_factory=dict)
+    engine: str = ""
+    error: str | None = None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "time":
+            return self.time
+        return self.columns[name]
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.columns)
+
+    def find(self, variable: str) -> np.ndarray:
+        """The one column whose variable part is ``variable`` (any instance)."""
+        hits = [k for k in self.columns if k.split(".", 1)[-1] == variable]
+        if len(hits) != 1:
+            raise KeyError(f"variable {variable!r} matches {len(hits)} columns: {hits}")
+        return self.columns[hits[0]]
+
+    def to_csv(self, path: Path) -> None:
+        """Write CSV atomically; header cells are ``name [unit]``."""
+        header = ["time [s]"] + [
+            f"{k} [{self.units[k]}]" if self.units.get(k) else k for k in self.columns
+        ]
+        data = np.column_stack([self.time] + [self.columns[k] for k in self.columns])
+
+        def write(f):
+            w = csv.writer(f)
+            w.writerow(header)
+            for row in data:
+                w.writerow([repr(float(v)) for v in row])
+
+        write_atomic(Path(path), write, newline="")
+
+    @classmethod
+    def from_csv(cls, path: Path, engine: str = "") -> "Result":
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        header, body = rows[0], np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+        names, units = [], {}
+        for cell in header[1:]:
+            name, _, unit = cell.partition(" [")
+            names.append(name)
+            units[name] = unit.rstrip("]")
+        return cls(
+            time=body[:, 0],
+            columns={n: body[:, i + 1] for i, n in enumerate(names)},
+            units=units,
+            engine=engine,
+        )
+
+
+def write_atomic(path: Path, writer, mode: str = "w", **open_kwargs) -> None:
+    """Write ``path`` through a temporary file in its folder, then rename.
+
+    ``writer(f)`` receives the open temporary file. Nothing half-written is ever left
+    at ``path``: on any error the temporary file is removed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode, **open_kwargs) as f:
+            writer(f)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_json(path: Path, data) -> None:
+    """``data`` as indented JSON, written atomically."""
+    write_atomic(Path(path), lambda f: json.dump(data, f, indent=2, default=float) or f.write("\n"))
+
+
+def subsample(r: Result, every: int) -> Result:
+    """Every ``every``-th row of ``r``, and the last."""
+    if every == 1:
+        return r
+    idx = list(range(0, len(r.time), every))
+    if idx[-1] != len(r.time) - 1:
+        idx.append(len(r.time) - 1)
+    return Result(r.time[idx], {k: v[idx] for k, v in r.columns.items()}, r.units, r.engine, r.error)
+
+
+def summarize(result: Result, loop, described: dict) -> dict:
+    """summary.json of ``result``, a run of the closed loop ``loop`` (a pmarm_models
+    ClosedLoop); ``described``: what ran (the scenario, or the SSP).
+
+    Raises ModelError when the run stopped before the transient ended (no late errors).
+    """
+    from pmarm_models.reference import metrics
+
+    e1 = result["plant.theta1"] - result["trajectory.theta1_ref"]
+    e2 = result["plant.theta2"] - result["trajectory.theta2_ref"]
+    P = [result[f"plant.{n}"] for n in ("P_bs", "P_ts", "P_be", "P_te")]
+    m = metrics(
+        list(result.time),
+        list(e1),
+        list(e2),
+        [list(p) for p in P],
+        loop.experiment.transient,
+        loop.controller.error_bound,
+    )
+    return {
+        **m,
+        "nominal_pressures_kPa": list(loop.plant.nominal.as_tuple()),
+        "engine": result.engine,
+        "completed": result.error is None,
+        "error": result.error,
+        "steps_recorded": int(len(result.time)),
+        "scenario": described,
+    }

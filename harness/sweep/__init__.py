@@ -1,0 +1,11 @@
+"""Robustness sweeps (random plants around the ideal muscle), split by concept:
+
+- :mod:`.plan`: the draws and the grid of rows (validated before anything runs);
+- :mod:`.worker`: one row, on a Dask worker or in process;
+- :mod:`.execute`: the rows a store lacks, in process or on Dask (LocalCluster or a scheduler);
+- :mod:`.store`: the SQLite store that makes sweeps resumable;
+- :mod:`.analysis` and :mod:`.plots`: summary.json, sensitivity.csv and the figures.
+
+The command is :mod:`harness.cli.sweep`. Import the submodules you need: this package
+imports nothing heavy by itself.
+"""

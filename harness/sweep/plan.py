@@ -1,0 +1,247 @@
+"""Planning a robustness sweep: the drawn plants and the grid of rows (no execution).
+
+The procedure of Section VI: the controller keeps its ideal model, the plant's F, K and B
+coefficients (both groups, each of F0 F1 K0 K1 B0i B1i B0d B1d) are drawn uniformly
+within ±spread of their nominal (ideal) values, and every plant tracks the path.
+
+Reproducibility. Sample i draws 16 numbers u ~ U[−1, 1) from
+``numpy.random.default_rng(numpy.random.SeedSequence([seed, i]))``: shoulder F0..B1d,
+then elbow F0..B1d; coefficient = nominal · (1 + spread · u). Sample i is therefore the
+same plant whatever the number of samples, the workers or the order of completion.
+
+Rows. One row per (sample, path, mass): by default the scenario's path and its link
+mass (m1 = m2), so N samples are N rows; ``paths`` and ``masses`` multiply them.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+import numpy as np
+
+from pmarm_models.muscle import IDEAL
+from pmarm_models.paths import PATH_KINDS
+
+from ..errors import ScenarioError, SweepError
+from ..scenario import Scenario, scenario_from_dict
+from .store import COEFFICIENT_COLUMNS, COEFFICIENTS, FORMAT, JOINTS
+
+__all__ = ["SWEEP_ENGINES", "PATH_CSV", "RowSpec", "Job", "SweepPlan", "draw_plant", "plan_sweep", "scenario_data"]
+
+SWEEP_ENGINES = ("harness", "reference")
+PATH_CSV = "path.csv"  # the scenario's path samples, as unpacked on a worker
+
+
+def draw_plant(seed: int, sample_id: int, spread: float) -> dict[str, float]:
+    """The drawn coefficients of sample ``sample_id``: column name → value.
+
+    Names are ``shoulder_F0`` … ``elbow_B1d`` (:data:`harness.sweep.store.COEFFICIENT_COLUMNS`),
+    each nominal · (1 + spread · u), u ~ U[−1, 1), nominal the ideal coefficients.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([seed, sample_id]))
+    u = rng.uniform(-1.0, 1.0, size=len(COEFFICIENT_COLUMNS))
+    nominal = IDEAL.numbers()
+    return {
+        col: float(nominal[col.split("_", 1)[1]] * (1.0 + spread * ui)) for col, ui in zip(COEFFICIENT_COLUMNS, u)
+    }
+
+
+@dataclass(frozen=True)
+class RowSpec:
+    """One row to compute: the plant of ``sample_id`` on ``path`` with link mass ``mass``.
+
+    coefficients: the 16 values in COEFFICIENT_COLUMNS order.
+    """
+
+    sample_id: int
+    path: str
+    mass: float
+    coefficients: tuple[float, ...]
+
+    @property
+    def key(self) -> tuple[int, str, float]:
+        return (self.sample_id, self.path, self.mass)
+
+    def coefficient_map(self) -> dict[str, float]:
+        return dict(zip(COEFFICIENT_COLUMNS, self.coefficients))
+
+
+@dataclass(frozen=True)
+class Job:
+    """What every task needs besides its row (small: sent with each task).
+
+    fault: a test's hook ``fault(spec) -> spec`` applied on the worker before the row
+    runs (None in production): tests perturb a plant or kill the worker with it.
+    """
+
+    scenario: dict  # the base scenario (TOML-shaped), without [shoulder]/[elbow]
+    engine: str
+    csv_label: str | None  # the row path label that means "the scenario's CSV"
+    plugin: str | None  # name of the worker plugin holding the files, if any
+    fault: Callable[[RowSpec], RowSpec] | None = None
+
+
+def scenario_data(job: Job, spec: RowSpec) -> dict:
+    """The TOML-shaped scenario of one row."""
+    d = copy.deepcopy(job.scenario)
+    c = spec.coefficient_map()
+    for joint in JOINTS:
+        d[joint] = {"set": "custom", **{k: c[f"{joint}_{k}"] for k in COEFFICIENTS}}
+    path = d.setdefault("path", {})
+    if job.csv_label is not None and spec.path == job.csv_label:
+        path.pop("kind", None)
+        path["csv"] = PATH_CSV
+    else:
+        path.pop("csv", None)
+        path["kind"] = spec.path
+    arm = d.setdefault("arm", {})
+    arm["m1"] = arm["m2"] = spec.mass
+    d.setdefault("experiment", {})["engine"] = job.engine
+    return d
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """A validated sweep: the scenario, the draws and the grid of rows."""
+
+    scenario: Scenario
+    samples: int
+    spread: float
+    seed: int
+    paths: tuple[str, ...]
+    masses: tuple[float, ...]
+    engine: str
+    base: dict = field(repr=False)  # the scenario, TOML-shaped, without [shoulder]/[elbow]
+    csv_bytes: bytes | None = field(default=None, repr=False)
+    csv_label: str | None = None
+
+    def rows(self) -> Iterator[RowSpec]:
+        """Every row, sample by sample (then path, then mass)."""
+        for i in range(self.samples):
+            c = draw_plant(self.seed, i, self.spread)
+            coeffs = tuple(c[k] for k in COEFFICIENT_COLUMNS)
+            for p in self.paths:
+                for m in self.masses:
+                    yield RowSpec(i, p, m, coeffs)
+
+    @property
+    def n_rows(self) -> int:
+        return self.samples * len(self.paths) * len(self.masses)
+
+    def keys(self) -> set[tuple[int, str, float]]:
+        return {(i, p, m) for i in range(self.samples) for p in self.paths for m in self.masses}
+
+    def identity(self) -> dict:
+        """What a store must share with this plan to be resumed by it."""
+        sc = {k: v for k, v in self.base.items() if k not in ("name", "description")}
+        sc = copy.deepcopy(sc)
+        sc.get("path", {}).pop("kind", None)
+        if "csv" in sc.get("path", {}):
+            sc["path"]["csv"] = "sha256:" + hashlib.sha256(self.csv_bytes or b"").hexdigest()
+        for k in ("m1", "m2"):
+            sc.get("arm", {}).pop(k, None)
+        sc.get("experiment", {}).pop("engine", None)
+        return {
+            "format": FORMAT,
+            "seed": self.seed,
+            "spread": self.spread,
+            "engine": self.engine,
+            "nominal": "ideal",
+            "scenario": sc,
+        }
+
+
+def _parse_list(text: str | Sequence | None) -> list[str] | None:
+    if text is None:
+        return None
+    items = text.split(",") if isinstance(text, str) else list(text)
+    out = [str(x).strip() for x in items]
+    if not out or any(not x for x in out):
+        raise SweepError(f"expected a comma-separated list, got {text!r}")
+    return out
+
+
+def plan_sweep(
+    scenario: Scenario,
+    samples: int,
+    spread: float = 0.5,
+    seed: int = 0,
+    paths: str | Sequence[str] | None = None,
+    masses: str | Sequence[float] | None = None,
+    engine: str | None = None,
+) -> SweepPlan:
+    """Validate the sweep's parameters; raises SweepError naming the bad one."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise SweepError(f"--samples must be a whole number >= 1, got {samples!r}")
+    if not (isinstance(spread, (int, float)) and 0.0 < spread < 1.0):
+        raise SweepError(f"--spread must lie in (0, 1) (a fraction of each nominal coefficient), got {spread!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SweepError(f"--seed must be a whole number >= 0, got {seed!r}")
+    engine = engine or scenario.engine
+    if engine not in SWEEP_ENGINES:
+        raise SweepError(f"a sweep runs on the engine harness or reference, got {engine!r}")
+
+    base = scenario.model_dump(exclude_none=True, exclude={"base_dir", "shoulder", "elbow"})
+    csv_bytes = csv_label = None
+    if scenario.path.csv:
+        csv_file = Path(scenario.base_dir) / scenario.path.csv
+        try:
+            csv_bytes = csv_file.read_bytes()
+        except OSError as exc:
+            raise SweepError(f"cannot read the path CSV {csv_file}: {exc.strerror}") from None
+        csv_label = "csv:" + csv_file.name
+
+    path_list = _parse_list(paths)
+    if path_list is None:
+        path_list = [csv_label or scenario.path.kind or "spline"]
+    else:
+        bad = [p for p in path_list if p not in PATH_KINDS]
+        if bad:
+            raise SweepError(f"unknown path {bad[0]!r} in --paths: expected {', '.join(PATH_KINDS)}")
+    mass_list = _parse_list(masses)
+    if mass_list is None:
+        arm = scenario.closed_loop().plant.arm
+        if arm.m1 != arm.m2:
+            raise SweepError(f"the scenario's link masses differ (m1 = {arm.m1}, m2 = {arm.m2}): give --masses")
+        mass_values = [float(arm.m1)]
+    else:
+        mass_values = []
+        for m in mass_list:
+            try:
+                v = float(m)
+            except ValueError:
+                raise SweepError(f"--masses: {m!r} is not a number") from None
+            if not (math.isfinite(v) and v > 0):
+                raise SweepError(f"--masses: link masses must be positive [kg], got {m}")
+            mass_values.append(v)
+    plan = SweepPlan(
+        scenario=scenario,
+        samples=samples,
+        spread=float(spread),
+        seed=seed,
+        paths=tuple(dict.fromkeys(path_list)),
+        masses=tuple(dict.fromkeys(mass_values)),
+        engine=engine,
+        base=base,
+        csv_bytes=csv_bytes,
+        csv_label=csv_label,
+    )
+    # validate every (path, mass) once now, with the ideal plant, not mid-sweep
+    job = Job(base, engine, csv_label, None)
+    nominal = tuple(IDEAL.numbers()[k.split("_", 1)[1]] for k in COEFFICIENT_COLUMNS)
+    with tempfile.TemporaryDirectory(prefix="pmarm-sweep-check-") as tmp:
+        if csv_bytes is not None:
+            (Path(tmp) / PATH_CSV).write_bytes(csv_bytes)
+        for p in plan.paths:
+            for m in plan.masses:
+                data = scenario_data(job, RowSpec(0, p, m, nominal))
+                try:
+                    scenario_from_dict(data, f"sweep ({p}, {m:g} kg)", tmp)
+                except ScenarioError as exc:
+                    raise SweepError(str(exc)) from None
+    return plan

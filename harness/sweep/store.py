@@ -1,0 +1,178 @@
+"""The sweep store: one SQLite file (stdlib sqlite3, WAL mode) that a sweep fills row by row.
+
+Tables
+------
+``meta(key, value)``
+    The sweep's identity (format, seed, spread, engine, the scenario as canonical JSON)
+    as JSON values. A store is only ever resumed by a sweep with the same identity.
+``samples``
+    One row per (``sample_id``, ``path``, ``mass``), the primary key: the seed, the
+    sixteen drawn coefficients (``shoulder_F0`` … ``elbow_B1d``), the metrics of
+    summary.json, ``status`` (``ok``: metrics stored; ``failed``: the simulation failed,
+    ``error`` says why, final; ``lost``: the infrastructure failed, e.g. a worker died
+    more often than allowed, retried by the next run), ``error``, ``engine``,
+    ``worker``, ``elapsed_s`` (the sample's wall time on its worker [s]) and
+    ``finished_at`` (UTC ISO 8601, when the row was committed).
+
+Every row is committed as soon as it is put, so an interrupted sweep keeps every
+finished sample; a single writer (the sweep's client process) owns the connection.
+"""
+from __future__ import annotations
+
+import json
+import sqlite3
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Iterable, Mapping
+
+from pmarm_models.muscle import IDEAL
+
+from ..errors import StoreMismatch
+
+__all__ = [
+    "STORE_NAME",
+    "FORMAT",
+    "JOINTS",
+    "COEFFICIENTS",
+    "COEFFICIENT_COLUMNS",
+    "METRIC_COLUMNS",
+    "FLAG_COLUMNS",
+    "STATUSES",
+    "StoreMismatch",
+    "SweepStore",
+]
+
+STORE_NAME = "sweep.sqlite"
+FORMAT = "pmarm-sweep/1"
+JOINTS = ("shoulder", "elbow")
+COEFFICIENTS = tuple(IDEAL.numbers())  # F0 F1 K0 K1 B0i B1i B0d B1d (MuscleCoefficients)
+COEFFICIENT_COLUMNS = tuple(f"{j}_{c}" for j in JOINTS for c in COEFFICIENTS)
+# metrics of summary.json, one column each (lists split per joint)
+METRIC_COLUMNS = (
+    "late_error_shoulder_rad",
+    "late_error_elbow_rad",
+    "max_error_shoulder_rad",
+    "max_error_elbow_rad",
+    "pressure_min_kPa",
+    "pressure_max_kPa",
+)
+FLAG_COLUMNS = ("within_bound", "elbow_error_exceeds_shoulder", "pressures_in_band")
+STATUSES = ("ok", "failed", "lost")
+FINAL_STATUSES = ("ok", "failed")
+
+_COLUMNS = (
+    ("sample_id", "INTEGER NOT NULL"),
+    ("path", "TEXT NOT NULL"),
+    ("mass", "REAL NOT NULL"),
+    ("seed", "INTEGER NOT NULL"),
+    *((c, "REAL NOT NULL") for c in COEFFICIENT_COLUMNS),
+    ("status", "TEXT NOT NULL CHECK (status IN ('ok', 'failed', 'lost'))"),
+    *((c, "REAL") for c in METRIC_COLUMNS),
+    *((c, "INTEGER") for c in FLAG_COLUMNS),
+    ("error", "TEXT"),
+    ("engine", "TEXT NOT NULL"),
+    ("worker", "TEXT"),
+    ("elapsed_s", "REAL"),
+    ("finished_at", "TEXT NOT NULL"),
+)
+COLUMN_NAMES = tuple(n for n, _ in _COLUMNS)
+
+
+def _first_difference(stored, given, where: str = "") -> str | None:
+    """Where two JSON-like values first differ ("experiment.stop_time: 5.0 vs 3.0")."""
+    if isinstance(stored, dict) and isinstance(given, dict):
+        for k in sorted(set(stored) | set(given)):
+            sub = f"{where}.{k}" if where else str(k)
+            if k not in stored:
+                return f"{sub}: absent in the store, {given[k]!r} now"
+            if k not in given:
+                return f"{sub}: {stored[k]!r} in the store, absent now"
+            d = _first_difference(stored[k], given[k], sub)
+            if d:
+                return d
+        return None
+    if stored != given:
+        return f"{where}: {stored!r} in the store, {given!r} now"
+    return None
+
+
+class SweepStore:
+    """DIR/sweep.sqlite, opened for one sweep (a context manager)."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(str(self.path), timeout=30.0)
+        self._db.row_factory = sqlite3.Row
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=NORMAL")  # WAL: durable at each checkpoint, never corrupt
+        cols = ", ".join(f"{n} {t}" for n, t in _COLUMNS)
+        with self._db:
+            self._db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+            self._db.execute(f"CREATE TABLE IF NOT EXISTS samples ({cols}, PRIMARY KEY (sample_id, path, mass))")
+
+    # -- lifecycle -----------------------------------------------------------------
+    def close(self) -> None:
+        self._db.close()
+
+    def __enter__(self) -> "SweepStore":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- identity ------------------------------------------------------------------
+    def meta(self) -> dict:
+        return {r["key"]: json.loads(r["value"]) for r in self._db.execute("SELECT key, value FROM meta")}
+
+    def claim(self, identity: Mapping) -> None:
+        """Record ``identity`` in a new store, or check that it is the stored one.
+
+        Raises StoreMismatch naming the first differing key (seed, spread, engine, the
+        scenario key).
+        """
+        stored = self.meta()
+        if not stored:
+            with self._db:
+                self._db.executemany(
+                    "INSERT INTO meta (key, value) VALUES (?, ?)",
+                    [(k, json.dumps(v, sort_keys=True)) for k, v in identity.items()],
+                )
+            return
+        given = json.loads(json.dumps(dict(identity), sort_keys=True))
+        for key in sorted(set(stored) | set(given)):
+            if stored.get(key) != given.get(key):
+                if isinstance(stored.get(key), dict) and isinstance(given.get(key), dict):
+                    what = f"its {key} differs at {_first_difference(stored[key], given[key])}"
+                else:
+                    what = f"{key} {stored.get(key)!r}, not {given.get(key)!r}"
+                raise StoreMismatch(
+                    f"{self.path} was made by another sweep ({what}): use the same parameters to resume, or another --out"
+                )
+
+    # -- rows ----------------------------------------------------------------------
+    def put(self, row: Mapping) -> None:
+        """Insert or replace one row and commit it (``finished_at`` is set now)."""
+        values = dict(row)
+        values["finished_at"] = datetime.now(timezone.utc).isoformat(timespec="microseconds")
+        unknown = set(values) - set(COLUMN_NAMES)
+        if unknown:
+            raise KeyError(f"unknown sample column(s): {', '.join(sorted(unknown))}")
+        names = [n for n in COLUMN_NAMES if n in values]
+        sql = f"INSERT OR REPLACE INTO samples ({', '.join(names)}) VALUES ({', '.join('?' * len(names))})"
+        with self._db:
+            self._db.execute(sql, [values[n] for n in names])
+
+    def finished_keys(self, statuses: tuple[str, ...] = FINAL_STATUSES) -> set[tuple[int, str, float]]:
+        """(sample_id, path, mass) of the rows whose status is one of ``statuses``
+        (default: ok and failed, the rows that need no computing again)."""
+        q = f"SELECT sample_id, path, mass FROM samples WHERE status IN ({', '.join('?' * len(statuses))})"
+        return {(r[0], r[1], r[2]) for r in self._db.execute(q, statuses)}
+
+    def rows(self, keys: Iterable[tuple[int, str, float]] | None = None) -> list[dict]:
+        """Rows as dicts, ordered by (sample_id, path, mass); only ``keys`` if given."""
+        rows = [dict(r) for r in self._db.execute("SELECT * FROM samples ORDER BY sample_id, path, mass")]
+        if keys is None:
+            return rows
+        wanted = set(keys)
+        return [r for r in rows if (r["sample_id"], r["path"], r["mass"]) in wanted]

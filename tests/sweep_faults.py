@@ -1,0 +1,59 @@
+"""Test-only faults for sweeps, passed as ``run_sweep(fault=...)`` (never part of a row).
+
+Each is applied on the worker before the row runs. They are pickled by value
+(``cloudpickle.register_pickle_by_value``), so Dask workers need not import this module.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import cloudpickle
+
+from harness.sweep.store import COEFFICIENT_COLUMNS
+
+_F1 = COEFFICIENT_COLUMNS.index("shoulder_F1")
+
+
+@dataclasses.dataclass(frozen=True)
+class Unstable:
+    """Multiply sample ``sample``'s shoulder F1 by 1e3 so its plant diverges."""
+
+    sample: int
+
+    def __call__(self, spec):
+        if spec.sample_id != self.sample:
+            return spec
+        c = list(spec.coefficients)
+        c[_F1] *= 1e3
+        return dataclasses.replace(spec, coefficients=tuple(c))
+
+
+@dataclasses.dataclass(frozen=True)
+class ExitOnce:
+    """Kill the worker process on the first attempt of ``sample`` (``marker`` marks it)."""
+
+    sample: int
+    marker: str
+
+    def __call__(self, spec):
+        if spec.sample_id == self.sample and not Path(self.marker).exists():
+            Path(self.marker).write_text(f"sample {spec.sample_id} killed its worker (pid {os.getpid()})\n")
+            os._exit(70)
+        return spec
+
+
+@dataclasses.dataclass(frozen=True)
+class ExitAlways:
+    """Kill every worker that runs ``sample``, as a crash or the OOM killer would."""
+
+    sample: int
+
+    def __call__(self, spec):
+        if spec.sample_id == self.sample:
+            os._exit(70)
+        return spec
+
+
+cloudpickle.register_pickle_by_value(__import__(__name__))
