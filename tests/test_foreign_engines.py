@@ -130,7 +130,7 @@ def test_no_parameter_set_means_fmu_defaults(engine, toy_fmus, tmp_path):
 
 
 def test_bad_requests(engine, chain_ssp, tmp_path):
-    run = ENGINES[engine].run
+    run = ENGINES[engine].run_ssp
     with pytest.raises(ValueError, match="no variable 'nope'"):
         run(chain_ssp, ["src.nope"])
     with pytest.raises(ValueError, match="no instance"):

@@ -2,7 +2,6 @@
 one-step delays, system checks, and clean stops on unit failures."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import pytest

@@ -230,7 +230,7 @@ def test_write_is_atomic(toy_fmus, tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(ssp_module, "_to_bytes", boom)
+    monkeypatch.setattr(ssp_module.write, "to_bytes", boom)
     with pytest.raises(OSError, match="disk full"):
         write_ssp(chain(toy_fmus, a=9.0), path)
     assert path.read_bytes() == before

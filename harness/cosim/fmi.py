@@ -28,7 +28,7 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from ..errors import STATUS_LABELS, FmuError, SlaveError
+from ..errors import STATUS_LABELS, SlaveError
 from .slave import VariableInfo, variable_infos
 
 __all__ = ["FMUSlave", "model_variables", "read_model_description"]

@@ -142,6 +142,24 @@ def run_ssp(
     except Exception as e:  # ecospy raises a bare Exception with Ecos' last error
         raise EngineError(ENGINE, f"cannot load {ssp_path}: {e}") from None
 
+    try:
+        times, rows, readers, error = _run_and_record(sim, EcosLib, table, req.start_time, parameter_set, n_steps)
+    finally:
+        sim.free()
+
+    data = np.array(rows, dtype=float).reshape(len(rows), len(readers))
+    return finish(
+        ENGINE,
+        times,
+        {column: data[:, j].copy() for j, (column, _, _) in enumerate(readers)},
+        {column: unit_of(v) for column, _, _, v in table},
+        error,
+        f"step from t={float(times[-1])!r}" if times else "the start",
+    )
+
+
+def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_steps: int):
+    """Initialize, step ``n_steps`` times recording ``table``; (times, rows, readers, error)."""
     getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
     readers = [(column, getters[v.type], f"{inst}::{name}") for column, inst, name, v in table]
     rows: list[list[float]] = []
@@ -158,34 +176,23 @@ def run_ssp(
         rows.append(row)
         times.append(sim.get_time())
 
-    try:
-        if not sim.init(req.start_time, parameter_set):
-            raise EngineError(ENGINE, f"init failed: {EcosLib.get_last_error()}")
+    if not sim.init(start_time, parameter_set):
+        raise EngineError(ENGINE, f"init failed: {EcosLib.get_last_error()}")
+    record()
+    for _ in range(n_steps):
+        before = sim.get_time()
+        t = sim.step(1)
+        if not math.isfinite(t) or t <= before:
+            error = EcosLib.get_last_error() or f"step returned {t!r}"
+            break
         record()
-        for _ in range(n_steps):
-            before = sim.get_time()
-            t = sim.step(1)
-            if not math.isfinite(t) or t <= before:
-                error = EcosLib.get_last_error() or f"step returned {t!r}"
-                break
-            record()
-        try:
-            sim.terminate()
-        except Exception as e:
-            if error is None:
-                error = f"terminate: {e}"
-    finally:
-        sim.free()
+    try:
+        sim.terminate()
+    except Exception as e:
+        if error is None:
+            error = f"terminate: {e}"
+    return times, rows, readers, error
 
-    data = np.array(rows, dtype=float).reshape(len(rows), len(readers))
-    return finish(
-        ENGINE,
-        times,
-        {column: data[:, j].copy() for j, (column, _, _) in enumerate(readers)},
-        {column: unit_of(v) for column, _, _, v in table},
-        error,
-        f"step from t={float(times[-1])!r}" if times else "the start",
-    )
 
 
 def run(request) -> Result:

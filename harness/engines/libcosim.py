@@ -145,16 +145,14 @@ def run_ssp(
     if missing:
         raise EngineUnavailable(missing)
     try:
-        from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-        from libcosimpy.CosimObserver import CosimObserver
-        from libcosimpy._internal import get_last_error_message, libcosimc
+        from libcosimpy._internal import get_last_error_message
     except OSError as e:  # shared library (or a dependency of it) missing
         raise EngineError(ENGINE, f"cannot load libcosimc: {e}") from e
 
     req = prepare(ENGINE, ssp_path, variables, stop_time, step, ("Real", "Integer"))
-    ssp_path, table, h, n_steps = req.ssp_path, req.table, req.setup.step, req.setup.n_steps
+    ssp_path, h, n_steps = req.ssp_path, req.setup.step, req.setup.n_steps
 
     log_output_level(CosimLogLevel.WARNING)
     with tempfile.TemporaryDirectory(prefix="pmarm-libcosim-") as tmp:
@@ -170,50 +168,61 @@ def run_ssp(
         except AssertionError:
             raise EngineError(ENGINE, f"cannot load {ssp_path}: {get_last_error_message()}") from None
 
-        index = {info.name.decode(): info.index for info in execution.slave_infos()}
-        refs = {}
-        for inst, i in index.items():
-            for vd in execution.slave_variables(i):
-                refs[(inst, vd.name.decode())] = (i, vd.reference, vd.type)
-
-        observer = CosimObserver.create_time_series()
-        if not execution.add_observer(observer):
-            raise EngineError(ENGINE, f"add_observer: {get_last_error_message()}")
-        for column, inst, name, _ in table:
-            if (inst, name) not in refs:
-                raise SspError(f"{column}: libcosim does not know this variable")
-            i, vr, t = refs[(inst, name)]
-            if not observer.start_time_series(i, vr, CosimVariableType(t)):
-                raise EngineError(ENGINE, f"observe {column}: {get_last_error_message()}")
-
-        times_ns = [int(execution.status().current_time)]  # start time as libcosim sees it
-        error = None
-        for _ in range(n_steps):
-            if not execution.step():
-                error = get_last_error_message() or "step failed"
-                break
-            times_ns.append(int(execution.status().current_time))
-        # samples: step number 0 (after initialization) .. last completed step
-        count = len(times_ns)
-        columns, units = {}, {}
-        lib = libcosimc()
-        for column, inst, name, v in table:
-            i, vr, t = refs[(inst, name)]
-            if v.type == "Real":
-                steps, vals = _samples(lib, observer.ptr(), "cosim_observer_slave_get_real_samples", ctypes.c_double, i, vr, count)
-            else:
-                steps, vals = _samples(lib, observer.ptr(), "cosim_observer_slave_get_integer_samples", ctypes.c_int, i, vr, count)
-            data = np.full(count, np.nan)
-            for s, x in zip(steps, vals):
-                if 0 <= s < count:
-                    data[s] = float(x)
-            columns[column] = data
-            units[column] = unit_of(v)
-        del observer, execution
+        columns, units, times_ns, error = _run_and_record(execution, req.table, n_steps)
+        del execution
 
     time = np.array(times_ns, dtype=float) / _NS
     where = f"step {len(times_ns)} from t={float(time[-1])!r}" if len(time) else "the start"
     return finish(ENGINE, time, columns, units, error, where)
+
+
+def _run_and_record(execution, table, n_steps: int):
+    """Observe ``table``'s variables, step ``n_steps`` times; (columns, units, times [ns], error)."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy._internal import get_last_error_message, libcosimc
+
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    refs = {}
+    for inst, i in index.items():
+        for vd in execution.slave_variables(i):
+            refs[(inst, vd.name.decode())] = (i, vd.reference, vd.type)
+
+    observer = CosimObserver.create_time_series()
+    if not execution.add_observer(observer):
+        raise EngineError(ENGINE, f"add_observer: {get_last_error_message()}")
+    for column, inst, name, _ in table:
+        if (inst, name) not in refs:
+            raise SspError(f"{column}: libcosim does not know this variable")
+        i, vr, t = refs[(inst, name)]
+        if not observer.start_time_series(i, vr, CosimVariableType(t)):
+            raise EngineError(ENGINE, f"observe {column}: {get_last_error_message()}")
+
+    times_ns = [int(execution.status().current_time)]  # start time as libcosim sees it
+    error = None
+    for _ in range(n_steps):
+        if not execution.step():
+            error = get_last_error_message() or "step failed"
+            break
+        times_ns.append(int(execution.status().current_time))
+    # samples: step number 0 (after initialization) .. last completed step
+    count = len(times_ns)
+    columns, units = {}, {}
+    lib = libcosimc()
+    for column, inst, name, v in table:
+        i, vr, t = refs[(inst, name)]
+        if v.type == "Real":
+            steps, vals = _samples(lib, observer.ptr(), "cosim_observer_slave_get_real_samples", ctypes.c_double, i, vr, count)
+        else:
+            steps, vals = _samples(lib, observer.ptr(), "cosim_observer_slave_get_integer_samples", ctypes.c_int, i, vr, count)
+        data = np.full(count, np.nan)
+        for s, x in zip(steps, vals):
+            if 0 <= s < count:
+                data[s] = float(x)
+        columns[column] = data
+        units[column] = unit_of(v)
+    del observer
+    return columns, units, times_ns, error
 
 
 def run(request) -> Result:

@@ -147,26 +147,31 @@ def analyze(rows: list[dict], plan: SweepPlan) -> dict:
         "sensitivity": _sensitivity(ok),
     }
     if len(plan.paths) * len(plan.masses) > 1:
-        cases = []
-        for p in plan.paths:
-            for m in plan.masses:
-                sub = [r for r in rows if r["path"] == p and r["mass"] == m]
-                sub_ok = [r for r in sub if r["status"] == "ok"]
-                sub_fin = sum(r["status"] in ("ok", "failed") for r in sub)
-                sens = _sensitivity(sub_ok)
-                cases.append(
-                    {
-                        "path": p,
-                        "mass_kg": m,
-                        "count": sub_fin,
-                        "completed": len(sub_ok),
-                        **_claims(sub_ok, sub_fin),
-                        "late_error_rad": {j: _stats([r[f"late_error_{j}_rad"] for r in sub_ok]) for j in JOINTS},
-                        "dominant": sens["dominant"] if sens else None,
-                    }
-                )
-        summary["by_case"] = cases
+        summary["by_case"] = _by_case(rows, plan)
     return summary
+
+
+def _by_case(rows: list[dict], plan: SweepPlan) -> list[dict]:
+    """The claims and late errors of each (path, mass) of the grid."""
+    cases = []
+    for p in plan.paths:
+        for m in plan.masses:
+            sub = [r for r in rows if r["path"] == p and r["mass"] == m]
+            sub_ok = [r for r in sub if r["status"] == "ok"]
+            sub_fin = sum(r["status"] in ("ok", "failed") for r in sub)
+            sens = _sensitivity(sub_ok)
+            cases.append(
+                {
+                    "path": p,
+                    "mass_kg": m,
+                    "count": sub_fin,
+                    "completed": len(sub_ok),
+                    **_claims(sub_ok, sub_fin),
+                    "late_error_rad": {j: _stats([r[f"late_error_{j}_rad"] for r in sub_ok]) for j in JOINTS},
+                    "dominant": sens["dominant"] if sens else None,
+                }
+            )
+    return cases
 
 
 def _write_sensitivity_table(out: Path, sensitivity: dict) -> None:

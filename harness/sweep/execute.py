@@ -32,7 +32,7 @@ from typing import Callable, Mapping
 
 from ..errors import StoreMismatch, SweepError
 from .analysis import analyze, write_outputs
-from .plan import Job, RowSpec, SweepPlan
+from .plan import PATH_CSV, Job, RowSpec, SweepPlan
 from .store import STORE_NAME, SweepStore
 from .worker import files_plugin, materialize, run_on_worker, simulate_row, warm_up
 
