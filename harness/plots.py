@@ -16,6 +16,8 @@ from .results import Result, write_atomic  # noqa: E402
 
 __all__ = ["plot_path", "plot_effort", "plot_errors", "plot_error_comparison", "save_run_figures"]
 
+RUN_FIGURES = ("path.png", "effort.png", "errors.png")  # what save_run_figures writes
+
 
 def _save(fig, path: Path) -> None:
     buf = io.BytesIO()
@@ -94,7 +96,7 @@ def plot_error_comparison(results: dict[str, Result], joint: int, bound: float, 
 def save_run_figures(r: Result, bound: tuple[float, float], title: str, out: Path) -> list[Path]:
     """path.png, effort.png, errors.png in ``out``."""
     out = Path(out)
-    files = [out / "path.png", out / "effort.png", out / "errors.png"]
+    files = [out / name for name in RUN_FIGURES]
     plot_path(r, title, files[0])
     plot_effort(r, title, files[1])
     plot_errors(r, bound, title, files[2])

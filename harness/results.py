@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Result", "write_atomic", "write_json", "summarize", "subsample"]
+__all__ = ["Result", "write_atomic", "write_json", "summarize", "subsample", "first_non_finite"]
 
 
 @dataclass
@@ -117,26 +117,34 @@ def subsample(r: Result, every: int) -> Result:
     return Result(r.time[idx], {k: v[idx] for k, v in r.columns.items()}, r.units, r.engine, r.error)
 
 
+def first_non_finite(result: Result) -> str | None:
+    """"column from t = ..." of the first non-finite value of ``result``, or None."""
+    for name, values in result.columns.items():
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            return f"{name} became non-finite at t = {result.time[bad[0]]:.6g} s"
+    return None
+
+
 def summarize(result: Result, loop, described: dict) -> dict:
     """summary.json of ``result``, a run of the closed loop ``loop`` (a pmarm_models
     ClosedLoop); ``described``: what ran (the scenario, or the SSP).
 
-    Raises ModelError when the run stopped before the transient ended (no late errors).
+    Complete also for a run that stopped: the metrics that need rows it does not have
+    (the late errors of a run that ended in the transient) are null, as are non-finite values.
     """
+    from pmarm_models.errors import ModelError
     from pmarm_models.reference import metrics
 
     e1 = result["plant.theta1"] - result["trajectory.theta1_ref"]
     e2 = result["plant.theta2"] - result["trajectory.theta2_ref"]
     P = [result[f"plant.{n}"] for n in ("P_bs", "P_ts", "P_be", "P_te")]
-    m = metrics(
-        list(result.time),
-        list(e1),
-        list(e2),
-        [list(p) for p in P],
-        loop.experiment.transient,
-        loop.controller.error_bound,
-    )
-    return {
+    args = (list(result.time), list(e1), list(e2), [list(p) for p in P])
+    try:
+        m = metrics(*args, loop.experiment.transient, loop.controller.error_bound)
+    except (ModelError, ValueError):  # no row after the transient (or none at all)
+        m = _partial_metrics(e1, e2, P, loop)
+    summary = {
         **m,
         "nominal_pressures_kPa": list(loop.plant.nominal.as_tuple()),
         "engine": result.engine,
@@ -145,3 +153,31 @@ def summarize(result: Result, loop, described: dict) -> dict:
         "steps_recorded": int(len(result.time)),
         "scenario": described,
     }
+    return _finite_or_none(summary)
+
+
+def _partial_metrics(e1, e2, P, loop) -> dict:
+    """The metrics of a run too short for the late errors: what its rows allow, else null."""
+    have = len(e1) > 0
+    return {
+        "max_error_after_transient_rad": [None, None],
+        "max_error_rad": [float(np.max(np.abs(e1))), float(np.max(np.abs(e2)))] if have else [None, None],
+        "transient_s": loop.experiment.transient,
+        "error_bound_rad": list(loop.controller.error_bound),
+        "pressure_min_kPa": float(min(np.min(p) for p in P)) if have else None,
+        "pressure_max_kPa": float(max(np.max(p) for p in P)) if have else None,
+        "within_bound": None,
+        "elbow_error_exceeds_shoulder": None,
+        "pressures_in_band": None,
+    }
+
+
+def _finite_or_none(value):
+    """``value`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    return value

@@ -11,12 +11,28 @@ import dataclasses
 import tempfile
 from pathlib import Path
 
-from pmarm_models.errors import ModelError
-
 from .errors import RunStopped
 from .results import Result, summarize, write_json
 
-__all__ = ["run_ssp", "write_run"]
+__all__ = ["RUN_FILES", "check_out_dir", "run_ssp", "write_run"]
+
+RUN_FILES = ("results.csv", "summary.json", "path.png", "effort.png", "errors.png")  # what a run owns in OUT
+
+
+def check_out_dir(out: Path) -> None:
+    """UserError unless ``out`` is be a folder we can write (checked before a run)."""
+    import os
+
+    from .errors import UserError
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise UserError(f"--out {out}: {probe} is not a writable folder")
 
 
 def run_ssp(ssp: Path, scenario, progress=None):
@@ -38,15 +54,19 @@ def run_ssp(ssp: Path, scenario, progress=None):
     return result, loop, {"ssp": str(ssp)}
 
 
-def write_run(result: Result, loop, described: dict, title: str, out: Path, plots: bool) -> dict:
-    """Write the run's files into ``out``; its summary. RunStopped when it stopped early."""
+def write_run(result: Result, loop, described: dict, title: str, out: Path, plots: bool,
+              interrupted: bool = False) -> dict:
+    """Write the run's files into ``out``; its summary. RunStopped when it stopped early
+    (not when ``interrupted``: the caller goes on with the interruption)."""
     out.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES:  # a folder never mixes two runs: the files of an older one go first
+        (out / name).unlink(missing_ok=True)
     result.to_csv(out / "results.csv")
-    try:
-        summary = summarize(result, loop, described)
-    except ModelError as exc:  # a run that stopped before the transient ended
-        summary = {"completed": False, "error": result.error or str(exc), "engine": result.engine}
+    summary = summarize(result, loop, described)
+    summary["interrupted"] = interrupted
     write_json(out / "summary.json", summary)
+    if interrupted:
+        return summary
     if result.error is None and plots:
         from .plots import save_run_figures
 

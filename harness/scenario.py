@@ -22,6 +22,7 @@ naming the section, the key and what was expected. :func:`load_scenario` reads a
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import typing
 from pathlib import Path
@@ -30,7 +31,7 @@ from typing import Any, Literal, Optional
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from pmarm_models.actuation import ActuatorParameters, NominalPressures
-from pmarm_models.arm import ArmParameters
+from pmarm_models.arm import THETA1_RANGE, THETA2_RANGE, ArmParameters
 from pmarm_models.equilibrium import P0BS_PAPER, P0TE_PAPER, THETA_EQ, nominal_pressures
 from pmarm_models.errors import ModelError
 from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficient_set
@@ -47,6 +48,11 @@ from .errors import ScenarioError
 __all__ = ["ScenarioError", "Scenario", "load_scenario", "scenario_from_dict"]
 
 _ARM = ArmParameters()
+_COEFFICIENT_NAMES = tuple(f.name for f in dataclasses.fields(MuscleCoefficients) if f.name != "length_unit")
+# strict: a Boolean or a string where a number is expected is an error (TOML true is not 1 kg);
+# no inf/nan (TOML allows them)
+_STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+MAX_STEPS = 1_000_000  # default limit of RK4 steps in one run (communication steps × substeps)
 
 
 def _fields_model(name: str, cls, *, exclude: tuple[str, ...] = (), extra: dict | None = None):
@@ -58,7 +64,7 @@ def _fields_model(name: str, cls, *, exclude: tuple[str, ...] = (), extra: dict 
             continue
         spec[f.name] = (Optional[hints[f.name]], None)
     spec.update(extra or {})
-    return create_model(name, __config__=ConfigDict(extra="forbid", strict=False), **spec)
+    return create_model(name, __config__=_STRICT, **spec)
 
 
 _Muscle = _fields_model(
@@ -89,12 +95,13 @@ _Experiment = _fields_model(
     extra={
         "engine": (Literal[tuple(ENGINES)], "harness"),  # type: ignore[valid-type]
         "record_interval": (Optional[float], None),  # seconds between recorded rows (default: every step)
+        "max_steps": (int, MAX_STEPS),  # refuse runs of more RK4 steps (communication steps × substeps)
     },
 )
 
 
 class _Nominal(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = _STRICT
     P0bs: float = P0BS_PAPER
     P0te: float = P0TE_PAPER
     P0ts: Optional[float] = None
@@ -105,7 +112,7 @@ class _Nominal(BaseModel):
 
 
 class _PathSection(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = _STRICT
     kind: Optional[Literal[PATH_KINDS]] = None  # type: ignore[valid-type]
     csv: Optional[str] = None
     time_offset: float = 0.0
@@ -114,7 +121,7 @@ class _PathSection(BaseModel):
 class Scenario(BaseModel):
     """A validated scenario (TOML or flags)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = _STRICT
     name: str = "scenario"
     description: str = ""
     arm: _Arm = Field(default_factory=_Arm)  # type: ignore[valid-type]
@@ -136,6 +143,12 @@ class Scenario(BaseModel):
         d = self._given(section)
         name = d.pop("set", "ideal")
         if name == "custom":
+            missing = [k for k in _COEFFICIENT_NAMES if k not in d]
+            if missing:
+                where = ("shoulder", "elbow")[joint]
+                raise ScenarioError(
+                    f"[{where}] set = \"custom\" needs every coefficient: missing {', '.join(missing)}"
+                )
             return MuscleCoefficients(**d, length_unit=length_unit)
         if d:
             raise ScenarioError(
@@ -197,10 +210,12 @@ class Scenario(BaseModel):
                 P0be=eq.P0be if n.P0be is None else n.P0be,
                 P0te=n.P0te,
             )
+            _check_nominal(nominal, (n.theta1_eq, n.theta2_eq))
             e = self._given(self.experiment)
-            e.pop("engine", None)
-            e.pop("record_interval", None)
+            for key in ("engine", "record_interval", "max_steps"):
+                e.pop(key, None)
             exp = Experiment(**e)
+            _check_work(exp, self.experiment.max_steps)
             path = self.model_path()
             if self.path.time_offset:
                 path = OffsetPath(path, self.path.time_offset)
@@ -222,6 +237,30 @@ class Scenario(BaseModel):
 
         d = self.model_dump(exclude_none=True, exclude={"base_dir"})
         return tomli_w.dumps(d)
+
+
+def _check_nominal(nominal: NominalPressures, theta_eq: tuple[float, float]) -> None:
+    """Nominal pressures that are pressures, and an equilibrium pose the arm can take."""
+    for name, value in zip(("P0bs", "P0ts", "P0be", "P0te"), nominal.as_tuple()):
+        if not (math.isfinite(value) and value > 0):
+            raise ScenarioError(f"[nominal] {name} = {value:.6g} kPa: a nominal pressure must be positive and finite")
+    for i, (theta, (lo, hi)) in enumerate(zip(theta_eq, (THETA1_RANGE, THETA2_RANGE))):
+        if not lo < theta < hi:
+            raise ScenarioError(
+                f"[nominal] theta{i + 1}_eq = {theta:.6g} rad lies outside the joint range ({lo:.6g}, {hi:.6g})"
+            )
+
+
+def _check_work(exp: Experiment, max_steps: int) -> None:
+    """Refuse a run whose RK4 steps (communication steps × substeps) exceed ``max_steps``."""
+    if max_steps < 1:
+        raise ScenarioError(f"experiment.max_steps must be >= 1, got {max_steps}")
+    work = exp.n_steps * exp.substeps
+    if work > max_steps:
+        raise ScenarioError(
+            f"experiment: {exp.n_steps} steps × {exp.substeps} substeps = {work:.3g} RK4 steps exceed the limit of "
+            f"{max_steps} (raise it with --max-steps or [experiment] max_steps)"
+        )
 
 
 def _format_validation(exc: ValidationError, origin: str) -> str:
@@ -266,6 +305,7 @@ def load_scenario(
     engine: str | None = None,
     length_unit: str | None = None,
     coupling: str | None = None,
+    max_steps: int | None = None,
 ) -> Scenario:
     """The scenario file ``path`` (or the defaults) with every given override on top.
 
@@ -294,4 +334,6 @@ def load_scenario(
         sec("experiment")["coupling"] = coupling
     if length_unit is not None:
         sec("actuator")["length_unit"] = length_unit
+    if max_steps is not None:
+        sec("experiment")["max_steps"] = max_steps
     return scenario_from_dict(data, str(path or "flags"), base)

@@ -55,8 +55,10 @@ def _boundary(call) -> int:
         rv = call()
     except click.exceptions.Exit as exc:
         return exc.exit_code
-    except (KeyboardInterrupt, click.exceptions.Abort):
-        click.echo("interrupted", err=True)
+    except (KeyboardInterrupt, click.exceptions.Abort) as exc:
+        cause = exc if isinstance(exc, KeyboardInterrupt) else exc.__cause__  # click wraps it in Abort
+        detail = str(cause) if isinstance(cause, KeyboardInterrupt) else ""
+        click.echo(f"interrupted{': ' + detail if detail and detail != 'interrupted' else ''}", err=True)
         return 130
     except click.ClickException as exc:  # usage errors included: one line, exit 2
         click.echo(f"error: {_one_line(exc.format_message())}", err=True)

@@ -25,6 +25,7 @@ def scenario_options(f):
             click.option("--mass", type=float, help="Plant link masses m1 = m2 [kg]."),
             click.option("--length-unit", type=click.Choice(["m", "cm"]), help="Length unit of the K and B coefficients."),
             click.option("--coupling", type=click.Choice(COUPLINGS), help="Master algorithm (harness engine)."),
+            click.option("--max-steps", type=click.IntRange(min=1), help="Refuse runs of more RK4 steps (default 10^6)."),
         ]
     ):
         f = opt(f)
@@ -32,7 +33,7 @@ def scenario_options(f):
 
 
 def scenario_from_options(scenario, example=None, path_kind=None, path_csv=None, coefficients=None, mass=None,
-                          length_unit=None, coupling=None, engine=None):
+                          length_unit=None, coupling=None, engine=None, max_steps=None):
     """The validated Scenario of SCENARIO and the flags."""
     from ..errors import ScenarioError
     from ..paper import example_path
@@ -44,7 +45,7 @@ def scenario_from_options(scenario, example=None, path_kind=None, path_csv=None,
         scenario = example_path(example)
     return load_scenario(
         scenario, path_kind=path_kind, path_csv=path_csv, coefficients=coefficients, mass=mass,
-        engine=engine, length_unit=length_unit, coupling=coupling,
+        engine=engine, length_unit=length_unit, coupling=coupling, max_steps=max_steps,
     )
 
 

@@ -12,13 +12,14 @@ from .common import scenario_from_options, scenario_options
 @scenario_options
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False))
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("out/pmarm.ssp"), show_default=True)
-def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, fmu_dir, out) -> None:
+def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, fmu_dir, out) -> None:
     """Write the scenario's system as an SSP 1.0 package (FMUs inside)."""
     from ..fmu_cache import ensure_fmus
     from ..paper import paper_system
     from ..ssp import write_ssp
 
-    sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling)
+    sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling,
+                               max_steps=max_steps)
     csv_path = sc.path_csv_file
     fmus = ensure_fmus(fmu_dir, path_csv=csv_path)
     system = paper_system(sc.closed_loop(), fmus, sampled_path_file="path.csv" if csv_path else None)

@@ -16,21 +16,29 @@ from .common import progress_bar, scenario_from_options, scenario_options
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/run"), show_default=True)
-def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, engine, ssp, fmu_dir, no_plots, out) -> None:
+def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, engine, ssp, fmu_dir, no_plots, out) -> None:
     """Run one scenario: OUT/results.csv, OUT/summary.json, OUT/*.png."""
     from ..engines import run_scenario
-    from ..run import run_ssp, write_run
+    from ..interrupts import Interrupted
+    from ..run import check_out_dir, run_ssp, write_run
 
+    sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, engine,
+                               max_steps)
+    check_out_dir(out)
+    loop, described = sc.closed_loop(), sc.model_dump(exclude={"base_dir"})
     cb, close = progress_bar("run")
     try:
-        sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, engine)
         if ssp is not None:
             result, loop, described = run_ssp(ssp, sc, cb)
             label = f"{ssp.name}, m = {loop.plant.arm.m1:g} kg"
         else:
             result = run_scenario(sc, fmu_dir=fmu_dir, progress=cb)
-            loop, described = sc.closed_loop(), sc.model_dump(exclude={"base_dir"})
             label = f"{sc.path_label}, {sc.shoulder.set}/{sc.elbow.set}, m = {loop.plant.arm.m1:g} kg"
+    except Interrupted as exc:
+        if exc.result is not None:
+            write_run(exc.result, loop, described, "", out, plots=False, interrupted=True)
+            exc.args = (f"{exc.args[0]} (partial results in {out})",)
+        raise
     finally:
         close()
     summary = write_run(result, loop, described, f"{label}, {result.engine}", out, plots=not no_plots)

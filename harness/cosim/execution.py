@@ -24,12 +24,16 @@ Coupling semantics (proved by tests/test_master.py with mock slaves):
 * A unit that returns fmi2Discard, fmi2Error or fmi2Fatal stops the run: the result
   keeps the rows computed until then and names the unit, the function, the status,
   the time and the unit's last log message.
+* Ctrl-C (under :func:`harness.interrupts.deferred`) is taken between steps, never inside
+  a unit: the run stops with :class:`harness.interrupts.Interrupted` carrying the rows
+  computed until then.
 """
 from __future__ import annotations
 
 import time
 from typing import Callable
 
+from .. import interrupts
 from ..errors import SlaveError
 from ..results import Result
 from .algorithms import ALGORITHMS, algorithm
@@ -125,7 +129,8 @@ class Master:
         n, t0, h = exp.n_steps, exp.start_time, exp.step
         rec, step = self.recorder, self._algorithm.step
         observe = rec.observe
-        t_now, error = t0, None
+        t_now, error, interrupted = t0, None, False
+        check = interrupts.check
         instantiated: list[Slave] = []
         try:
             transfers = self._initialize(instantiated)
@@ -136,14 +141,20 @@ class Master:
             for k in range(n):
                 t_now = t0 + k * h
                 step(units, transfers, t_now, h, observe, k + 1)
+                check()
                 t_now = t0 + (k + 1) * h
                 if progress is not None:
                     progress(k + 1, n)
             self.loop_seconds = time.perf_counter() - loop_start
         except SlaveError as exc:
-            if exc.time is None:
-                exc = SlaveError(exc.instance, exc.function, exc.status, exc.log, time=t_now)
-            error = str(exc)
+            if interrupts.pending():  # a second Ctrl-C that reached a unit
+                interrupted = True
+            else:
+                if exc.time is None:
+                    exc = SlaveError(exc.instance, exc.function, exc.status, exc.log, time=t_now)
+                error = str(exc)
+        except KeyboardInterrupt:
+            interrupted = True
         finally:
             for s in instantiated:
                 try:
@@ -152,6 +163,9 @@ class Master:
                     pass
             for s in self.slaves.values():
                 s.free()
+        if interrupted:
+            at = f"interrupted at t = {t_now:.6g} s"
+            raise interrupts.Interrupted(at, result=rec.result(t0, h, "harness", at))
         return rec.result(t0, h, "harness", error)
 
 

@@ -54,14 +54,19 @@ class FMUSlave:
         self.variables = model_variables(self.fmu, self.md)
         self._own_dir = unpack_dir is None
         self._dir = Path(tempfile.mkdtemp(prefix=f"pmarm-{name}-")) if unpack_dir is None else Path(unpack_dir)
-        extract(str(self.fmu), str(self._dir))
         self.log: deque[str] = deque(maxlen=log_lines)
-        self._fmu = FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=str(self._dir),
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
+        try:
+            extract(str(self.fmu), str(self._dir))
+            self._fmu = FMU2Slave(
+                guid=self.md.guid,
+                unzipDirectory=str(self._dir),
+                modelIdentifier=self.md.coSimulation.modelIdentifier,
+                instanceName=name,
+            )
+        except BaseException:
+            if self._own_dir:  # nothing left behind on a failed load
+                shutil.rmtree(self._dir, ignore_errors=True)
+            raise
         f = self._fmu._functions  # the raw ctypes functions (no fmpy wrapper)
         self._get_real, self._set_real = f["fmi2GetReal"], f["fmi2SetReal"]
         self._get_int, self._set_int = f["fmi2GetInteger"], f["fmi2SetInteger"]

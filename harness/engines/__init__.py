@@ -16,13 +16,14 @@ with ``error`` set. Add an engine: a module here with those three names, and a l
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 from ..errors import EngineUnavailable, ScenarioError
-from ..results import Result, subsample
+from ..results import Result, first_non_finite, subsample
 
 __all__ = ["ENGINES", "RunRequest", "engine_module", "run_scenario", "run_request"]
 
@@ -67,6 +68,10 @@ def engine_module(name: str):
 def run_request(engine: str, request: RunRequest) -> Result:
     """Run ``request`` on ``engine``; rows every ``request.record_every`` steps."""
     result = engine_module(engine).run(request)
+    if result.error is None:  # an engine that ignores a failed or diverging unit (Ecos does)
+        bad = first_non_finite(result)
+        if bad is not None:
+            result = dataclasses.replace(result, error=bad)
     return subsample(result, request.record_every) if engine != "harness" else result
 
 

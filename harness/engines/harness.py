@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from typing import Callable
 
+from .. import interrupts
 from ..cosim.checks import plan_system
 from ..cosim.execution import Master
 from ..cosim.system import System
@@ -35,6 +36,11 @@ def run_system(
     record_every: int = 1,
 ) -> Result:
     """Check and run ``system`` with our master (fmpy)."""
+    with interrupts.deferred():  # Ctrl-C from here on is taken between steps, never inside a unit
+        return _run(system, algorithm, record, progress, record_every)
+
+
+def _run(system, algorithm, record, progress, record_every) -> Result:
     from ..cosim.fmi import FMUSlave
 
     slaves = {}

@@ -1,0 +1,81 @@
+"""Ctrl-C: every command exits 130, partial results are kept and marked interrupted, and an
+interrupt is never stored as a sample's failure (it is taken between steps, never inside a
+unit). The tests wait on observed state (an unpacked unit, a committed row), not on time."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+LONG = '[path]\nkind = "circle"\n[experiment]\nstop_time = 400.0\n'  # ~10 s of stepping
+
+
+def _start(args, tmp_path) -> subprocess.Popen:
+    env = {**os.environ, "TMPDIR": str(tmp_path / "tmp")}
+    (tmp_path / "tmp").mkdir(exist_ok=True)
+    return subprocess.Popen([sys.executable, "-m", "harness.cli", *args], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for(predicate, proc, what: str, timeout: float = 120.0) -> None:
+    end = time.monotonic() + timeout
+    while not predicate():
+        if proc.poll() is not None:
+            pytest.fail(f"the process ended (rc {proc.returncode}) before {what}: {proc.stderr.read()[-2000:]}")
+        if time.monotonic() > end:
+            proc.kill()
+            pytest.fail(f"no {what} within {timeout} s")
+        time.sleep(0.05)
+
+
+@pytest.mark.integration
+def test_ctrl_c_stops_a_run_with_130_and_keeps_marked_partial_results(tmp_path):
+    (tmp_path / "long.toml").write_text(LONG)
+    proc = _start(["run", "long.toml", "--no-plots", "--out", "out"], tmp_path)
+    # the units are being loaded: from here on the interrupt is deferred to a step boundary
+    _wait_for(lambda: any((tmp_path / "tmp").glob("pmarm-plant-*")), proc, "unpacked plant")
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("interrupted: interrupted at t = ")
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["interrupted"] is True and s["completed"] is False
+    assert "interrupted" in s["error"] and "plant" not in s["error"]  # no unit failure
+    rows = (tmp_path / "out" / "results.csv").read_text().splitlines()
+    assert len(rows) - 1 == s["steps_recorded"] >= 1
+    assert not list((tmp_path / "tmp").glob("pmarm-*")), "unpack folders left behind"
+
+
+def _rows(store: Path) -> list[tuple]:
+    if not store.exists():
+        return []
+    with sqlite3.connect(store) as db:
+        try:
+            return db.execute("select sample_id, status, error from samples").fetchall()
+        except sqlite3.OperationalError:
+            return []
+
+
+@pytest.mark.integration
+def test_ctrl_c_in_an_in_process_sweep_stores_no_false_row(tmp_path):
+    args = ["sweep", "--samples", "40", "--spread", "0.1", "--engine", "harness", "--workers", "0",
+            "--paths", "circle", "--no-plots", "--out", "o"]
+    proc = _start(args, tmp_path)
+    store = tmp_path / "o" / "sweep.sqlite"
+    _wait_for(lambda: len(_rows(store)) >= 2, proc, "two committed rows", timeout=300)
+    proc.send_signal(signal.SIGINT)  # most likely inside the next row's FMU calls
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    rows = _rows(store)
+    assert 2 <= len(rows) < 40
+    assert [r for r in rows if r[1] != "ok"] == []  # nothing stored as failed
