@@ -557,6 +557,8 @@ def read_path_csv(file: str | os.PathLike) -> SampledPath:
             lines = [(i, line) for i, line in enumerate(fh, 1) if line.strip() and not line.lstrip().startswith("#")]
     except OSError as exc:
         raise ParameterError(f"cannot read the sampled path {os.fspath(file)!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"sampled path {os.fspath(file)!r} is not a text file (a t,x,y CSV was expected)") from None
     if not lines:
         raise ParameterError(f"sampled path {os.fspath(file)!r} is empty: expected a header t,x,y and samples")
     header = [h.strip().lower() for h in next(csv.reader([lines[0][1]]))]

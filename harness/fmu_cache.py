@@ -13,6 +13,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from .archives import check_archive
 from .errors import FmuError
 from .paper import FMU_FILES
 
@@ -51,6 +52,8 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
         missing = [str(p) for p in paths.values() if not p.is_file()]
         if missing:
             raise FmuError(f"FMU(s) not found: {', '.join(missing)} (run 'pmarm build --out {fmu_dir}')")
+        for p in paths.values():
+            check_archive(p, "modelDescription.xml", error=FmuError)
         return paths
     extra = Path(path_csv).read_bytes() if path_csv else b""
     key = _source_digest(extra + (b"shim" if native_shim else b""))

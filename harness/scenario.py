@@ -39,7 +39,7 @@ from pmarm_models.paths import PATH_KINDS, OffsetPath, Path as ModelPath, make_p
 
 from fmus.parameters import read_path_csv
 from pmarm_models.plant import PlantModel
-from pmarm_models.reference import ClosedLoop, Experiment
+from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
 
 from .engines import ENGINES
@@ -94,6 +94,7 @@ _Experiment = _fields_model(
     Experiment,
     extra={
         "engine": (Literal[tuple(ENGINES)], "harness"),  # type: ignore[valid-type]
+        "coupling": (Optional[Literal[COUPLINGS]], None),  # type: ignore[valid-type]
         "record_interval": (Optional[float], None),  # seconds between recorded rows (default: every step)
         "max_steps": (int, MAX_STEPS),  # refuse runs of more RK4 steps (communication steps × substeps)
     },
@@ -313,6 +314,8 @@ def load_scenario(
     set for both joints; mass: m1 = m2 [kg]; engine, length_unit, coupling: as the
     [experiment] / [actuator] keys.
     """
+    if path_kind is not None and path_csv is not None:
+        raise ScenarioError("give either --path or --path-csv, not both")
     data: dict = _read_toml(path) if path is not None else {}
     base = Path(path).parent if path is not None else Path(".")
     sec = lambda name: data.setdefault(name, {})  # noqa: E731

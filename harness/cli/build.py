@@ -19,7 +19,14 @@ def command(out: Path, path_csv: Path | None, native_shim: bool) -> None:
 
     from ..errors import FmuError
 
+    from fmus.parameters import read_path_csv
+
+    from ..run import check_out_dir
+
     try:
+        if path_csv is not None:
+            read_path_csv(path_csv)  # a bad CSV is refused before anything is written
+        check_out_dir(out)
         paths = build_fmus(out, native_shim=native_shim, path_csv=path_csv)
     except (BuildError, ModelError, OSError) as exc:
         raise FmuError(f"build failed: {exc}") from None

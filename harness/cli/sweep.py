@@ -84,12 +84,14 @@ class _Progress:
 @click.option("--masses", help="Comma-separated link masses m1 = m2 [kg] (default: the scenario's).")
 @click.option("--workers", type=int, help="LocalCluster worker processes (default: the core count; 0: in this process, without Dask).")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on an existing Dask scheduler, e.g. tcp://HOST:8786.")
+@click.option("--timeout", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
+              help="Seconds to wait for the scheduler's answer and for its first worker.")
 @click.option("--engine", type=click.Choice(SWEEP_ENGINES), help="Who runs each sample (default: the scenario's, else harness).")
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--retry-failed", is_flag=True, help="Compute the rows stored as failed again.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/sweep"), show_default=True)
-def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, engine, fmu_dir, retry_failed, no_plots, out) -> None:
+def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, timeout, engine, fmu_dir, retry_failed, no_plots, out) -> None:
     """Robustness sweep: random plants around the ideal muscle, each a full co-simulation.
 
     Rows are stored in OUT/sweep.sqlite as they finish; the same command resumes an
@@ -97,7 +99,7 @@ def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, 
     """
     from ..errors import RunStopped
     from ..scenario import load_scenario
-    from ..sweep.execute import run_sweep
+    from ..sweep.execute import cap_workers, run_sweep
     from ..sweep.plan import plan_sweep
 
     progress = _Progress(enabled=True)
@@ -106,6 +108,9 @@ def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, 
         if sc.shoulder.set != "ideal" or sc.elbow.set != "ideal":
             click.echo("note: the sweep draws the plant around the ideal coefficients; [shoulder]/[elbow] are ignored", err=True)
         plan = plan_sweep(sc, samples, spread, seed, paths, masses, engine)
+        workers, note = cap_workers(workers)
+        if note:
+            click.echo(f"warning: {note}", err=True)
         with _sigterm_as_interrupt():
             report = run_sweep(
                 plan,
@@ -116,6 +121,7 @@ def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, 
                 progress=progress,
                 plots=not no_plots,
                 retry_failed=retry_failed,
+                timeout=timeout,
             )
     except KeyboardInterrupt:
         click.echo(f"interrupted: finished rows are kept in {out / STORE_NAME}; run the same command to resume", err=True)

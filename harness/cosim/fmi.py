@@ -28,18 +28,28 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from ..errors import STATUS_LABELS, SlaveError
+from ..archives import check_archive
+from ..errors import STATUS_LABELS, FmuError, SlaveError
 from .slave import VariableInfo, variable_infos
 
-__all__ = ["FMUSlave", "model_variables", "read_model_description"]
+__all__ = ["FMUSlave", "model_variables", "read_model_description", "read_fmu_description"]
 
 _OK_OR_WARNING = 1
 _FATAL = 4
 
 
+def read_fmu_description(fmu: Path, validate: bool = True):
+    """fmpy's ModelDescription of a checked FMU archive; FmuError naming the file otherwise."""
+    check_archive(fmu, "modelDescription.xml", error=FmuError)
+    try:
+        return read_model_description(str(fmu), validate=validate)
+    except Exception as exc:  # fmpy raises lxml's, zipfile's or its own errors
+        raise FmuError(f"{fmu}: its modelDescription.xml cannot be read ({type(exc).__name__})") from None
+
+
 def model_variables(fmu: Path, model_description=None) -> dict[str, VariableInfo]:
     """name → VariableInfo for every variable of the FMU, with feedthrough deps."""
-    return variable_infos(model_description or read_model_description(str(fmu)))
+    return variable_infos(model_description or read_fmu_description(fmu))
 
 
 class FMUSlave:
@@ -48,7 +58,7 @@ class FMUSlave:
     def __init__(self, name: str, fmu: Path, unpack_dir: Path | None = None, log_lines: int = 20):
         self.name = name
         self.fmu = Path(fmu)
-        self.md = read_model_description(str(self.fmu))
+        self.md = read_fmu_description(self.fmu)
         if self.md.coSimulation is None:
             raise SlaveError(name, "read_model_description", None, f"{self.fmu} has no co-simulation interface")
         self.variables = model_variables(self.fmu, self.md)

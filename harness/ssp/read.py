@@ -8,6 +8,7 @@ from pathlib import Path, PurePosixPath
 from lxml import etree
 
 from ..cosim.system import Component, Connection, ExperimentSetup, System
+from ..archives import safe_extract
 from ..errors import SspError
 from .common import FMU_TYPE, NS_OSP, NS_SSC, NS_SSD, NS_SSV, OSP_ANNOTATION_TYPE, SSD_NAME, parse_value, q
 
@@ -117,15 +118,6 @@ def _binding_parameter_set(binding, load):
     return ps
 
 
-def _safe_extract(z: zipfile.ZipFile, dest: Path) -> None:
-    dest = dest.resolve()
-    for info in z.infolist():
-        target = (dest / info.filename).resolve()
-        if dest != target and dest not in target.parents:
-            raise SspError(f"unsafe path in SSP archive: {info.filename!r}")
-    z.extractall(dest)
-
-
 def read_ssp(path: Path, workdir: Path) -> System:
     """Read the SSP at ``path``: extract it into ``workdir`` and return its System.
 
@@ -143,10 +135,11 @@ def read_ssp(path: Path, workdir: Path) -> System:
     if path.is_dir():
         shutil.copytree(path, workdir, dirs_exist_ok=True)
     else:
-        with zipfile.ZipFile(path) as z:
-            _safe_extract(z, workdir)
+        safe_extract(path, workdir, required=SSD_NAME, error=SspError)
     ssd_path = workdir / SSD_NAME
-    root = etree.parse(str(ssd_path)).getroot()
+    if not ssd_path.is_file():
+        raise SspError(f"{path}: no {SSD_NAME}")
+    root = _parse_xml(ssd_path, f"{path}: {SSD_NAME}")
     _check_version(root)
     system = root.find(q(NS_SSD, "System"))
     if system is None:
@@ -155,6 +148,27 @@ def read_ssp(path: Path, workdir: Path) -> System:
         raise SspError("system-level ssd:ParameterBindings are not supported (libcosim and Ecos ignore them)")
 
     return System(components=_components(system, ssd_path.parent), connections=_connections(system), experiment=_experiment(root))
+
+
+def _parse_xml(file: Path, what: str):
+    """The root element of an XML file; SspError naming ``what`` (never the content)."""
+    try:
+        return etree.parse(str(file), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
+    except etree.XMLSyntaxError as exc:
+        raise SspError(f"{what}: not well-formed XML (line {exc.lineno})") from None
+
+
+def _component_file(base: Path, source: str | None, name: str) -> Path:
+    """The FMU a component names: a relative path inside the package that exists."""
+    if not source:
+        raise SspError(f"component {name!r} has no source")
+    parts = PurePosixPath(source.replace("\\", "/")).parts
+    if source.startswith(("/", "\\")) or ":" in parts[0] or ".." in parts:
+        raise SspError(f"component {name!r}: source {source!r} must be a path inside the SSP")
+    fmu = (base / source).resolve()
+    if not fmu.is_file():
+        raise SspError(f"component {name!r}: source {source!r} is not in the SSP")
+    return fmu
 
 
 def _components(system, base: Path) -> tuple[Component, ...]:
@@ -170,7 +184,7 @@ def _components(system, base: Path) -> tuple[Component, ...]:
         ctype = el.get("type", FMU_TYPE)
         if ctype != FMU_TYPE:
             raise SspError(f"{name}: component type {ctype} is not supported")
-        fmu = (base / el.get("source")).resolve()
+        fmu = _component_file(base, el.get("source"), name)
         start_values: dict[str, float | int | bool | str] = {}
         for b in el.iterfind(f"{q(NS_SSD, 'ParameterBindings')}/{q(NS_SSD, 'ParameterBinding')}"):
             if b.find(f"{q(NS_SSD, 'ParameterValues')}") is None and b.get("source") is None:

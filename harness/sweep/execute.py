@@ -34,12 +34,13 @@ from ..errors import StoreMismatch, SweepError
 from .analysis import analyze, write_outputs
 from .plan import PATH_CSV, Job, RowSpec, SweepPlan
 from .store import STORE_NAME, SweepStore
+from .cluster import CONNECT_TIMEOUT_S, dask_client, probe_scheduler
+from .store import remove_store
 from .worker import files_plugin, materialize, run_on_worker, simulate_row, warm_up
 
-__all__ = ["SweepReport", "run_sweep", "default_workers", "CONNECT_TIMEOUT_S"]
+__all__ = ["SweepReport", "run_sweep", "default_workers", "cap_workers", "CONNECT_TIMEOUT_S"]
 
 TASK_RETRIES = 1  # re-runs of a task that raised (infrastructure, not simulation, errors)
-CONNECT_TIMEOUT_S = 10.0
 
 log = logging.getLogger(__name__)
 
@@ -80,49 +81,15 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-# A worker's event loop wakes for the statistical profiler (every 10 ms), its tick (20 ms)
-# and monitors; each wake takes the GIL from the simulation. A sweep needs none of them
-# often (on this 2-core machine rows ran up to ~20 % slower in a worker with the
-# defaults; noisy, but never faster).
-_QUIET_WORKERS = {
-    "distributed.worker.profile.enabled": False,
-    "distributed.admin.tick.interval": "1s",
-    "distributed.admin.system-monitor.interval": "5s",
-    "distributed.worker.memory.monitor-interval": "1s",
-}
+MAX_WORKERS_PER_CORE = 4
 
 
-@contextmanager
-def _dask_client(workers: int, scheduler: str | None):
-    """A Client on a fresh LocalCluster (closed on every path), or on ``scheduler``."""
-    import distributed  # before dask.config.set: distributed's defaults must be loaded
-    import dask
-
-    if scheduler:
-        try:
-            client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise SweepError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-        with client:
-            try:
-                client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
-            except TimeoutError:
-                raise SweepError(f"the Dask scheduler at {scheduler} has no workers") from None
-            yield client
-        return
-    with dask.config.set(_QUIET_WORKERS), distributed.LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        # the scheduler's plain HTTP endpoint (health, metrics; no dashboard): loopback, any port
-        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-        # CRITICAL: a simultaneous shutdown makes workers log heartbeat errors (dask/distributed
-        # #7105, #9032); every failure that matters reaches us through the futures
-        silence_logs=logging.CRITICAL,
-    ) as cluster, distributed.Client(cluster, set_as_default=False) as client:
-        yield client
+def cap_workers(workers: int | None) -> tuple[int | None, str | None]:
+    """(workers, a note when capped): more than 4 local workers per core only thrash."""
+    limit = MAX_WORKERS_PER_CORE * default_workers()
+    if isinstance(workers, int) and not isinstance(workers, bool) and workers > limit:
+        return limit, f"--workers {workers} is more than {MAX_WORKERS_PER_CORE} per core: using {limit}"
+    return workers, None
 
 
 def _payload_files(plan: SweepPlan, fmu_dir: Path | None) -> dict[str, bytes]:
@@ -163,6 +130,7 @@ def run_sweep(
     on_row: Callable[[RowSpec, dict], None] | None = None,
     fault: Callable[[RowSpec], RowSpec] | None = None,
     retry_failed: bool = False,
+    timeout: float = CONNECT_TIMEOUT_S,
 ) -> SweepReport:
     """Compute the rows of ``plan`` that ``out``/sweep.sqlite lacks; write the summary.
 
@@ -173,8 +141,10 @@ def run_sweep(
     on_row(spec, outcome): called after each row is committed (tests use it to
     interrupt). fault: a test's hook, applied on the worker (see :class:`Job`).
     retry_failed: compute the rows stored as failed again (e.g. after fixing an FMU).
+    timeout: seconds to wait for a scheduler's answer and for its first worker.
 
-    Raises SweepError before any work (bad store, no scheduler); KeyboardInterrupt
+    Raises SweepError before any work (bad store, no scheduler, a silent one); a store
+    this call created is removed again when no row was stored. KeyboardInterrupt
     propagates after the cluster and the store are closed, every finished row stored.
     """
     out = Path(out)
@@ -184,18 +154,30 @@ def run_sweep(
         workers = default_workers()
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise SweepError(f"--workers must be a whole number >= 0, got {workers!r}")
+    if not (isinstance(timeout, (int, float)) and timeout > 0):
+        raise SweepError(f"--timeout must be a positive number of seconds, got {timeout!r}")
+    if scheduler:
+        probe_scheduler(scheduler, timeout)  # before any file: a silent or absent scheduler writes nothing
     report = SweepReport(out=out, summary={})
-    with SweepStore(out / STORE_NAME) as store:
-        try:
-            store.claim(plan.identity())
-        except StoreMismatch as exc:
-            raise SweepError(str(exc)) from None
-        finished = store.finished_keys(("ok",) if retry_failed else ("ok", "failed"))
-        todo = [s for s in plan.rows() if s.key not in finished]
-        report.skipped = plan.n_rows - len(todo)
-        if todo:
-            _execute(plan, todo, store, report, _Options(workers, scheduler, fmu_dir, on_row, progress, fault))
-        rows = store.rows(plan.keys())
+    store_path = out / STORE_NAME
+    created = not store_path.exists()
+    try:
+        with SweepStore(store_path) as store:
+            try:
+                store.claim(plan.identity())
+            except StoreMismatch as exc:
+                raise SweepError(str(exc)) from None
+            finished = store.finished_keys(("ok",) if retry_failed else ("ok", "failed"))
+            todo = [s for s in plan.rows() if s.key not in finished]
+            report.skipped = plan.n_rows - len(todo)
+            if todo:
+                opt = _Options(workers, scheduler, fmu_dir, on_row, progress, fault, timeout)
+                _execute(plan, todo, store, report, opt)
+            rows = store.rows(plan.keys())
+    except BaseException:
+        if created and report.computed == 0:
+            remove_store(store_path)
+        raise
     report.summary = analyze(rows, plan)
     write_outputs(out, report.summary, rows, plan, plots)
     return report
@@ -209,6 +191,7 @@ class _Options:
     on_row: Callable | None
     progress: Callable | None
     fault: Callable | None
+    timeout: float
 
 
 def _execute(plan, todo, store, report, opt: _Options) -> None:
@@ -248,7 +231,7 @@ def _execute(plan, todo, store, report, opt: _Options) -> None:
 
     token = uuid.uuid4().hex[:8]  # this run's: task keys and plugin never meet another sweep's
     plugin = f"pmarm-sweep-{hashlib.sha256(b''.join(files.values())).hexdigest()[:12]}-{token}" if files else None
-    with _dask_client(workers, scheduler) as client:
+    with dask_client(workers, scheduler, opt.timeout) as client:
         registered = False
         try:
             if plugin is not None:

@@ -156,13 +156,13 @@ class SweepPlan:
         }
 
 
-def _parse_list(text: str | Sequence | None) -> list[str] | None:
+def _parse_list(text: str | Sequence | None, flag: str) -> list[str] | None:
     if text is None:
         return None
     items = text.split(",") if isinstance(text, str) else list(text)
     out = [str(x).strip() for x in items]
     if not out or any(not x for x in out):
-        raise SweepError(f"expected a comma-separated list, got {text!r}")
+        raise SweepError(f"{flag}: expected a comma-separated list, got {text!r}")
     return out
 
 
@@ -196,14 +196,14 @@ def plan_sweep(
             raise SweepError(f"cannot read the path CSV {csv_file}: {exc.strerror}") from None
         csv_label = "csv:" + csv_file.name
 
-    path_list = _parse_list(paths)
+    path_list = _parse_list(paths, "--paths")
     if path_list is None:
         path_list = [csv_label or scenario.path.kind or "spline"]
     else:
         bad = [p for p in path_list if p not in PATH_KINDS]
         if bad:
             raise SweepError(f"unknown path {bad[0]!r} in --paths: expected {', '.join(PATH_KINDS)}")
-    mass_list = _parse_list(masses)
+    mass_list = _parse_list(masses, "--masses")
     if mass_list is None:
         arm = scenario.closed_loop().plant.arm
         if arm.m1 != arm.m2:
@@ -241,7 +241,25 @@ def plan_sweep(
             for m in plan.masses:
                 data = scenario_data(job, RowSpec(0, p, m, nominal))
                 try:
-                    scenario_from_dict(data, f"sweep ({p}, {m:g} kg)", tmp)
+                    loop = scenario_from_dict(data, f"sweep ({p}, {m:g} kg)", tmp).closed_loop()
                 except ScenarioError as exc:
                     raise SweepError(str(exc)) from None
+            _refuse_certain_failure(p, loop)  # the path and the window are the same for every mass
     return plan
+
+
+def _refuse_certain_failure(path_label: str, loop) -> None:
+    """SweepError when every sample must fail: no row after the transient, or a path that
+    leaves the arm's reach (the reference is the same for every plant)."""
+    from pmarm_models.errors import ModelError
+    from pmarm_models.paths import joint_reference
+
+    e = loop.experiment
+    if e.stop_time <= e.transient + 1e-12:
+        raise SweepError(f"stop_time {e.stop_time:g} s ends within the transient ({e.transient:g} s): "
+                         "no sample would have a late error")
+    for k in range(e.n_steps + 1):
+        try:
+            joint_reference(loop.path, e.time(k), loop.plant.arm)
+        except ModelError as exc:
+            raise SweepError(f"path {path_label}: {exc}; every sample would fail") from None

@@ -27,7 +27,7 @@ from typing import Iterable, Mapping
 
 from pmarm_models.muscle import IDEAL
 
-from ..errors import StoreMismatch
+from ..errors import StoreMismatch, SweepError
 
 __all__ = [
     "STORE_NAME",
@@ -40,6 +40,7 @@ __all__ = [
     "STATUSES",
     "StoreMismatch",
     "SweepStore",
+    "remove_store",
 ]
 
 STORE_NAME = "sweep.sqlite"
@@ -78,6 +79,12 @@ _COLUMNS = (
 COLUMN_NAMES = tuple(n for n, _ in _COLUMNS)
 
 
+def remove_store(path: Path) -> None:
+    """Remove a store file and its WAL companions (a store this run created and never used)."""
+    for suffix in ("", "-wal", "-shm"):
+        Path(f"{path}{suffix}").unlink(missing_ok=True)
+
+
 def _first_difference(stored, given, where: str = "") -> str | None:
     """Where two JSON-like values first differ ("experiment.stop_time: 5.0 vs 3.0")."""
     if isinstance(stored, dict) and isinstance(given, dict):
@@ -101,15 +108,23 @@ class SweepStore:
 
     def __init__(self, path: Path):
         self.path = Path(path)
+        if self.path.exists() and not self.path.is_file():
+            raise SweepError(f"{self.path}: not a file (a sweep store was expected)")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(str(self.path), timeout=30.0)
-        self._db.row_factory = sqlite3.Row
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")  # WAL: durable at each checkpoint, never corrupt
-        cols = ", ".join(f"{n} {t}" for n, t in _COLUMNS)
-        with self._db:
-            self._db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-            self._db.execute(f"CREATE TABLE IF NOT EXISTS samples ({cols}, PRIMARY KEY (sample_id, path, mass))")
+        try:
+            self._db.row_factory = sqlite3.Row
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")  # WAL: durable at each checkpoint, never corrupt
+            cols = ", ".join(f"{n} {t}" for n, t in _COLUMNS)
+            with self._db:
+                self._db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+                self._db.execute(f"CREATE TABLE IF NOT EXISTS samples ({cols}, PRIMARY KEY (sample_id, path, mass))")
+            self.meta()
+        except (sqlite3.DatabaseError, ValueError) as exc:  # not a database, or not ours
+            self._db.close()
+            raise SweepError(f"{self.path}: not a readable pmarm sweep store ({type(exc).__name__}); "
+                             "give another --out or remove the file") from None
 
     # -- lifecycle -----------------------------------------------------------------
     def close(self) -> None:
