@@ -1,0 +1,214 @@
+"""The monolithic closed loop (the oracle for FMU exchange) and its metrics.
+
+Semantics, identical to the co-simulation of the three FMUs (harness.master):
+at each communication point t_k = t0 + k h the trajectory gives the reference at t_k,
+the plant its state at t_k, and the controller computes Δp_k from them with the
+inflation status of its own earlier commands (c_{-1} = 0); the command is held over
+[t_k, t_{k+1}] while the plant integrates with RK4.
+
+coupling = "gauss-seidel" (the default): the plant receives Δp_k at t_k, no delay.
+coupling = "jacobi": every unit steps from t_k with the inputs transferred at the end of
+the previous step, so the plant receives the controller's output as it was read after
+the controller's previous step: d_{k+1} = law(inputs of t_k, the controller's
+inflation status after committing c_k); d_0 = c_0 from the initialization. A one-step
+delay.
+
+Rows of the time series are the values delivered at t_k (k = 0..N): the state, the
+reference, the command applied over [t_k, t_{k+1}] and the pressures and torques under
+it. At t_N the command is what the controller would apply next.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .actuation import INITIAL_DIRECTION, ActuatorParameters, update_direction
+from .arm import ArmParameters
+from .equilibrium import THETA_EQ, nominal_pressures
+from .errors import NonFiniteStateError, ParameterError
+from .muscle import P_MAX_KPA, P_MIN_KPA, coefficient_set
+from .paths import Path, joint_reference, make_path
+from .plant import PlantModel, State
+from .sliding_mode import ControllerModel, SlidingModeParameters, control_law
+
+__all__ = ["COUPLINGS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "metrics"]
+
+COUPLINGS = ("gauss-seidel", "jacobi")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Time grid and evaluation window.
+
+    stop_time [s], step: communication step h [s], substeps: RK4 steps per h,
+    transient [s]: errors count from t ≥ transient, coupling: see the module docstring.
+    """
+
+    start_time: float = 0.0
+    stop_time: float = 5.0
+    step: float = 0.01
+    substeps: int = 1
+    transient: float = 1.0
+    coupling: str = "gauss-seidel"
+
+    def __post_init__(self) -> None:
+        if not (self.step > 0 and math.isfinite(self.step)):
+            raise ParameterError(f"step must be positive, got {self.step!r}")
+        if not (self.stop_time > self.start_time):
+            raise ParameterError(f"stop_time must exceed start_time {self.start_time}, got {self.stop_time!r}")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ParameterError(f"substeps must be a whole number >= 1, got {self.substeps!r}")
+        if self.coupling not in COUPLINGS:
+            raise ParameterError(f"coupling must be one of {', '.join(COUPLINGS)}, got {self.coupling!r}")
+        n = (self.stop_time - self.start_time) / self.step
+        if abs(n - round(n)) > 1e-6:
+            raise ParameterError(
+                f"stop_time - start_time = {self.stop_time - self.start_time} s is not a whole number of steps of {self.step} s"
+            )
+
+    @property
+    def n_steps(self) -> int:
+        return int(round((self.stop_time - self.start_time) / self.step))
+
+    def time(self, k: int) -> float:
+        """t_k = t0 + k h (integer step counting, no drift)."""
+        return self.start_time + k * self.step
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """One closed-loop experiment: the actual plant, the controller and the path."""
+
+    plant: PlantModel
+    controller: SlidingModeParameters
+    model: ControllerModel
+    path: Path
+    experiment: Experiment = field(default_factory=Experiment)
+    initial_state: State | None = None  # None: at rest on the path's first point
+
+
+def paper_loop(
+    path: str | Path = "spline",
+    coefficients: str = "set1",
+    mass: float = 10.0,
+    length_unit: str = "m",
+    controller_mass: float = 10.0,
+    experiment: Experiment | None = None,
+    controller: SlidingModeParameters | None = None,
+) -> ClosedLoop:
+    """A Section VI experiment: plant with Table I ``coefficients`` and link masses
+    ``mass``; the controller's model has ideal coefficients and ``controller_mass``;
+    nominal pressures from Section IV with the controller's model."""
+    s, e = coefficient_set(coefficients, length_unit)
+    si, ei = coefficient_set("ideal", length_unit)
+    model_arm = ArmParameters(m1=controller_mass, m2=controller_mass)
+    model_act = ActuatorParameters(shoulder=si, elbow=ei)
+    nominal = nominal_pressures(model_arm, model_act, THETA_EQ)
+    plant = PlantModel(ArmParameters(m1=mass, m2=mass), ActuatorParameters(shoulder=s, elbow=e), nominal)
+    return ClosedLoop(
+        plant=plant,
+        controller=controller or SlidingModeParameters(),
+        model=ControllerModel(model_arm, model_act, nominal),
+        path=make_path(path) if isinstance(path, str) else path,
+        experiment=experiment or Experiment(),
+    )
+
+
+def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
+    """Run the closed loop; columns: time, the signals of ``pmarm_models.signals``,
+    and e1, e2 (θ − θ*). Raises WorkspaceError / NonFiniteStateError with the time."""
+    exp, plant, ctrl, model = loop.experiment, loop.plant, loop.controller, loop.model
+    arm_ref = plant.arm  # the reference uses the true link lengths (known exactly)
+    names = (
+        "time theta1_ref theta2_ref dtheta1_ref dtheta2_ref ddtheta1_ref ddtheta2_ref x_ref y_ref "
+        "theta1 theta2 dtheta1 dtheta2 x y P_bs P_ts P_be P_te tau_s tau_e dp_s dp_e sigma1 sigma2 k1 k2 e1 e2"
+    ).split()
+    out: dict[str, list[float]] = {n: [] for n in names}
+
+    t0 = exp.time(0)
+    p0, ref0 = joint_reference(loop.path, t0, arm_ref)
+    s: State = loop.initial_state or (ref0.theta[0], ref0.theta[1], 0.0, 0.0)
+    c_dir = INITIAL_DIRECTION  # controller's own status, from its own commands
+    c_prev = (0.0, 0.0)
+    p_dir = INITIAL_DIRECTION  # plant's status, from the commands it receives
+    p_prev = (0.0, 0.0)
+    delivered = None  # jacobi: what the plant receives next
+    jacobi = exp.coupling == "jacobi"
+
+    for k in range(exp.n_steps + 1):
+        t = exp.time(k)
+        p, ref = (p0, ref0) if k == 0 else joint_reference(loop.path, t, arm_ref)
+        theta, dtheta = (s[0], s[1]), (s[2], s[3])
+        u = control_law(theta, dtheta, ref, ctrl, model, c_dir)
+        if not all(math.isfinite(v) for v in u.dp):
+            raise NonFiniteStateError(f"the controller command became non-finite at t = {t:.6g} s: {u.dp}")
+        if jacobi:
+            applied = u.dp if delivered is None else delivered
+        else:
+            applied = u.dp
+        # the controller commits c_k; its status follows its own commands
+        c_dir = update_direction(c_prev, u.dp, c_dir)
+        c_prev = u.dp
+        if jacobi:
+            delivered = control_law(theta, dtheta, ref, ctrl, model, c_dir).dp
+        p_dir = update_direction(p_prev, applied, p_dir)
+        p_prev = applied
+        y = plant.outputs(s, applied, p_dir)
+        for name, v in (
+            ("time", t),
+            ("theta1_ref", ref.theta[0]), ("theta2_ref", ref.theta[1]),
+            ("dtheta1_ref", ref.dtheta[0]), ("dtheta2_ref", ref.dtheta[1]),
+            ("ddtheta1_ref", ref.ddtheta[0]), ("ddtheta2_ref", ref.ddtheta[1]),
+            ("x_ref", p.x), ("y_ref", p.y),
+            ("theta1", s[0]), ("theta2", s[1]), ("dtheta1", s[2]), ("dtheta2", s[3]),
+            ("x", y.x), ("y", y.y),
+            ("P_bs", y.P[0]), ("P_ts", y.P[1]), ("P_be", y.P[2]), ("P_te", y.P[3]),
+            ("tau_s", y.tau[0]), ("tau_e", y.tau[1]),
+            ("dp_s", applied[0]), ("dp_e", applied[1]),
+            ("sigma1", u.sigma[0]), ("sigma2", u.sigma[1]), ("k1", u.k[0]), ("k2", u.k[1]),
+            ("e1", u.error[0]), ("e2", u.error[1]),
+        ):
+            out[name].append(v)
+        if k == exp.n_steps:
+            break
+        try:
+            s = plant.step(s, applied, p_dir, exp.step, exp.substeps)
+        except NonFiniteStateError as exc:
+            raise NonFiniteStateError(f"{exc} during the step from t = {t:.6g} s") from None
+    return out
+
+
+def metrics(
+    time,
+    e1,
+    e2,
+    pressures: dict[str, list[float]] | list,
+    transient: float,
+    bound: tuple[float, float],
+) -> dict:
+    """Section VI metrics from error and pressure series.
+
+    pressures: the four pressure series (any iterable of series). Returns
+    max_error_after_transient_rad, max_error_rad, transient_s, pressure_min_kPa,
+    pressure_max_kPa, within_bound (late error ≤ bound for both joints),
+    elbow_error_exceeds_shoulder, pressures_in_band.
+    """
+    series = list(pressures.values()) if isinstance(pressures, dict) else list(pressures)
+    late = [i for i, t in enumerate(time) if t >= transient - 1e-9]
+    if not late:
+        raise ParameterError(f"transient {transient} s leaves no samples (run ends at {time[-1]} s)")
+    late1 = max(abs(e1[i]) for i in late)
+    late2 = max(abs(e2[i]) for i in late)
+    pmin = min(min(s) for s in series)
+    pmax = max(max(s) for s in series)
+    return {
+        "max_error_after_transient_rad": [late1, late2],
+        "max_error_rad": [max(abs(v) for v in e1), max(abs(v) for v in e2)],
+        "transient_s": transient,
+        "error_bound_rad": list(bound),
+        "pressure_min_kPa": pmin,
+        "pressure_max_kPa": pmax,
+        "within_bound": bool(late1 <= bound[0] and late2 <= bound[1]),
+        "elbow_error_exceeds_shoulder": bool(late2 > late1),
+        "pressures_in_band": bool(pmin >= P_MIN_KPA and pmax <= P_MAX_KPA),
+    }

@@ -1,0 +1,182 @@
+"""Section V (5.3)–(5.11): the two-input sliding-mode law with boundary layers.
+
+σ_i = θ̃̇_i + μ_i θ̃_i (5.3), θ̇_ri = θ̇*_i − μ_i θ̃_i (5.4), θ̈_r = θ̈* − μ θ̃̇, and
+Δp = Ĝ⁻¹(θ̈_r − â − [k_i sat(σ_i/Γ_i)])  (5.10), sat from (5.11). â, Ĝ are
+(3.9)–(3.10) evaluated with the controller's own model.
+
+Gains: "fixed" k_i (Section VI: k = 50), or "bound": each step, solve (5.9) for
+[k1, k2]. The printed (5.7)–(5.9) carry index and sign typos; the form used here is
+Slotine's, from which they are derived:
+(1 − δ_ii) k_i − Σ_{j≠i} δ_ij k_j = A_i + Σ_j δ_ij |θ̈_rj − â_j| + η_i,
+an M-matrix system whose solution is nonnegative when the spectral radius of
+[δ_ij] is below 1 (Frobenius–Perron); with the paper's diagonal δ the sign question
+does not arise. The gains then satisfy (5.8) with equality plus η.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .actuation import ActuatorParameters, Direction, NominalPressures, drift_and_gain
+from .arm import ArmParameters
+from .errors import ModelError, ParameterError
+from .linalg2 import Mat2, Vec2, solve2
+
+__all__ = [
+    "GAIN_MODES",
+    "SlidingModeParameters",
+    "ControllerModel",
+    "JointReference",
+    "ControlOutput",
+    "sat",
+    "sliding_variables",
+    "bound_gains",
+    "control_law",
+]
+
+GAIN_MODES = ("fixed", "bound")
+
+
+@dataclass(frozen=True)
+class SlidingModeParameters:
+    """Design parameters of Section V/VI.
+
+    mu1, mu2: surface slopes μ [1/s]; Gamma1, Gamma2: boundary-layer widths Γ [rad/s];
+    gain_mode: "fixed" (k1, k2 [rad/s²]) or "bound" ((5.9) from A [rad/s²], δ [-],
+    eta [rad/s²]).
+    """
+
+    mu1: float = 5.0
+    mu2: float = 5.0
+    Gamma1: float = 1.0
+    Gamma2: float = 1.0
+    gain_mode: str = "fixed"
+    k1: float = 50.0
+    k2: float = 50.0
+    A1: float = 12.5
+    A2: float = 15.0
+    delta11: float = 0.5
+    delta12: float = 0.0
+    delta21: float = 0.0
+    delta22: float = 0.5
+    eta1: float = 0.1
+    eta2: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.gain_mode not in GAIN_MODES:
+            raise ParameterError(f"gain_mode must be 'fixed' or 'bound', got {self.gain_mode!r}")
+        for name in ("mu1", "mu2", "Gamma1", "Gamma2"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ParameterError(f"{name} must be positive and finite, got {v!r}")
+        for name in ("k1", "k2", "A1", "A2", "delta11", "delta12", "delta21", "delta22", "eta1", "eta2"):
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise ParameterError(f"{name} must be >= 0 and finite, got {v!r}")
+        if self.gain_mode == "bound":
+            d = self.delta
+            if not (d[0][0] < 1 and d[1][1] < 1):
+                raise ParameterError(f"delta11 and delta22 must be < 1 for (5.9), got {d[0][0]}, {d[1][1]}")
+            # M = I - delta is an M-matrix iff its determinant is positive (2x2, diag > 0)
+            if (1 - d[0][0]) * (1 - d[1][1]) - d[0][1] * d[1][0] <= 0:
+                raise ParameterError(
+                    f"(5.9) has no nonnegative solution: spectral radius of delta {d} must be < 1"
+                )
+
+    @property
+    def mu(self) -> Vec2:
+        return (self.mu1, self.mu2)
+
+    @property
+    def Gamma(self) -> Vec2:
+        return (self.Gamma1, self.Gamma2)
+
+    @property
+    def delta(self) -> Mat2:
+        return ((self.delta11, self.delta12), (self.delta21, self.delta22))
+
+    @property
+    def error_bound(self) -> Vec2:
+        """Predicted tracking precision Γ_i/μ_i [rad] (5.14)."""
+        return (self.Gamma1 / self.mu1, self.Gamma2 / self.mu2)
+
+
+@dataclass(frozen=True)
+class ControllerModel:
+    """What the controller believes: its arm (masses), muscles and nominal pressures."""
+
+    arm: ArmParameters
+    act: ActuatorParameters
+    nominal: NominalPressures
+
+
+@dataclass(frozen=True)
+class JointReference:
+    """θ*, θ̇*, θ̈* [rad, rad/s, rad/s²]."""
+
+    theta: Vec2
+    dtheta: Vec2
+    ddtheta: Vec2
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """Δp [kPa], σ [rad/s], the gains used k [rad/s²], tracking error θ̃ [rad]."""
+
+    dp: Vec2
+    sigma: Vec2
+    k: Vec2
+    error: Vec2
+
+
+def sat(y: float) -> float:
+    """(5.11): y for |y| ≤ 1, sgn(y) otherwise."""
+    if y > 1.0:
+        return 1.0
+    if y < -1.0:
+        return -1.0
+    return y
+
+
+def sliding_variables(theta: Vec2, dtheta: Vec2, ref: JointReference, mu: Vec2):
+    """(θ̃, θ̃̇, σ) with σ_i = θ̃̇_i + μ_i θ̃_i (5.3)."""
+    e = (theta[0] - ref.theta[0], theta[1] - ref.theta[1])
+    de = (dtheta[0] - ref.dtheta[0], dtheta[1] - ref.dtheta[1])
+    sigma = (de[0] + mu[0] * e[0], de[1] + mu[1] * e[1])
+    return e, de, sigma
+
+
+def bound_gains(ddtheta_r: Vec2, a_hat: Vec2, p: SlidingModeParameters) -> Vec2:
+    """[k1, k2] solving (5.9) (Slotine's form, see the module docstring)."""
+    d = p.delta
+    u = (abs(ddtheta_r[0] - a_hat[0]), abs(ddtheta_r[1] - a_hat[1]))
+    rhs = (
+        p.A1 + d[0][0] * u[0] + d[0][1] * u[1] + p.eta1,
+        p.A2 + d[1][0] * u[0] + d[1][1] * u[1] + p.eta2,
+    )
+    M = ((1 - d[0][0], -d[0][1]), (-d[1][0], 1 - d[1][1]))
+    return solve2(M, rhs)
+
+
+def control_law(
+    theta: Vec2,
+    dtheta: Vec2,
+    ref: JointReference,
+    p: SlidingModeParameters,
+    model: ControllerModel,
+    direction: Direction,
+) -> ControlOutput:
+    """Δp of (5.10) for the measured state (θ, θ̇) and the reference."""
+    e, de, sigma = sliding_variables(theta, dtheta, ref, p.mu)
+    ddtheta_r = (ref.ddtheta[0] - p.mu1 * de[0], ref.ddtheta[1] - p.mu2 * de[1])
+    a_hat, G_hat = drift_and_gain(theta, dtheta, model.arm, model.act, model.nominal, direction)
+    k = bound_gains(ddtheta_r, a_hat, p) if p.gain_mode == "bound" else (p.k1, p.k2)
+    v = (
+        ddtheta_r[0] - a_hat[0] - k[0] * sat(sigma[0] / p.Gamma1),
+        ddtheta_r[1] - a_hat[1] - k[1] * sat(sigma[1] / p.Gamma2),
+    )
+    try:
+        dp = solve2(G_hat, v)
+    except ModelError as exc:
+        raise ModelError(f"the controller's input gain G-hat is singular at theta = {theta}: {exc}") from None
+    return ControlOutput(dp=dp, sigma=sigma, k=k, error=e)
