@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 from .errors import ParameterError, WorkspaceError
 from .linalg2 import Mat2, Vec2, solve2
@@ -63,6 +64,28 @@ class ArmParameters:
     @property
     def I2(self) -> float:
         return self.m2 * self.lc2**2
+
+    @cached_property
+    def constants(self) -> tuple[float, ...]:
+        """The constant subexpressions of (A3)–(A5), computed once (see pmarm_models.kernel):
+        (m1 lc1², l1² + lc2², 2 l1 lc2, I1, I2, m2, lc2², l1 lc2, d22, h0, g1, g2) with
+        h = h0 sin θ2 (h0 = −m2 l1 lc2), f2 = g2 cos(θ1 + θ2) (g2 = m2 lc2 g),
+        f1 = g1 cos θ1 + f2 (g1 = (m1 lc1 + m2 l1) g). Each written as in inertia(),
+        coriolis() and gravity(), so the kernels' results are theirs bit for bit."""
+        return (
+            self.m1 * self.lc1**2,
+            self.l1**2 + self.lc2**2,
+            2 * self.l1 * self.lc2,
+            self.I1,
+            self.I2,
+            self.m2,
+            self.lc2**2,
+            self.l1 * self.lc2,
+            self.m2 * self.lc2**2 + self.I2,
+            -self.m2 * self.l1 * self.lc2,
+            (self.m1 * self.lc1 + self.m2 * self.l1) * self.g,
+            self.m2 * self.lc2 * self.g,
+        )
 
 
 def inertia(theta: Vec2, p: ArmParameters) -> Mat2:

@@ -83,6 +83,10 @@ class MuscleCoefficients:
             return (self.B0i + self.B1i * P) * self.scale
         return (self.B0d + self.B1d * P) * self.scale
 
+    def law(self, P: float, inflating: bool) -> tuple[float, float, float]:
+        """(F(P), B(P), K(P)) in SI: the parts of (2.5) fixed while P and the status are held."""
+        return self.F(P), self.B(P, inflating), self.K(P)
+
     def K1_si(self) -> float:
         return self.K1 * self.scale
 

@@ -8,19 +8,14 @@ without it (default, the paper's model) they pass unchanged and are only flagged
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from functools import cached_property
+from math import isfinite
 
-from .actuation import (
-    ActuatorParameters,
-    Direction,
-    NominalPressures,
-    clamp_pressures,
-    joint_torques,
-    pressures,
-)
-from .arm import ArmParameters, forward_dynamics, forward_kinematics
+from .actuation import ActuatorParameters, Direction, NominalPressures, clamp_pressures, pressures
+from .arm import ArmParameters, forward_kinematics
 from .errors import NonFiniteStateError
+from .kernel import accelerations, held_muscles, pulleys, torques
 from .linalg2 import Vec2
 from .muscle import P_MAX_KPA, P_MIN_KPA
 
@@ -32,6 +27,15 @@ State = tuple[float, float, float, float]  # θ1 [rad], θ2 [rad], θ̇1 [rad/s]
 def in_band(P) -> bool:
     """True when every pressure lies in [206.844, 620.532] kPa."""
     return all(P_MIN_KPA <= p <= P_MAX_KPA for p in P)
+
+
+def _check_finite(state: State) -> None:
+    """NonFiniteStateError when a component of ``state`` is NaN or infinite.
+
+    The step tests isfinite of the components' sum first (false only if one is
+    non-finite, or the sum overflows) and calls this only then."""
+    if not all(isfinite(v) for v in state):
+        raise NonFiniteStateError(f"the plant state became non-finite: {state}")
 
 
 @dataclass(frozen=True)
@@ -58,40 +62,58 @@ class PlantModel:
         P = pressures(self.nominal, dp)
         return clamp_pressures(P) if self.clamp else P
 
+    @cached_property
+    def _pulleys(self) -> tuple[float, float, int, int]:
+        return pulleys(self.act)
+
     def derivatives(self, s: State, dp: Vec2, direction: Direction) -> State:
         """ds/dt with Δp held."""
-        theta, dtheta = (s[0], s[1]), (s[2], s[3])
-        tau = joint_torques(theta, dtheta, self.applied_pressures(dp), direction, self.act)
-        dd = forward_dynamics(theta, dtheta, tau, self.arm)
-        return (s[2], s[3], dd[0], dd[1])
+        muscles = held_muscles(self.act, self.applied_pressures(dp), direction)
+        _, _, dd1, dd2 = accelerations(s[0], s[1], s[2], s[3], self.arm.constants, self._pulleys, muscles)
+        return (s[2], s[3], dd1, dd2)
 
     def step(self, s: State, dp: Vec2, direction: Direction, h: float, substeps: int = 1) -> State:
-        """State after h [s] with Δp held, by ``substeps`` classical RK4 steps."""
+        """State after h [s] with Δp held, by ``substeps`` classical RK4 steps.
+
+        k1..k4 at the stage states s, s + h/2 k1, s + h/2 k2, s + h k3, each checked to be
+        finite before it is evaluated; s + h/6 (k1 + 2 k2 + 2 k3 + k4). The muscles' parts
+        fixed by the held command (kernel.held_muscles) are computed once per call.
+        """
         dt = h / substeps
-
-        def f(state: State, dp: Vec2, direction: Direction) -> State:
-            if not all(math.isfinite(v) for v in state):
-                raise NonFiniteStateError(f"the plant state became non-finite: {state}")
-            return self.derivatives(state, dp, direction)
-
+        half, sixth = 0.5 * dt, dt / 6.0
+        arm_c, pul = self.arm.constants, self._pulleys
+        muscles = held_muscles(self.act, self.applied_pressures(dp), direction)
+        q1, q2, w1, w2 = s
         for _ in range(substeps):
-            k1 = f(s, dp, direction)
-            s2 = tuple(si + 0.5 * dt * ki for si, ki in zip(s, k1))
-            k2 = f(s2, dp, direction)
-            s3 = tuple(si + 0.5 * dt * ki for si, ki in zip(s, k2))
-            k3 = f(s3, dp, direction)
-            s4 = tuple(si + dt * ki for si, ki in zip(s, k3))
-            k4 = f(s4, dp, direction)
-            s = tuple(si + dt / 6.0 * (a + 2 * b + 2 * c + d) for si, a, b, c, d in zip(s, k1, k2, k3, k4))
-        if not all(math.isfinite(v) for v in s):
-            raise NonFiniteStateError(f"the plant state became non-finite: {s}")
-        return s  # type: ignore[return-value]
+            if not isfinite(q1 + q2 + w1 + w2):
+                _check_finite((q1, q2, w1, w2))
+            _, _, a1, a2 = accelerations(q1, q2, w1, w2, arm_c, pul, muscles)  # k1 = (w, a)
+            p1, p2, v1, v2 = q1 + half * w1, q2 + half * w2, w1 + half * a1, w2 + half * a2
+            if not isfinite(p1 + p2 + v1 + v2):
+                _check_finite((p1, p2, v1, v2))
+            _, _, b1, b2 = accelerations(p1, p2, v1, v2, arm_c, pul, muscles)  # k2 = (v, b)
+            r1, r2, u1, u2 = q1 + half * v1, q2 + half * v2, w1 + half * b1, w2 + half * b2
+            if not isfinite(r1 + r2 + u1 + u2):
+                _check_finite((r1, r2, u1, u2))
+            _, _, c1, c2 = accelerations(r1, r2, u1, u2, arm_c, pul, muscles)  # k3 = (u, c)
+            t1, t2, z1, z2 = q1 + dt * u1, q2 + dt * u2, w1 + dt * c1, w2 + dt * c2
+            if not isfinite(t1 + t2 + z1 + z2):
+                _check_finite((t1, t2, z1, z2))
+            _, _, e1, e2 = accelerations(t1, t2, z1, z2, arm_c, pul, muscles)  # k4 = (z, e)
+            q1, q2, w1, w2 = (
+                q1 + sixth * (w1 + 2 * v1 + 2 * u1 + z1),
+                q2 + sixth * (w2 + 2 * v2 + 2 * u2 + z2),
+                w1 + sixth * (a1 + 2 * b1 + 2 * c1 + e1),
+                w2 + sixth * (a2 + 2 * b2 + 2 * c2 + e2),
+            )
+        if not isfinite(q1 + q2 + w1 + w2):
+            _check_finite((q1, q2, w1, w2))
+        return (q1, q2, w1, w2)
 
     def outputs(self, s: State, dp: Vec2, direction: Direction) -> PlantOutputs:
         """Position, applied pressures, torques and band flag at state s under Δp."""
-        theta, dtheta = (s[0], s[1]), (s[2], s[3])
         P_cmd = pressures(self.nominal, dp)
         P = clamp_pressures(P_cmd) if self.clamp else P_cmd
-        tau = joint_torques(theta, dtheta, P, direction, self.act)
-        x, y = forward_kinematics(theta, self.arm)
+        tau = torques(s[0], s[1], s[2], s[3], self._pulleys, held_muscles(self.act, P, direction))
+        x, y = forward_kinematics((s[0], s[1]), self.arm)
         return PlantOutputs(x=x, y=y, P=P, tau=tau, in_band=in_band(P_cmd))

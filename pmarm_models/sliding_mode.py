@@ -16,10 +16,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
-from .actuation import ActuatorParameters, Direction, NominalPressures, drift_and_gain
+from .actuation import ActuatorParameters, Direction, NominalPressures
 from .arm import ArmParameters
 from .errors import ModelError, ParameterError
+from .kernel import drift_and_gain as kernel_drift_and_gain
+from .kernel import model_constants, pulleys
 from .linalg2 import Mat2, Vec2, solve2
 
 __all__ = [
@@ -109,6 +112,23 @@ class ControllerModel:
     act: ActuatorParameters
     nominal: NominalPressures
 
+    @cached_property
+    def _constants(self) -> dict:
+        """{(shoulder up, elbow up): kernel.model_constants} and the pulleys, filled on use."""
+        return {"pulleys": pulleys(self.act)}
+
+    def drift_and_gain(self, theta: Vec2, dtheta: Vec2, direction: Direction) -> tuple[Vec2, Mat2]:
+        """(â, Ĝ) of (3.8)–(3.10) with this model: actuation.drift_and_gain(θ, θ̇, arm, act,
+        nominal, direction), with the parts fixed by the model and the direction kept."""
+        cache = self._constants
+        key = (direction[0] > 0, direction[1] > 0)
+        c = cache.get(key)
+        if c is None:
+            c = cache[key] = model_constants(self.act, self.nominal, direction)
+        return kernel_drift_and_gain(
+            theta[0], theta[1], dtheta[0], dtheta[1], self.arm.constants, cache["pulleys"], c[0], c[1]
+        )
+
 
 @dataclass(frozen=True)
 class JointReference:
@@ -169,7 +189,7 @@ def control_law(
     """Δp of (5.10) for the measured state (θ, θ̇) and the reference."""
     e, de, sigma = sliding_variables(theta, dtheta, ref, p.mu)
     ddtheta_r = (ref.ddtheta[0] - p.mu1 * de[0], ref.ddtheta[1] - p.mu2 * de[1])
-    a_hat, G_hat = drift_and_gain(theta, dtheta, model.arm, model.act, model.nominal, direction)
+    a_hat, G_hat = model.drift_and_gain(theta, dtheta, direction)
     k = bound_gains(ddtheta_r, a_hat, p) if p.gain_mode == "bound" else (p.k1, p.k2)
     v = (
         ddtheta_r[0] - a_hat[0] - k[0] * sat(sigma[0] / p.Gamma1),
