@@ -153,20 +153,23 @@ def jacobian_dot(theta: Vec2, dtheta: Vec2, p: ArmParameters) -> Mat2:
     )
 
 
+def _at(t: float | None) -> str:
+    return f" at t = {t:.6g} s" if t is not None else ""
+
+
 def inverse_kinematics(x: float, y: float, p: ArmParameters, t: float | None = None) -> Vec2:
     """(A6): the elbow solution θ2 ∈ (0, π) and θ1 with atan2.
 
     Raises WorkspaceError naming the time and the point when (x, y) is out of reach
     or the solution lies outside the joint ranges.
     """
-    at = f" at t = {t:.6g} s" if t is not None else ""
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise WorkspaceError(f"path point ({x!r}, {y!r}){at} is not finite")
+        raise WorkspaceError(f"path point ({x!r}, {y!r}){_at(t)} is not finite")
     c2 = (x * x + y * y - p.l1**2 - p.l2**2) / (2 * p.l1 * p.l2)
     if not (-1.0 < c2 < 1.0):
         r = math.hypot(x, y)
         raise WorkspaceError(
-            f"path point ({x:.6g}, {y:.6g}) m{at} is out of reach: distance {r:.6g} m, "
+            f"path point ({x:.6g}, {y:.6g}) m{_at(t)} is out of reach: distance {r:.6g} m, "
             f"expected strictly between {abs(p.l1 - p.l2):.6g} and {p.l1 + p.l2:.6g} m"
         )
     theta2 = math.acos(c2)
@@ -175,7 +178,7 @@ def inverse_kinematics(x: float, y: float, p: ArmParameters, t: float | None = N
     theta1 = math.atan2(k1 * y - k2 * x, k1 * x + k2 * y)
     if not (THETA1_RANGE[0] < theta1 < THETA1_RANGE[1]):
         raise WorkspaceError(
-            f"path point ({x:.6g}, {y:.6g}) m{at} needs shoulder angle {theta1:.6g} rad, "
+            f"path point ({x:.6g}, {y:.6g}) m{_at(t)} needs shoulder angle {theta1:.6g} rad, "
             f"outside the joint range (-pi/2, pi/2)"
         )
     return (theta1, theta2)

@@ -84,8 +84,13 @@ class MuscleCoefficients:
         return (self.B0d + self.B1d * P) * self.scale
 
     def law(self, P: float, inflating: bool) -> tuple[float, float, float]:
-        """(F(P), B(P), K(P)) in SI: the parts of (2.5) fixed while P and the status are held."""
-        return self.F(P), self.B(P, inflating), self.K(P)
+        """(F(P), B(P), K(P)) in SI: the parts of (2.5) fixed while P and the status are held.
+
+        The arithmetic of F, B and K, inlined (tests/test_kernel.py checks it is theirs)."""
+        scale = LENGTH_UNITS[self.length_unit]
+        if inflating:
+            return self.F0 + self.F1 * P, (self.B0i + self.B1i * P) * scale, (self.K0 + self.K1 * P) * scale
+        return self.F0 + self.F1 * P, (self.B0d + self.B1d * P) * scale, (self.K0 + self.K1 * P) * scale
 
     def K1_si(self) -> float:
         return self.K1 * self.scale

@@ -10,9 +10,8 @@ import math
 from bisect import bisect_right
 from dataclasses import dataclass
 
-from .arm import ArmParameters, inverse_kinematics, jacobian, jacobian_dot
+from .arm import ArmParameters, inverse_kinematics
 from .errors import ParameterError, WorkspaceError
-from .linalg2 import solve2
 from .sliding_mode import JointReference
 
 __all__ = [
@@ -186,15 +185,25 @@ def make_path(kind: str) -> Path:
 
 
 def joint_reference(path: Path, t: float, arm: ArmParameters) -> tuple[PathPoint, JointReference]:
-    """The path point at t and the joint reference θ*, θ̇*, θ̈* through (A6) and J."""
+    """The path point at t and the joint reference θ*, θ̇*, θ̈* through (A6) and J.
+
+    θ̇* = J⁻¹ ṗ, θ̈* = J⁻¹ (p̈ − J̇ θ̇*): arm.jacobian and arm.jacobian_dot and linalg2.solve2,
+    written out with their sines and cosines shared (the same arithmetic, bit for bit).
+    """
     p = path.point(t)
     theta = inverse_kinematics(p.x, p.y, arm, t)
-    J = jacobian(theta, arm)
-    try:
-        dtheta = solve2(J, (p.dx, p.dy))
-        Jd = jacobian_dot(theta, dtheta, arm)
-        rhs = (p.ddx - Jd[0][0] * dtheta[0] - Jd[0][1] * dtheta[1], p.ddy - Jd[1][0] * dtheta[0] - Jd[1][1] * dtheta[1])
-        ddtheta = solve2(J, rhs)
-    except ValueError:
-        raise WorkspaceError(f"path point ({p.x:.6g}, {p.y:.6g}) m at t = {t:.6g} s is a kinematic singularity") from None
-    return p, JointReference(theta, dtheta, ddtheta)
+    l1, l2 = arm.l1, arm.l2
+    s1, c1 = math.sin(theta[0]), math.cos(theta[0])
+    s12, c12 = math.sin(theta[0] + theta[1]), math.cos(theta[0] + theta[1])
+    J00, J01, J10, J11 = -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12  # J
+    det = J00 * J11 - J01 * J10
+    if det == 0.0:
+        raise WorkspaceError(f"path point ({p.x:.6g}, {p.y:.6g}) m at t = {t:.6g} s is a kinematic singularity")
+    w1 = (p.dx * J11 - J01 * p.dy) / det  # θ̇* = J⁻¹ ṗ
+    w2 = (J00 * p.dy - p.dx * J10) / det
+    w12 = w1 + w2
+    Jd00, Jd01 = -l1 * c1 * w1 - l2 * c12 * w12, -l2 * c12 * w12  # J̇ along θ̇*
+    Jd10, Jd11 = -l1 * s1 * w1 - l2 * s12 * w12, -l2 * s12 * w12
+    r1 = p.ddx - Jd00 * w1 - Jd01 * w2  # p̈ − J̇ θ̇*
+    r2 = p.ddy - Jd10 * w1 - Jd11 * w2
+    return p, JointReference(theta, (w1, w2), ((r1 * J11 - J01 * r2) / det, (J00 * r2 - r1 * J10) / det))

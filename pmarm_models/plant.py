@@ -22,11 +22,16 @@ from .muscle import P_MAX_KPA, P_MIN_KPA
 __all__ = ["State", "PlantModel", "PlantOutputs", "in_band"]
 
 State = tuple[float, float, float, float]  # θ1 [rad], θ2 [rad], θ̇1 [rad/s], θ̇2 [rad/s]
+Pressures = tuple[float, float, float, float]  # (bs, ts, be, te) [kPa]
+Held = tuple[Pressures, Pressures, tuple[float, ...]]  # PlantModel.hold: commanded P, applied P, muscles
 
 
 def in_band(P) -> bool:
     """True when every pressure lies in [206.844, 620.532] kPa."""
-    return all(P_MIN_KPA <= p <= P_MAX_KPA for p in P)
+    for p in P:
+        if not P_MIN_KPA <= p <= P_MAX_KPA:
+            return False
+    return True
 
 
 def _check_finite(state: State) -> None:
@@ -62,27 +67,38 @@ class PlantModel:
         P = pressures(self.nominal, dp)
         return clamp_pressures(P) if self.clamp else P
 
+    def hold(self, dp: Vec2, direction: Direction) -> Held:
+        """What stays fixed while Δp is held under ``direction``: (commanded P, applied P,
+        kernel.held_muscles at the applied P). Pass it to step() and outputs() as
+        ``held`` to compute it once for both."""
+        P_cmd = pressures(self.nominal, dp)
+        P = clamp_pressures(P_cmd) if self.clamp else P_cmd
+        return P_cmd, P, held_muscles(self.act, P, direction)
+
     @cached_property
     def _pulleys(self) -> tuple[float, float, int, int]:
         return pulleys(self.act)
 
     def derivatives(self, s: State, dp: Vec2, direction: Direction) -> State:
         """ds/dt with Δp held."""
-        muscles = held_muscles(self.act, self.applied_pressures(dp), direction)
+        muscles = self.hold(dp, direction)[2]
         _, _, dd1, dd2 = accelerations(s[0], s[1], s[2], s[3], self.arm.constants, self._pulleys, muscles)
         return (s[2], s[3], dd1, dd2)
 
-    def step(self, s: State, dp: Vec2, direction: Direction, h: float, substeps: int = 1) -> State:
+    def step(
+        self, s: State, dp: Vec2, direction: Direction, h: float, substeps: int = 1, held: Held | None = None
+    ) -> State:
         """State after h [s] with Δp held, by ``substeps`` classical RK4 steps.
 
         k1..k4 at the stage states s, s + h/2 k1, s + h/2 k2, s + h k3, each checked to be
         finite before it is evaluated; s + h/6 (k1 + 2 k2 + 2 k3 + k4). The muscles' parts
-        fixed by the held command (kernel.held_muscles) are computed once per call.
+        fixed by the held command are computed once per call, or given: ``held`` =
+        hold(dp, direction).
         """
         dt = h / substeps
         half, sixth = 0.5 * dt, dt / 6.0
         arm_c, pul = self.arm.constants, self._pulleys
-        muscles = held_muscles(self.act, self.applied_pressures(dp), direction)
+        muscles = (held or self.hold(dp, direction))[2]
         q1, q2, w1, w2 = s
         for _ in range(substeps):
             if not isfinite(q1 + q2 + w1 + w2):
@@ -110,10 +126,10 @@ class PlantModel:
             _check_finite((q1, q2, w1, w2))
         return (q1, q2, w1, w2)
 
-    def outputs(self, s: State, dp: Vec2, direction: Direction) -> PlantOutputs:
-        """Position, applied pressures, torques and band flag at state s under Δp."""
-        P_cmd = pressures(self.nominal, dp)
-        P = clamp_pressures(P_cmd) if self.clamp else P_cmd
-        tau = torques(s[0], s[1], s[2], s[3], self._pulleys, held_muscles(self.act, P, direction))
+    def outputs(self, s: State, dp: Vec2, direction: Direction, held: Held | None = None) -> PlantOutputs:
+        """Position, applied pressures, torques and band flag at state s under Δp
+        (``held``: hold(dp, direction), if the caller has it)."""
+        P_cmd, P, muscles = held or self.hold(dp, direction)
+        tau = torques(s[0], s[1], s[2], s[3], self._pulleys, muscles)
         x, y = forward_kinematics((s[0], s[1]), self.arm)
         return PlantOutputs(x=x, y=y, P=P, tau=tau, in_band=in_band(P_cmd))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from math import isfinite
 
 from .actuation import INITIAL_DIRECTION, ActuatorParameters, update_direction
 from .arm import ArmParameters
@@ -114,16 +115,20 @@ def paper_loop(
     )
 
 
+COLUMNS = (
+    "time theta1_ref theta2_ref dtheta1_ref dtheta2_ref ddtheta1_ref ddtheta2_ref x_ref y_ref "
+    "theta1 theta2 dtheta1 dtheta2 x y P_bs P_ts P_be P_te tau_s tau_e dp_s dp_e sigma1 sigma2 k1 k2 e1 e2"
+).split()  # the columns of simulate(), in order
+
+
 def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
     """Run the closed loop; columns: time, the signals of ``pmarm_models.signals``,
     and e1, e2 (θ − θ*). Raises WorkspaceError / NonFiniteStateError with the time."""
     exp, plant, ctrl, model = loop.experiment, loop.plant, loop.controller, loop.model
     arm_ref = plant.arm  # the reference uses the true link lengths (known exactly)
-    names = (
-        "time theta1_ref theta2_ref dtheta1_ref dtheta2_ref ddtheta1_ref ddtheta2_ref x_ref y_ref "
-        "theta1 theta2 dtheta1 dtheta2 x y P_bs P_ts P_be P_te tau_s tau_e dp_s dp_e sigma1 sigma2 k1 k2 e1 e2"
-    ).split()
-    out: dict[str, list[float]] = {n: [] for n in names}
+    n, h, substeps = exp.n_steps, exp.step, exp.substeps
+    rows: list[tuple[float, ...]] = []  # one per t_k, in the order of COLUMNS
+    record = rows.append
 
     t0 = exp.time(0)
     p0, ref0 = joint_reference(loop.path, t0, arm_ref)
@@ -135,12 +140,12 @@ def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
     delivered = None  # jacobi: what the plant receives next
     jacobi = exp.coupling == "jacobi"
 
-    for k in range(exp.n_steps + 1):
+    for k in range(n + 1):
         t = exp.time(k)
         p, ref = (p0, ref0) if k == 0 else joint_reference(loop.path, t, arm_ref)
         theta, dtheta = (s[0], s[1]), (s[2], s[3])
         u = control_law(theta, dtheta, ref, ctrl, model, c_dir)
-        if not all(math.isfinite(v) for v in u.dp):
+        if not (isfinite(u.dp[0]) and isfinite(u.dp[1])):
             raise NonFiniteStateError(f"the controller command became non-finite at t = {t:.6g} s: {u.dp}")
         if jacobi:
             applied = u.dp if delivered is None else delivered
@@ -153,29 +158,21 @@ def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
             delivered = control_law(theta, dtheta, ref, ctrl, model, c_dir).dp
         p_dir = update_direction(p_prev, applied, p_dir)
         p_prev = applied
-        y = plant.outputs(s, applied, p_dir)
-        for name, v in (
-            ("time", t),
-            ("theta1_ref", ref.theta[0]), ("theta2_ref", ref.theta[1]),
-            ("dtheta1_ref", ref.dtheta[0]), ("dtheta2_ref", ref.dtheta[1]),
-            ("ddtheta1_ref", ref.ddtheta[0]), ("ddtheta2_ref", ref.ddtheta[1]),
-            ("x_ref", p.x), ("y_ref", p.y),
-            ("theta1", s[0]), ("theta2", s[1]), ("dtheta1", s[2]), ("dtheta2", s[3]),
-            ("x", y.x), ("y", y.y),
-            ("P_bs", y.P[0]), ("P_ts", y.P[1]), ("P_be", y.P[2]), ("P_te", y.P[3]),
-            ("tau_s", y.tau[0]), ("tau_e", y.tau[1]),
-            ("dp_s", applied[0]), ("dp_e", applied[1]),
-            ("sigma1", u.sigma[0]), ("sigma2", u.sigma[1]), ("k1", u.k[0]), ("k2", u.k[1]),
-            ("e1", u.error[0]), ("e2", u.error[1]),
-        ):
-            out[name].append(v)
-        if k == exp.n_steps:
+        held = plant.hold(applied, p_dir)
+        y = plant.outputs(s, applied, p_dir, held)
+        th, dth, ddth, P, tau, sigma, gain, e = ref.theta, ref.dtheta, ref.ddtheta, y.P, y.tau, u.sigma, u.k, u.error
+        record((
+            t, th[0], th[1], dth[0], dth[1], ddth[0], ddth[1], p.x, p.y,
+            s[0], s[1], s[2], s[3], y.x, y.y, P[0], P[1], P[2], P[3], tau[0], tau[1],
+            applied[0], applied[1], sigma[0], sigma[1], gain[0], gain[1], e[0], e[1],
+        ))
+        if k == n:
             break
         try:
-            s = plant.step(s, applied, p_dir, exp.step, exp.substeps)
+            s = plant.step(s, applied, p_dir, h, substeps, held)
         except NonFiniteStateError as exc:
             raise NonFiniteStateError(f"{exc} during the step from t = {t:.6g} s") from None
-    return out
+    return {name: list(column) for name, column in zip(COLUMNS, zip(*rows))}
 
 
 def metrics(
