@@ -1,8 +1,8 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
-benchmarks/results.json with all results ({"sweep": ..., "master": ...}).
+benchmarks/results.json with all results ({"kernel": ..., "master": ..., "sweep": ...}).
 
 The sweep benchmark's options (--engine, --samples, --target, --repeat) pass through;
-``--only sweep`` or ``--only master`` runs one.
+``--only kernel``, ``--only master`` or ``--only sweep`` runs one.
 """
 from __future__ import annotations
 
@@ -18,11 +18,16 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks import sweep_bench
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", choices=("sweep", "master"))
+    ap.add_argument("--only", choices=("kernel", "master", "sweep"))
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
     args = ap.parse_args(argv)
     results: dict = {}
+    if args.only in (None, "kernel"):
+        from benchmarks import kernel_bench
+
+        results["kernel"] = kernel_bench.run()
+        print(kernel_bench.report(results["kernel"]), end="\n\n", flush=True)
     if args.only in (None, "master"):
         from benchmarks import master_bench
 
