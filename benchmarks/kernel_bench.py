@@ -4,8 +4,9 @@
 11 (commit 5f6725f), imported under another name. Both run the same closed loop
 (circle path, coefficient set 1, 500 steps of 0.01 s) through their own
 ``reference.simulate``, side by side in one process: interleaved rounds, so drift of
-the machine affects both alike; medians, spread (min–max) and the ratio
-new / baseline are reported with the machine's core count.
+the machine affects both alike; medians, spread (min–max) and the ratio of the medians
+new / baseline, and the median and range of the per-round ratios, are reported with
+the machine's core count.
 
 :func:`to_baseline` rebuilds a pmarm_models closed loop from the baseline's own classes
 (field by field), so the baseline is an independent computation of the same experiment;
@@ -26,7 +27,7 @@ from pmarm_models.reference import ClosedLoop, simulate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 BASELINE = "benchmarks.baseline_kernel"
-ROUNDS = 7
+ROUNDS = 11
 CASE = "circle_set1"
 GOAL_RATIO = 0.6  # issue 11 item 3: new ≤ 0.6 × baseline per step
 
@@ -104,6 +105,7 @@ def run(rounds: int = ROUNDS) -> dict:
             times[k].append(_timed(f))
     us = {k: [1e6 * t / n for t in v] for k, v in times.items()}
     med = {k: statistics.median(v) for k, v in us.items()}
+    ratios = [a / b for a, b in zip(times["new"], times["baseline"])]  # per round: robust to drift
     diffs = {}
     for name, lp in loops.items():
         d, col = max_difference(simulate(lp), baseline_reference.simulate(to_baseline(lp)))
@@ -117,6 +119,9 @@ def run(rounds: int = ROUNDS) -> dict:
         "us_per_step_min": {k: min(v) for k, v in us.items()},
         "us_per_step_max": {k: max(v) for k, v in us.items()},
         "ratio_new_over_baseline": med["new"] / med["baseline"],
+        "ratio_per_round_median": statistics.median(ratios),
+        "ratio_per_round_min": min(ratios),
+        "ratio_per_round_max": max(ratios),
         "goal_ratio": GOAL_RATIO,
         "max_abs_difference": max(v["max_abs_difference"] for v in diffs.values()),
         "experiments": diffs,
@@ -135,7 +140,9 @@ def report(res: dict) -> str:
     r = res["ratio_new_over_baseline"]
     lines += [
         "",
-        f"new / baseline = {r:.3f}  (goal <= {res['goal_ratio']}: {'met' if r <= res['goal_ratio'] else 'NOT met'})",
+        f"new / baseline = {r:.3f}  (goal <= {res['goal_ratio']}: {'met' if r <= res['goal_ratio'] else 'NOT met'}); "
+        f"per round: median {res['ratio_per_round_median']:.3f}, "
+        f"{res['ratio_per_round_min']:.3f}–{res['ratio_per_round_max']:.3f}",
         f"max |new - baseline| over {len(res['experiments'])} Section VI experiments, every column: "
         f"{res['max_abs_difference']:.3g}",
     ]

@@ -85,17 +85,20 @@ class NominalPressures:
         return (self.P0bs, self.P0ts, self.P0be, self.P0te)
 
 
+def _one_direction(prev: float, new: float, d: int) -> int:
+    if new > prev:
+        return 1
+    if new < prev:
+        return -1
+    return d
+
+
 def update_direction(previous_dp: Vec2, dp: Vec2, direction: Direction) -> Direction:
     """New per-joint direction after the command moves from previous_dp to dp."""
-
-    def one(prev: float, new: float, d: int) -> int:
-        if new > prev:
-            return 1
-        if new < prev:
-            return -1
-        return d
-
-    return (one(previous_dp[0], dp[0], direction[0]), one(previous_dp[1], dp[1], direction[1]))
+    return (
+        _one_direction(previous_dp[0], dp[0], direction[0]),
+        _one_direction(previous_dp[1], dp[1], direction[1]),
+    )
 
 
 def contractions(theta: Vec2, dtheta: Vec2, act: ActuatorParameters):
