@@ -126,10 +126,13 @@ class PlantModel:
             _check_finite((q1, q2, w1, w2))
         return (q1, q2, w1, w2)
 
+    def output_values(self, s: State, dp: Vec2, direction: Direction, held: Held | None = None) -> tuple:
+        """The fields of outputs() as a tuple (x, y, P, tau, in_band), without the object."""
+        P_cmd, P, muscles = held or self.hold(dp, direction)
+        x, y = forward_kinematics((s[0], s[1]), self.arm)
+        return x, y, P, torques(s[0], s[1], s[2], s[3], self._pulleys, muscles), in_band(P_cmd)
+
     def outputs(self, s: State, dp: Vec2, direction: Direction, held: Held | None = None) -> PlantOutputs:
         """Position, applied pressures, torques and band flag at state s under Δp
         (``held``: hold(dp, direction), if the caller has it)."""
-        P_cmd, P, muscles = held or self.hold(dp, direction)
-        tau = torques(s[0], s[1], s[2], s[3], self._pulleys, muscles)
-        x, y = forward_kinematics((s[0], s[1]), self.arm)
-        return PlantOutputs(x=x, y=y, P=P, tau=tau, in_band=in_band(P_cmd))
+        return PlantOutputs(*self.output_values(s, dp, direction, held))

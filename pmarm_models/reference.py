@@ -30,7 +30,7 @@ from .errors import NonFiniteStateError, ParameterError
 from .muscle import P_MAX_KPA, P_MIN_KPA, coefficient_set
 from .paths import Path, joint_reference, make_path
 from .plant import PlantModel, State
-from .sliding_mode import ControllerModel, SlidingModeParameters, control_law
+from .sliding_mode import ControllerModel, SlidingModeParameters, control_values
 
 __all__ = ["COUPLINGS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "metrics"]
 
@@ -144,26 +144,26 @@ def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
         t = exp.time(k)
         p, ref = (p0, ref0) if k == 0 else joint_reference(loop.path, t, arm_ref)
         theta, dtheta = (s[0], s[1]), (s[2], s[3])
-        u = control_law(theta, dtheta, ref, ctrl, model, c_dir)
-        if not (isfinite(u.dp[0]) and isfinite(u.dp[1])):
-            raise NonFiniteStateError(f"the controller command became non-finite at t = {t:.6g} s: {u.dp}")
+        dp, sigma, gain, e = control_values(theta, dtheta, ref, ctrl, model, c_dir)
+        if not (isfinite(dp[0]) and isfinite(dp[1])):
+            raise NonFiniteStateError(f"the controller command became non-finite at t = {t:.6g} s: {dp}")
         if jacobi:
-            applied = u.dp if delivered is None else delivered
+            applied = dp if delivered is None else delivered
         else:
-            applied = u.dp
+            applied = dp
         # the controller commits c_k; its status follows its own commands
-        c_dir = update_direction(c_prev, u.dp, c_dir)
-        c_prev = u.dp
+        c_dir = update_direction(c_prev, dp, c_dir)
+        c_prev = dp
         if jacobi:
-            delivered = control_law(theta, dtheta, ref, ctrl, model, c_dir).dp
+            delivered = control_values(theta, dtheta, ref, ctrl, model, c_dir)[0]
         p_dir = update_direction(p_prev, applied, p_dir)
         p_prev = applied
         held = plant.hold(applied, p_dir)
-        y = plant.outputs(s, applied, p_dir, held)
-        th, dth, ddth, P, tau, sigma, gain, e = ref.theta, ref.dtheta, ref.ddtheta, y.P, y.tau, u.sigma, u.k, u.error
+        x, y, P, tau, _ = plant.output_values(s, applied, p_dir, held)
+        th, dth, ddth = ref.theta, ref.dtheta, ref.ddtheta
         record((
             t, th[0], th[1], dth[0], dth[1], ddth[0], ddth[1], p.x, p.y,
-            s[0], s[1], s[2], s[3], y.x, y.y, P[0], P[1], P[2], P[3], tau[0], tau[1],
+            s[0], s[1], s[2], s[3], x, y, P[0], P[1], P[2], P[3], tau[0], tau[1],
             applied[0], applied[1], sigma[0], sigma[1], gain[0], gain[1], e[0], e[1],
         ))
         if k == n:

@@ -34,6 +34,7 @@ __all__ = [
     "sat",
     "sliding_variables",
     "bound_gains",
+    "control_values",
     "control_law",
 ]
 
@@ -178,15 +179,16 @@ def bound_gains(ddtheta_r: Vec2, a_hat: Vec2, p: SlidingModeParameters) -> Vec2:
     return solve2(M, rhs)
 
 
-def control_law(
+def control_values(
     theta: Vec2,
     dtheta: Vec2,
     ref: JointReference,
     p: SlidingModeParameters,
     model: ControllerModel,
     direction: Direction,
-) -> ControlOutput:
-    """Δp of (5.10) for the measured state (θ, θ̇) and the reference."""
+) -> tuple[Vec2, Vec2, Vec2, Vec2]:
+    """(Δp, σ, k, θ̃): Δp of (5.10), σ of (5.3), the gains used and the tracking error — the
+    fields of control_law()'s ControlOutput, as a tuple (the loop's path, no object)."""
     e, de, sigma = sliding_variables(theta, dtheta, ref, p.mu)
     ddtheta_r = (ref.ddtheta[0] - p.mu1 * de[0], ref.ddtheta[1] - p.mu2 * de[1])
     a_hat, G_hat = model.drift_and_gain(theta, dtheta, direction)
@@ -199,4 +201,16 @@ def control_law(
         dp = solve2(G_hat, v)
     except ModelError as exc:
         raise ModelError(f"the controller's input gain G-hat is singular at theta = {theta}: {exc}") from None
-    return ControlOutput(dp=dp, sigma=sigma, k=k, error=e)
+    return dp, sigma, k, e
+
+
+def control_law(
+    theta: Vec2,
+    dtheta: Vec2,
+    ref: JointReference,
+    p: SlidingModeParameters,
+    model: ControllerModel,
+    direction: Direction,
+) -> ControlOutput:
+    """Δp of (5.10) for the measured state (θ, θ̇) and the reference."""
+    return ControlOutput(*control_values(theta, dtheta, ref, p, model, direction))
