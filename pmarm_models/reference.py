@@ -32,7 +32,7 @@ from .paths import Path, joint_reference, make_path
 from .plant import PlantModel, State
 from .sliding_mode import ControllerModel, SlidingModeParameters, control_values
 
-__all__ = ["COUPLINGS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "metrics"]
+__all__ = ["COUPLINGS", "COLUMNS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "metrics"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 
@@ -115,10 +115,10 @@ def paper_loop(
     )
 
 
-COLUMNS = (
+COLUMNS = tuple(
     "time theta1_ref theta2_ref dtheta1_ref dtheta2_ref ddtheta1_ref ddtheta2_ref x_ref y_ref "
-    "theta1 theta2 dtheta1 dtheta2 x y P_bs P_ts P_be P_te tau_s tau_e dp_s dp_e sigma1 sigma2 k1 k2 e1 e2"
-).split()  # the columns of simulate(), in order
+    "theta1 theta2 dtheta1 dtheta2 x y P_bs P_ts P_be P_te tau_s tau_e dp_s dp_e sigma1 sigma2 k1 k2 e1 e2".split()
+)  # the columns of simulate(), in order
 
 
 def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
