@@ -6,7 +6,8 @@
 ``reference.simulate``, side by side in one process: interleaved rounds, so drift of
 the machine affects both alike; medians, spread (min–max) and the ratio of the medians
 new / baseline, and the median and range of the per-round ratios, are reported with
-the machine's core count.
+the machine's core count; also the CPU-time ratio and the load average, since on a
+shared machine the wall clock includes waiting for a core.
 
 :func:`to_baseline` rebuilds a pmarm_models closed loop from the baseline's own classes
 (field by field), so the baseline is an independent computation of the same experiment;
@@ -84,10 +85,11 @@ def max_difference(a: dict[str, list[float]], b: dict[str, list[float]]) -> tupl
     return worst, where
 
 
-def _timed(f) -> float:
-    t = time.perf_counter()
+def _timed(f) -> tuple[float, float]:
+    """(wall-clock, CPU) seconds of f(); CPU time leaves out the time the process waited for a core."""
+    t, c = time.perf_counter(), time.process_time()
     f()
-    return time.perf_counter() - t
+    return time.perf_counter() - t, time.process_time() - c
 
 
 def run(rounds: int = ROUNDS) -> dict:
@@ -100,12 +102,16 @@ def run(rounds: int = ROUNDS) -> dict:
     for f in cases.values():  # warm-up (imports, caches)
         f()
     times: dict[str, list[float]] = {k: [] for k in cases}
+    cpu: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(rounds):
         for k, f in cases.items():
-            times[k].append(_timed(f))
+            wall, c = _timed(f)
+            times[k].append(wall)
+            cpu[k].append(c)
     us = {k: [1e6 * t / n for t in v] for k, v in times.items()}
     med = {k: statistics.median(v) for k, v in us.items()}
     ratios = [a / b for a, b in zip(times["new"], times["baseline"])]  # per round: robust to drift
+    cpu_med = {k: statistics.median(v) for k, v in cpu.items()}
     diffs = {}
     for name, lp in loops.items():
         d, col = max_difference(simulate(lp), baseline_reference.simulate(to_baseline(lp)))
@@ -122,6 +128,9 @@ def run(rounds: int = ROUNDS) -> dict:
         "ratio_per_round_median": statistics.median(ratios),
         "ratio_per_round_min": min(ratios),
         "ratio_per_round_max": max(ratios),
+        "cpu_us_per_step_median": {k: 1e6 * v / n for k, v in cpu_med.items()},
+        "cpu_ratio_new_over_baseline": cpu_med["new"] / cpu_med["baseline"],
+        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         "goal_ratio": GOAL_RATIO,
         "max_abs_difference": max(v["max_abs_difference"] for v in diffs.values()),
         "experiments": diffs,
@@ -143,6 +152,9 @@ def report(res: dict) -> str:
         f"new / baseline = {r:.3f}  (goal <= {res['goal_ratio']}: {'met' if r <= res['goal_ratio'] else 'NOT met'}); "
         f"per round: median {res['ratio_per_round_median']:.3f}, "
         f"{res['ratio_per_round_min']:.3f}–{res['ratio_per_round_max']:.3f}",
+        f"CPU time: new {res['cpu_us_per_step_median']['new']:.2f}, baseline "
+        f"{res['cpu_us_per_step_median']['baseline']:.2f} us/step, ratio {res['cpu_ratio_new_over_baseline']:.3f} "
+        f"(load average {res['load_average_1min']:.2f})",
         f"max |new - baseline| over {len(res['experiments'])} Section VI experiments, every column: "
         f"{res['max_abs_difference']:.3g}",
     ]
