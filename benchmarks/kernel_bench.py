@@ -153,8 +153,8 @@ def report(res: dict) -> str:
         f"per round: median {res['ratio_per_round_median']:.3f}, "
         f"{res['ratio_per_round_min']:.3f}–{res['ratio_per_round_max']:.3f}",
         f"CPU time: new {res['cpu_us_per_step_median']['new']:.2f}, baseline "
-        f"{res['cpu_us_per_step_median']['baseline']:.2f} us/step, ratio {res['cpu_ratio_new_over_baseline']:.3f} "
-        f"(load average {res['load_average_1min']:.2f})",
+        f"{res['cpu_us_per_step_median']['baseline']:.2f} us/step, ratio {res['cpu_ratio_new_over_baseline']:.3f}"
+        + (f" (load average {res['load_average_1min']:.2f})" if res["load_average_1min"] is not None else ""),
         f"max |new - baseline| over {len(res['experiments'])} Section VI experiments, every column: "
         f"{res['max_abs_difference']:.3g}",
     ]
