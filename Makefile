@@ -45,7 +45,7 @@ $(STAMP): pyproject.toml $(VENV_PYTHON)
 	@# Ecos (ecospy) needs the system library libtbb12, from Debian's registry
 	@{ ldconfig -p 2>/dev/null || /sbin/ldconfig -p 2>/dev/null; } | grep -q 'libtbb\.so\.12' || { \
 	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
-	    (apt-get update -qq && apt-get install -y -qq libtbb12 >/dev/null); \
+	    (apt-get update -qq && apt-get install -y -qq libtbb12 >/dev/null) || echo "warning: apt-get could not install libtbb12: the Ecos engine will not load"; \
 	  else echo "warning: libtbb12 missing (apt-get install libtbb12): the Ecos engine will not load"; fi; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
