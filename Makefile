@@ -52,10 +52,13 @@ $(STAMP): pyproject.toml $(VENV_PYTHON)
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# Everything, the quick start on each supported CPython included (tests/test_pythons.py)
 test: $(STAMP)
-	$(PY) -m pytest -q
+	@rm -f $(PYTHONS_OUT)/pythons.md
+	@PMARM_TEST_PYTHONS=1 PMARM_PYTHONS_OUT=$(PYTHONS_OUT) $(PY) -m pytest -q -rs; \
+	status=$$?; cat $(PYTHONS_OUT)/pythons.md 2>/dev/null; exit $$status
 
-# The quick start on each supported CPython found (issue 15): tests/test_pythons.py
+# Only the quick start on each supported CPython found (issue 15)
 test-pythons: $(STAMP)
 	@rm -f $(PYTHONS_OUT)/pythons.md
 	@PMARM_TEST_PYTHONS=1 PMARM_PYTHONS_OUT=$(PYTHONS_OUT) $(PY) -m pytest -q -rs -p no:cacheprovider tests/test_pythons.py; \

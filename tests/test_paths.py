@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pmarm_models.arm import ArmParameters, forward_kinematics, inverse_kinematics, jacobian
@@ -125,13 +125,17 @@ def theta_star(path, t, arm):
 @pytest.mark.parametrize("kind", [*PATH_KINDS, "sampled"])
 @settings(max_examples=40, deadline=None)
 @given(t=st.floats(0.01, 4.99))
+@example(t=0.05)  # on a knot of the sampled path (found by hypothesis)
 def test_joint_reference_derivatives_match_finite_differences_of_ik(kind, t):
     arm = ArmParameters()
     path = smooth_path() if kind == "sampled" else make_path(kind)
     p, ref = joint_reference(path, t, arm)
     th = theta_star(path, t, arm)
     np.testing.assert_allclose(ref.theta, th, atol=1e-14)
-    h1, h2 = 1e-6, 1e-4
+    # h2: a central second difference across a spline knot (the sampled path's third
+    # derivative jumps there) is off by about h2·jump; 1e-5 keeps that and the rounding
+    # (≈ 4 eps / h2² ≈ 4e-6) both below the tolerance
+    h1, h2 = 1e-6, 1e-5
     d_fd = (theta_star(path, t + h1, arm) - theta_star(path, t - h1, arm)) / (2 * h1)
     dd_fd = (theta_star(path, t + h2, arm) - 2 * th + theta_star(path, t - h2, arm)) / (h2 * h2)
     np.testing.assert_allclose(ref.dtheta, d_fd, atol=1e-7)

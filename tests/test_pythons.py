@@ -5,11 +5,12 @@ wheel installed into it (``pip install pmarm-*.whl``, not editable, so what is t
 packaging: the wheel's packages, package data and runtime dependencies); the three FMUs
 built by that interpreter (``pmarm build --out D``, the native shim records which
 interpreter); and Section VI's circle / set 1 experiment run through the harness over those
-FMUs and through the reference (``pmarm run examples/circle_set1.toml --no-plots
-[--fmu-dir D | --engine reference]``). The late errors (``summary.json``
-``max_error_after_transient_rad``) agree to 1e-12 across versions and engines.
+FMUs and through the reference (``pmarm run --example circle_set1 --no-plots
+[--fmu-dir D | --engine reference]``, from a folder outside the tree, after ``pmarm --help``
+and ``pmarm validate``). The late errors (``summary.json`` ``max_error_after_transient_rad``)
+agree to 1e-12 across versions and engines, and equal the in-tree run exactly.
 
-Runs with ``make test-pythons`` (``PMARM_TEST_PYTHONS=1``), skipped otherwise. A version
+Runs with ``make test`` and ``make test-pythons`` (``PMARM_TEST_PYTHONS=1``), skipped otherwise. A version
 that is not found is skipped with the interpreters tried and why each was refused (a pyenv
 shim of a version that is not active refuses to run). Each version gets its own FMU cache
 (``PMARM_CACHE``). ``PMARM_PYTHONS_OUT`` names a folder for the table ``pythons.md``.
@@ -31,7 +32,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENARIO = ROOT / "examples" / "circle_set1.toml"
+EXAMPLE = "circle_set1"  # shipped in the wheel: `pmarm run --example circle_set1`
 SUPPORTED = ("3.11", "3.12", "3.13")
 ENGINES = ("harness", "reference")
 TOLERANCE = 1e-12  # rad, on each late error, across versions and engines
@@ -146,9 +147,9 @@ def run_version(version: str, wheel: Path, work: Path) -> VersionRun:
         "install": [[interp.executable, "-m", "venv", str(venv)],
                     [python, "-m", "pip", "install", "--quiet", "--no-compile", str(wheel)],
                     [python, "-c", _COMPILE]],
-        "build": [[pmarm, "build", "--out", str(fmus)]],
-        "harness": [[pmarm, "run", str(SCENARIO), "--no-plots", "--fmu-dir", str(fmus), "--out", str(work / "harness")]],
-        "reference": [[pmarm, "run", str(SCENARIO), "--no-plots", "--engine", "reference", "--out", str(work / "reference")]],
+        "build": [[pmarm, "--help"], [pmarm, "build", "--out", str(fmus)], [pmarm, "validate", *map(str, fmus.glob("*.fmu"))]],
+        "harness": [[pmarm, "run", "--example", EXAMPLE, "--no-plots", "--fmu-dir", str(fmus), "--out", str(work / "harness")]],
+        "reference": [[pmarm, "run", "--example", EXAMPLE, "--no-plots", "--engine", "reference", "--out", str(work / "reference")]],
     }
     for step, commands in steps.items():
         t0 = time.perf_counter()
@@ -247,6 +248,23 @@ def test_the_quick_start_installs_builds_and_runs(runs, version):
     for engine in ENGINES:  # a real run: Section VI's late errors, within the paper's 0.2 rad
         assert all(math.isfinite(e) and 0.0 < e < 0.2 for e in r.late[engine]), r.late
     assert max(abs(a - b) for a, b in zip(*r.late.values(), strict=True)) <= TOLERANCE, r.late
+
+
+def test_installed_wheel_gives_exactly_the_in_tree_results(runs):
+    """The wheel, installed without extras and run outside the tree, equals the in-tree run exactly."""
+    from harness.engines import run_scenario
+    from harness.paper import example_path
+    from harness.results import summarize
+    from harness.scenario import load_scenario
+
+    sc = load_scenario(example_path(EXAMPLE))
+    here = {e: summarize(run_scenario(sc, engine=e), sc.closed_loop(), {})["max_error_after_transient_rad"]
+            for e in ENGINES}
+    done = [r for r in runs.values() if r.late]
+    if not done:
+        pytest.skip("no version ran: " + "; ".join(r.skipped or r.failed for r in runs.values()))
+    for r in done:
+        assert r.late == here, (r.version, r.late, here)
 
 
 def test_late_errors_agree_across_versions(runs):
