@@ -248,3 +248,18 @@ def test_start_value_for_an_output_is_rejected():
     system = System((Component("clock", Path("c.fmu"), {"y": 1.0}),), ())
     with pytest.raises(SystemCheckError, match="start value for clock.y"):
         plan_system(system, {"clock": clock.variables})
+
+
+def test_a_large_record_streams_to_a_file_with_the_same_rows(monkeypatch):
+    import numpy as np
+
+    from harness.cosim import observers
+
+    in_memory = _run(*_chain(3), n=50)
+    monkeypatch.setattr(observers, "IN_MEMORY_BYTES", 0)  # every record "large"
+    on_disk = _run(*_chain(3), n=50)
+    assert all(isinstance(v, np.memmap) for v in on_disk.columns.values())
+    assert not any(isinstance(v, np.memmap) for v in in_memory.columns.values())
+    assert list(on_disk.columns) == list(in_memory.columns)
+    for k in in_memory.columns:
+        assert np.array_equal(on_disk[k], in_memory[k])

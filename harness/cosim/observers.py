@@ -2,18 +2,23 @@
 
 The :class:`Recorder` reads every recorded output with one call per unit (a NumPy view
 of the unit's ctypes buffer where it has one) into a preallocated array, at the steps
-of its schedule (every ``every``-th step, and the last).
+of its schedule (every ``every``-th step, and the last). A record larger than
+:data:`IN_MEMORY_BYTES` is held in an unlinked temporary file (a memory map) instead of
+memory, so a long run streams to disk and leaves nothing behind.
 """
 from __future__ import annotations
 
 import ctypes
+import tempfile
 from typing import Callable
 
 import numpy as np
 
 from ..results import Result
 
-__all__ = ["Recorder", "record_schedule"]
+__all__ = ["Recorder", "record_schedule", "IN_MEMORY_BYTES"]
+
+IN_MEMORY_BYTES = 256 << 20  # larger records go to a memory-mapped temporary file
 
 
 def record_schedule(n_steps: int, every: int) -> list[int]:
@@ -41,7 +46,7 @@ class Recorder:
         self._by_unit = by_unit
         self._slaves = slaves
         self._ports: list = []
-        self.data = np.full((len(self.rows), len(self.names)), np.nan)
+        self.data = _array((len(self.rows), len(self.names)))
         self.done = 0  # rows recorded
 
     def open(self) -> None:
@@ -67,8 +72,18 @@ class Recorder:
         """The rows recorded so far as a Result (time first)."""
         d = self.done
         times = t0 + np.asarray(self.rows[:d], dtype=float) * h
-        columns = {name: self.data[:d, i].copy() for i, name in enumerate(self.names)}
+        mapped = isinstance(self.data, np.memmap)  # views of the file, not copies in memory
+        columns = {name: self.data[:d, i] if mapped else self.data[:d, i].copy() for i, name in enumerate(self.names)}
         return Result(time=times, columns=columns, units=dict(self.units), engine=engine, error=error)
+
+
+def _array(shape: tuple[int, int]) -> np.ndarray:
+    """NaN-filled float64 array, in memory or (above IN_MEMORY_BYTES) in an unlinked temporary file."""
+    if shape[0] * shape[1] * 8 <= IN_MEMORY_BYTES:
+        return np.full(shape, np.nan)
+    data = np.memmap(tempfile.TemporaryFile(prefix="pmarm-record-"), dtype=np.float64, mode="w+", shape=shape)
+    data[:] = np.nan
+    return data
 
 
 def progress_observer(progress: Callable[[int, int], None] | None, n: int) -> Callable[[int], None] | None:
