@@ -131,3 +131,34 @@ def test_light_modules_import_nothing_heavy(module):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
     assert out.strip() == "[]"
+
+
+HEAVY = {"scipy", "dask", "distributed", "matplotlib", "fmpy", "libcosimpy", "ecospy", "numpy", "pydantic"}
+
+
+@pytest.mark.parametrize(
+    "argv, allowed",
+    [
+        (["--help"], set()),
+        (["run", "--help"], {"numpy"}),
+        (["sweep", "--help"], set()),
+        # a run without figures on the in-process reference: no plotting, Dask, scipy or FMI tools
+        (["run", "--example", "circle_set1", "--engine", "reference", "--no-plots", "--out", "OUT"], {"numpy", "pydantic"}),
+    ],
+    ids=["help", "run-help", "sweep-help", "run-reference"],
+)
+def test_commands_import_only_what_they_need(argv, allowed, tmp_path):
+    import subprocess
+    import sys
+
+    argv = [str(tmp_path / "out") if a == "OUT" else a for a in argv]
+    code = (
+        "import sys\nfrom harness.cli import cli\n"
+        f"cli.main({argv!r}, prog_name='pmarm', standalone_mode=False)\n"
+        f"heavy = {sorted(HEAVY)!r}\n"
+        "print(sorted(set(heavy) & {m.split('.')[0] for m in sys.modules}), file=sys.stderr)"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert p.returncode == 0, p.stderr
+    imported = set(eval(p.stderr.strip().splitlines()[-1]))
+    assert imported <= allowed, imported - allowed

@@ -9,8 +9,7 @@ from pathlib import Path
 
 import click
 
-from ..sweep.analysis import SUMMARY_NAME
-from ..sweep.plan import SWEEP_ENGINES
+from ..sweep import SWEEP_ENGINES
 from ..sweep.store import JOINTS, STORE_NAME
 
 
@@ -99,6 +98,7 @@ def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, 
     """
     from ..errors import RunStopped
     from ..scenario import load_scenario
+    from ..sweep.analysis import SUMMARY_NAME
     from ..sweep.execute import cap_workers, run_sweep
     from ..sweep.plan import plan_sweep
 

@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Callable
 
 from ..errors import EngineUnavailable, ScenarioError
-from ..results import Result, first_non_finite, subsample
 
 __all__ = ["ENGINES", "RunRequest", "engine_module", "run_scenario", "run_request"]
 
@@ -65,8 +64,10 @@ def engine_module(name: str):
     return module
 
 
-def run_request(engine: str, request: RunRequest) -> Result:
-    """Run ``request`` on ``engine``; rows every ``request.record_every`` steps."""
+def run_request(engine: str, request: RunRequest):
+    """Run ``request`` on ``engine``; its Result, rows every ``request.record_every`` steps."""
+    from ..results import first_non_finite, subsample
+
     result = engine_module(engine).run(request)
     if result.error is None:  # an engine that ignores a failed or diverging unit (Ecos does)
         bad = first_non_finite(result)
@@ -76,7 +77,7 @@ def run_request(engine: str, request: RunRequest) -> Result:
 
 
 def run_scenario(scenario, engine: str | None = None, fmu_dir: Path | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> Result:
+                 progress: Callable[[int, int], None] | None = None):
     """Run a :class:`harness.scenario.Scenario` on ``engine`` (default: the scenario's)."""
     request = RunRequest(
         loop=scenario.closed_loop(),

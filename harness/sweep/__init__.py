@@ -9,3 +9,8 @@
 The command is :mod:`harness.cli.sweep`. Import the submodules you need: this package
 imports nothing heavy by itself.
 """
+from __future__ import annotations
+
+__all__ = ["SWEEP_ENGINES"]
+
+SWEEP_ENGINES = ("harness", "reference")  # who runs each row

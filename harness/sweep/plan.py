@@ -29,11 +29,11 @@ from pmarm_models.paths import PATH_KINDS
 
 from ..errors import ScenarioError, SweepError
 from ..scenario import Scenario, scenario_from_dict
+from . import SWEEP_ENGINES
 from .store import COEFFICIENT_COLUMNS, COEFFICIENTS, FORMAT, JOINTS
 
 __all__ = ["SWEEP_ENGINES", "PATH_CSV", "RowSpec", "Job", "SweepPlan", "draw_plant", "plan_sweep", "scenario_data"]
 
-SWEEP_ENGINES = ("harness", "reference")
 PATH_CSV = "path.csv"  # the scenario's path samples, as unpacked on a worker
 
 
