@@ -29,7 +29,9 @@ failure into the standard fmi2Error, keeping the broken instance safe to free.
 """
 from __future__ import annotations
 
+import importlib
 import math
+import sys
 from typing import Any, ClassVar
 
 from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -42,7 +44,7 @@ from pmarm_models.reference import Experiment
 from .interface import Interface, Variable
 from .parameters import Value
 
-__all__ = ["PmarmSlave", "STATE_FORMAT"]
+__all__ = ["PmarmSlave", "STATE_FORMAT", "pythonfmu_entry"]
 
 STATE_FORMAT = 1  # version of the dict returned by _get_fmu_state
 _FMI_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
@@ -53,6 +55,35 @@ _NAN_OF = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}
 _DEFAULT_EXPERIMENT = Experiment()
 # Numerical failures of the model, reported as a failed step, never as a Python crash
 _MODEL_FAILURES = (ModelError, ArithmeticError, ValueError)
+
+
+def pythonfmu_entry(namespace: dict[str, Any], module: str, name: str) -> None:
+    """Bind the adapter ``module.name`` into the entry module whose globals are ``namespace``.
+
+    pythonfmu 0.7's ``findClass`` (PySlaveInstance.cpp) runs at every fmi2Instantiate: it
+    imports the entry module, executes its source again with fresh locals, and for each
+    class bound in those locals leaks ``list(cls.__mro__)`` and the reprs of its items;
+    it then drops one reference to the module's globals that it never took. A module
+    that defines its classes so loses a copy of every class it binds per instance (the
+    ~20 KiB per cycle of issue 13). The entry is therefore one expression statement that
+    binds nothing in its locals: this function puts the class into the globals, answers
+    pythonfmu's look-up of the class found in the locals (the name "", none was found)
+    through a module ``__getattr__``, and keeps one reference to the globals for each
+    execution, so the one pythonfmu drops is its own.
+    """
+    cls = getattr(importlib.import_module(module), name)
+    namespace[name] = cls
+    if "__getattr__" not in namespace:
+        namespace["__getattr__"] = _class_getter(module, cls)
+    namespace.setdefault("_pythonfmu_executions", []).append(namespace)
+
+
+def _class_getter(module: str, cls: type):
+    def __getattr__(attr: str):
+        if attr == "":  # pythonfmu 0.7 asks for the class it found in the entry's locals: none
+            return cls
+        raise AttributeError(f"module {module!r} has no attribute {attr!r}")
+    return __getattr__
 
 
 class _Failed:
@@ -91,6 +122,8 @@ class PmarmSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
+        if self.resources and sys.path.count(self.resources) > 1:
+            sys.path.remove(self.resources)  # pythonfmu 0.7 inserts it at every fmi2Instantiate
         self.modelName = self.interface.model_name
         self.params: dict[str, Value] = {v.name: v.start for v in self.interface.of("parameter")}
         self.inputs: dict[str, float] = {v.name: float(v.start) for v in self.interface.of("input")}

@@ -42,7 +42,12 @@ MODELS = {
     "SlidingModeController": "sliding_mode_controller.py",
     "TrajectorySource": "trajectory_source.py",
 }
-RUNTIME_MODULES = ("__init__.py", "_slave.py", "interface.py", "parameters.py")  # of fmus, bundled
+RUNTIME_MODULES = ("__init__.py", "_slave.py", "interface.py", "parameters.py", *MODELS.values())  # of fmus, bundled
+# The module pythonfmu loads (resources/<stem>.py): one statement that binds the bundled
+# adapter, see fmus._slave.pythonfmu_entry for why it defines no class of its own.
+ENTRY_SOURCE = '''"""pythonfmu entry of {model}: the adapter is fmus.{stem}, bundled beside this file."""
+__import__("fmus._slave", fromlist=["pythonfmu_entry"]).pythonfmu_entry(globals(), "fmus.{stem}", "{model}")
+'''
 GENERATION_TOOL_SUFFIX = " + pmarm fmus.build"
 CO_SIMULATION = {  # capability flags, in the order of the FMI 2.0 schema
     "needsExecutionTool": "false",
@@ -123,15 +128,17 @@ def _stage_bundle(dest: Path) -> Path:
 
 
 def _pythonfmu_build(script: Path, dest: Path, project_files: list[Path]) -> Path:
-    """pythonfmu's builder on a private copy of ``script``, leaving sys.path and
-    sys.modules as they were (the builder inserts the script's folder and imports it)."""
+    """pythonfmu's builder on an entry module named like ``script`` (ENTRY_SOURCE),
+    leaving sys.path and sys.modules as they were (the builder inserts the entry's folder
+    and imports it)."""
     from pythonfmu import FmuBuilder
 
     src = dest / "src"
     src.mkdir(parents=True)
-    shutil.copy2(script, src / script.name)
-    saved_path = list(sys.path)
     stem = script.stem
+    model = next(m for m, s in MODELS.items() if s == script.name)
+    (src / script.name).write_text(ENTRY_SOURCE.format(model=model, stem=stem), encoding="utf-8")
+    saved_path = list(sys.path)
     try:
         fmu = FmuBuilder.build_FMU(
             src / script.name,
