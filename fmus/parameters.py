@@ -19,7 +19,8 @@ Parameter names (each unit is its own FMU, so there are no instance prefixes):
   P0bs (4.3) and P0be from P0te (4.8) at initialization, with the unit's own model);
 * plant only: ``theta1_0 theta2_0 dtheta1_0 dtheta2_0`` (initial state, default: at
   rest at the equilibrium pose), ``substeps`` (``Experiment.substeps``: RK4 steps per
-  communication step) and ``clamp_pressures`` (``PlantModel.clamp``);
+  communication step), ``max_internal_step`` [s] (``plant.MAX_INTERNAL_STEP``: the longest
+  RK4 step, see ``plant.rk4_substeps``) and ``clamp_pressures`` (``PlantModel.clamp``);
 * controller only: the ``SlidingModeParameters`` fields, ``k1``/``k2`` renamed
   ``k1_fixed``/``k2_fixed`` (the outputs k1, k2 of signals.py keep their names);
 * trajectory: ``path`` (spline|line|circle|sampled), ``path_file`` (a ``t,x,y`` CSV
@@ -48,7 +49,7 @@ from pmarm_models.muscle import (
     coefficient_set,
 )
 from pmarm_models.paths import PATH_KINDS, OffsetPath, Path, SampledPath, joint_reference, make_path
-from pmarm_models.plant import PlantModel, State
+from pmarm_models.plant import MAX_INTERNAL_STEP, PlantModel, State
 from pmarm_models.reference import ClosedLoop, Experiment
 from pmarm_models.signals import PLANT_STATE_OUTPUTS
 from pmarm_models.sliding_mode import GAIN_MODES, ControllerModel, SlidingModeParameters
@@ -304,7 +305,10 @@ PLANT_PARAMETERS: dict[str, Parameter] = _as_dict(
     + _initial_state_parameters()
     + [
         Parameter("substeps", "Integer", DEFAULT_EXPERIMENT.substeps,
-                  "classical RK4 steps per communication step", None, 1, None),
+                  "classical RK4 steps per communication step (at least: see max_internal_step)", None, 1, None),
+        Parameter("max_internal_step", "Real", MAX_INTERNAL_STEP,
+                  "longest internal RK4 step: a communication step h takes max(substeps, "
+                  "ceil(h / max_internal_step)) RK4 steps, so any h is integrated accurately", "s", 1e-6, None),
         Parameter("clamp_pressures", "Boolean", _PLANT_FIELDS["clamp"].default,
                   "limit the applied pressures to the valid band [206.844, 620.532] kPa, as a real valve "
                   "would (false: the paper's model; excursions are only flagged)"),
@@ -470,7 +474,7 @@ def nominal_values(nominal: NominalPressures) -> dict[str, Value]:
 def plant_values(plant: PlantModel, initial_state: State, substeps: int = DEFAULT_EXPERIMENT.substeps) -> dict[str, Value]:
     out = {**arm_values(plant.arm), **actuator_values(plant.act), **nominal_values(plant.nominal)}
     out.update({f"{n}_0": float(v) for n, v in zip(PLANT_STATE_OUTPUTS, initial_state)})
-    out.update(substeps=substeps, clamp_pressures=bool(plant.clamp))
+    out.update(substeps=substeps, max_internal_step=MAX_INTERNAL_STEP, clamp_pressures=bool(plant.clamp))
     return _ordered(out, PLANT_PARAMETERS)
 
 

@@ -9,7 +9,9 @@ semantics (those of ``pmarm_models.reference``):
   the current dp_s, dp_e: ``PlantModel.outputs(state, dp, d)`` with
   ``d = update_direction(previous_applied, dp, direction)`` evaluated, not committed.
 * doStep(t, h): ``direction = update_direction(previous_applied, dp, direction)``,
-  ``previous_applied = dp``, ``state = PlantModel.step(state, dp, direction, h, substeps)``.
+  ``previous_applied = dp``, ``state = PlantModel.step(state, dp, direction, h, n)`` with
+  ``n = rk4_substeps(h, substeps, max_internal_step)``: no RK4 step is longer than
+  max_internal_step (default 0.01 s), whatever h the host chooses.
   The direction starts at ``INITIAL_DIRECTION``, previous_applied at (0, 0).
 * Commanded pressures outside [206.844, 620.532] kPa: pressure_in_band is false and the
   log gets one warning per excursion (at the step where it starts); with
@@ -27,7 +29,7 @@ from pythonfmu.enums import Fmi2Status
 from pmarm_models.actuation import INITIAL_DIRECTION, pressures, update_direction
 from pmarm_models.errors import NonFiniteStateError
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
-from pmarm_models.plant import in_band
+from pmarm_models.plant import in_band, rk4_substeps
 
 from fmus import parameters
 from fmus.interface import PLANT
@@ -48,7 +50,8 @@ class PMArmPlant(PmarmSlave):
         self.excursion = False
 
     def _configure(self, params):
-        return parameters.plant_from(params)  # (PlantModel, initial state, substeps)
+        # (PlantModel, initial state, substeps, max_internal_step)
+        return (*parameters.plant_from(params), float(params["max_internal_step"]))
 
     def _reset_unit(self) -> None:
         self.s = self.config[1]
@@ -73,12 +76,12 @@ class PMArmPlant(PmarmSlave):
         }
 
     def _step(self, t: float, h: float) -> None:
-        model, _, substeps = self.config
+        model, _, substeps, max_step = self.config
         dp = self._dp()
         if not (math.isfinite(dp[0]) and math.isfinite(dp[1])):
             raise NonFiniteStateError(f"the input (dp_s, dp_e) = ({dp[0]!r}, {dp[1]!r}) kPa is not finite")
         direction = update_direction(self.previous, dp, self.direction)
-        s = model.step(self.s, dp, direction, h, substeps)
+        s = model.step(self.s, dp, direction, h, rk4_substeps(h, substeps, max_step))
         self.s, self.direction, self.previous = s, direction, dp
         self._flag_band(model, dp, t)
 

@@ -24,7 +24,11 @@ from .errors import NonFiniteStateError
 from .linalg2 import Vec2
 from .muscle import P_MAX_KPA, P_MIN_KPA
 
-__all__ = ["State", "PlantModel", "PlantOutputs", "in_band"]
+__all__ = ["State", "PlantModel", "PlantOutputs", "in_band", "MAX_INTERNAL_STEP", "rk4_substeps"]
+
+#: The longest RK4 step [s] the plant takes: a communication step h is split into at
+#: least ceil(h / MAX_INTERNAL_STEP) steps, so every h a host chooses is integrated accurately.
+MAX_INTERNAL_STEP = 0.01
 
 State = tuple[float, float, float, float]  # θ1 [rad], θ2 [rad], θ̇1 [rad/s], θ̇2 [rad/s]
 
@@ -95,3 +99,9 @@ class PlantModel:
         tau = joint_torques(theta, dtheta, P, direction, self.act)
         x, y = forward_kinematics(theta, self.arm)
         return PlantOutputs(x=x, y=y, P=P, tau=tau, in_band=in_band(P_cmd))
+
+
+def rk4_substeps(h: float, substeps: int, max_step: float = MAX_INTERNAL_STEP) -> int:
+    """RK4 steps for a communication step h [s]: ``substeps``, or more so that none exceeds
+    ``max_step`` [s] (h = k * max_step up to rounding gives k)."""
+    return max(substeps, math.ceil(h / max_step * (1.0 - 1e-9)))

@@ -28,7 +28,7 @@ from .equilibrium import THETA_EQ, nominal_pressures
 from .errors import NonFiniteStateError, ParameterError
 from .muscle import P_MAX_KPA, P_MIN_KPA, coefficient_set
 from .paths import Path, joint_reference, make_path
-from .plant import PlantModel, State
+from .plant import PlantModel, State, rk4_substeps
 from .sliding_mode import ControllerModel, SlidingModeParameters, control_law
 
 __all__ = ["COUPLINGS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "metrics"]
@@ -40,7 +40,8 @@ COUPLINGS = ("gauss-seidel", "jacobi")
 class Experiment:
     """Time grid and evaluation window.
 
-    stop_time [s], step: communication step h [s], substeps: RK4 steps per h,
+    stop_time [s], step: communication step h [s], substeps: RK4 steps per h (at least:
+    none is longer than plant.MAX_INTERNAL_STEP, see plant.rk4_substeps),
     transient [s]: errors count from t ≥ transient, coupling: see the module docstring.
     """
 
@@ -172,7 +173,7 @@ def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
         if k == exp.n_steps:
             break
         try:
-            s = plant.step(s, applied, p_dir, exp.step, exp.substeps)
+            s = plant.step(s, applied, p_dir, exp.step, rk4_substeps(exp.step, exp.substeps))
         except NonFiniteStateError as exc:
             raise NonFiniteStateError(f"{exc} during the step from t = {t:.6g} s") from None
     return out
