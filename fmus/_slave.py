@@ -30,6 +30,7 @@ failure into the standard fmi2Error, keeping the broken instance safe to free.
 from __future__ import annotations
 
 import importlib
+import json
 import math
 import sys
 from typing import Any, ClassVar
@@ -41,6 +42,7 @@ from pmarm_models import __version__ as PMARM_VERSION
 from pmarm_models.errors import ModelError
 from pmarm_models.reference import Experiment
 
+from ._access import CallRefused, ValueAccess, report_refusal, report_refusal_to_all, shim_reporter, value_tables
 from .interface import Interface, Variable
 from .parameters import Value
 
@@ -55,6 +57,7 @@ _NAN_OF = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}
 _DEFAULT_EXPERIMENT = Experiment()
 # Numerical failures of the model, reported as a failed step, never as a Python crash
 _MODEL_FAILURES = (ModelError, ArithmeticError, ValueError)
+_STATE_KEYS = ("format", "model", "params", "inputs", "time", "initialized", "unit")
 
 
 def pythonfmu_entry(namespace: dict[str, Any], module: str, name: str) -> None:
@@ -95,7 +98,7 @@ class _Failed:
         self.error = error
 
 
-class PmarmSlave(Fmi2Slave):
+class PmarmSlave(ValueAccess, Fmi2Slave):
     """Base of the pmarm adapters. Subclasses set ``interface`` and implement
 
     * ``_configure(params) -> object``: the model objects from the parameter values
@@ -134,6 +137,11 @@ class PmarmSlave(Fmi2Slave):
         self._warned_time = False
         for v in self.interface.variables:
             self.register_variable(self._fmi_variable(v))
+        cls = type(self)
+        if "_tables" not in cls.__dict__:  # once per class: vr = position in interface.variables
+            assert all(self.vars[i].name == v.name for i, v in enumerate(self.interface.variables))
+            cls._tables = value_tables(self.interface.variables)
+        self._reporter = shim_reporter(self.resources, self.modelName)
 
     # -- registration ------------------------------------------------------------------------
     def _fmi_variable(self, v: Variable):
@@ -154,24 +162,28 @@ class PmarmSlave(Fmi2Slave):
     # -- values ------------------------------------------------------------------------------
     def _set_parameter(self, name: str, fmi_type: str, value: Any) -> None:
         if self.initialized:
-            self._error(f"parameter {name} is fixed: it can only be set before exitInitializationMode; "
-                        f"the value {value!r} is ignored")
-            return
+            return self._refuse(f"parameter {name} is fixed: it can only be set before exitInitializationMode")
+        self._set_parameter_value(name, fmi_type, value)
+        self._outputs = None
+
+    def _set_parameter_value(self, name: str, fmi_type: str, value: Any) -> None:
         self.params[name] = _COERCE[fmi_type](value)
         self.config = None
-        self._outputs = None
 
     def _set_input(self, name: str, value: float) -> None:
         self.inputs[name] = float(value)
         self._outputs = None
 
     def _output(self, name: str, fmi_type: str) -> Value:
+        out = self._current_outputs()
+        return out[name] if out else _NAN_OF[fmi_type]
+
+    def _current_outputs(self) -> dict[str, Value]:
+        """The output cache, computed if stale; {} when the evaluation failed (read as NaN)."""
         out = self._outputs
         if out is None:
             out = self._outputs = self._evaluate_safely()
-        if isinstance(out, _Failed):
-            return _NAN_OF[fmi_type]
-        return out[name]
+        return {} if isinstance(out, _Failed) else out
 
     def _evaluate_safely(self) -> dict[str, Value] | _Failed:
         try:
@@ -205,6 +217,11 @@ class PmarmSlave(Fmi2Slave):
 
     def _warning(self, message: str) -> None:
         self._log(Fmi2Status.warning, message)
+
+    def _refuse(self, message: str) -> None:
+        """Refuse the current call: fmi2Error (via the shim), the instance stays usable."""
+        self._error(message)
+        report_refusal(self._reporter, None)
 
     # -- FMI life cycle ----------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: float | None = None, tolerance: float | None = None):
@@ -254,9 +271,19 @@ class PmarmSlave(Fmi2Slave):
         }
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        if state.get("format") != STATE_FORMAT or state.get("model") != self.modelName:
-            raise ModelError(f"not a {self.modelName} state (format {STATE_FORMAT}): "
-                             f"model {state.get('model')!r}, format {state.get('format')!r}")
+        """Restore ``state`` whole, or refuse it (fmi2Error) and keep the unit as it was."""
+        try:
+            state = self._checked_state(state)
+        except ValueError as exc:
+            return self._refuse(f"fmi2SetFMUstate: {exc}")
+        backup = self._get_fmu_state()
+        try:
+            self._apply_state(state)
+        except (*_MODEL_FAILURES, TypeError, KeyError) as exc:
+            self._apply_state(backup)
+            self._refuse(f"fmi2SetFMUstate: not a usable {self.modelName} state ({exc}); the unit is unchanged")
+
+    def _apply_state(self, state: dict[str, Any]) -> None:
         params = {n: _COERCE[self.interface.variable(n).type](v) for n, v in state["params"].items()}
         if params != self.params or self.config is None:
             self.params = params
@@ -268,6 +295,35 @@ class PmarmSlave(Fmi2Slave):
         self.initialized = bool(state["initialized"])
         self._restore_unit_state(state["unit"])
         self._invalidate()
+
+    @classmethod
+    def _checked_state(cls, state: Any) -> dict[str, Any]:
+        """``state`` if it has the shape of this unit's states; ValueError saying what is wrong."""
+        model = cls.interface.model_name
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT or state.get("model") != model:
+            got = (f"model {state.get('model')!r}, format {state.get('format')!r}" if isinstance(state, dict)
+                   else f"a {type(state).__name__}")
+            raise ValueError(f"not a {model} state (format {STATE_FORMAT}): {got}")
+        missing = [k for k in _STATE_KEYS if k not in state]
+        if missing:
+            raise ValueError(f"the {model} state lacks {', '.join(missing)}")
+        for key, names in (("params", cls.interface.of("parameter")), ("inputs", cls.interface.of("input"))):
+            if not isinstance(state[key], dict) or set(state[key]) != {v.name for v in names}:
+                raise ValueError(f"the {model} state's {key} are not the unit's {key}")
+        if not isinstance(state["time"], (int, float)) or not math.isfinite(state["time"]):
+            raise ValueError(f"the {model} state's time {state['time']!r} is not a finite number")
+        return state
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, state: bytes) -> dict[str, Any]:
+        try:
+            return cls._checked_state(json.loads(state.decode("utf-8")))
+        except ValueError as exc:  # also UnicodeDecodeError, JSONDecodeError
+            message = (f"{cls.interface.model_name}: fmi2DeSerializeFMUstate: {len(state)} bytes that are not "
+                       f"a {cls.interface.model_name} state: {exc}")
+        if not report_refusal_to_all(message):
+            raise CallRefused(message)
+        return {"format": None, "refused": message}  # what pythonfmu hands out; the call answers fmi2Error
 
     # -- for subclasses ----------------------------------------------------------------------
     def _configure(self, params: dict[str, Value]) -> Any:  # pragma: no cover - interface

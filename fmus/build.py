@@ -42,7 +42,7 @@ MODELS = {
     "SlidingModeController": "sliding_mode_controller.py",
     "TrajectorySource": "trajectory_source.py",
 }
-RUNTIME_MODULES = ("__init__.py", "_slave.py", "interface.py", "parameters.py", *MODELS.values())  # of fmus, bundled
+RUNTIME_MODULES = ("__init__.py", "_access.py", "_slave.py", "interface.py", "parameters.py", *MODELS.values())  # of fmus, bundled
 # The module pythonfmu loads (resources/<stem>.py): one statement that binds the bundled
 # adapter, see fmus._slave.pythonfmu_entry for why it defines no class of its own.
 ENTRY_SOURCE = '''"""pythonfmu entry of {model}: the adapter is fmus.{stem}, bundled beside this file."""

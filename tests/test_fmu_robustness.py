@@ -99,3 +99,151 @@ def test_one_long_plant_step_equals_the_short_steps_and_the_converged_answer(bui
     converged = model.step((0.2, 1.3, 0.0, 0.0), dp, update_direction((0.0, 0.0), dp, INITIAL_DIRECTION),
                                   1.0, 10_000)
     assert one == pytest.approx(converged[:2], abs=1e-5)
+
+
+# -- issue 13, item 6: a refused call answers fmi2Error and the instance stays usable ----------
+
+def _logged_unit(fmu_path, tmp_path, model):
+    from fmpy.fmi1 import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+
+    md = read_model_description(str(fmu_path))
+    fmu = _slave(fmu_path, tmp_path)
+    log: list[str] = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: log.append((status, msg.decode())))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu.instantiate(callbacks=cb, loggingOn=True)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu._pmarm_callbacks = cb  # kept alive with the instance
+    return fmu, md, log
+
+
+def _state_bytes(fmu) -> bytes:
+    state = fmu.getFMUstate()
+    blob = bytes(fmu.serializeFMUstate(state))
+    fmu.freeFMUstate(state)
+    return blob
+
+
+def _foreign(blob: bytes) -> bytes:
+    import json
+    d = json.loads(blob)
+    d["model"] = "SomeOtherModel"
+    return json.dumps(d).encode()
+
+
+def _refusals(md):
+    """(label, call(fmu, vr, good state bytes), expected words in the message)."""
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    output = next(v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real")
+    param = next(v.name for v in md.modelVariables if v.causality == "parameter" and v.type == "Real")
+    return [
+        ("getReal unknown vr", lambda f, b: f.getReal([99999]), "valueReference 99999 is not a variable"),
+        ("setReal unknown vr", lambda f, b: f.setReal([99999], [1.0]), "valueReference 99999 is not a variable"),
+        ("getInteger of a Real", lambda f, b: f.getInteger([vr[output]]), f"{output}, a Real variable"),
+        ("setReal on an output", lambda f, b: f.setReal([vr[output]], [1.0]), f"{output} (valueReference"),
+        ("fixed parameter", lambda f, b: f.setReal([vr[param]], [1.0]), f"parameter {param} is fixed"),
+        ("truncated state", lambda f, b: f.deSerializeFMUstate(b[: len(b) // 2]), "not a"),
+        ("corrupted state", lambda f, b: f.deSerializeFMUstate(bytes(255 - c for c in b)), "not a"),
+        ("foreign state", lambda f, b: f.deSerializeFMUstate(_foreign(b)), "model 'SomeOtherModel'"),
+    ]
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("model", MODELS)
+def test_a_refused_call_fails_alone_with_a_message_and_the_unit_goes_on(built_fmus, tmp_path, model):
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Error
+
+    fmu, md, log = _logged_unit(built_fmus[model], tmp_path, model)
+    try:
+        outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        fmu.doStep(0.0, 0.01)
+        good = _state_bytes(fmu)
+        expected = fmu.getReal(outputs)
+        for label, call, words in _refusals(md):
+            log.clear()
+            with pytest.raises(FMICallException) as exc:
+                call(fmu, good)
+            assert exc.value.status == fmi2Error, label
+            assert any(status == fmi2Error and words in m for status, m in log), (label, log)
+            assert fmu.getReal(outputs) == expected, label  # nothing changed
+        state = fmu.deSerializeFMUstate(good)  # a good state still restores
+        fmu.doStep(0.01, 0.01)
+        fmu.setFMUstate(state)
+        assert fmu.getReal(outputs) == expected
+        fmu.doStep(0.01, 0.01)
+        fmu.freeFMUstate(state)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+@pytest.mark.integration
+def test_a_state_of_the_wrong_shape_is_refused_and_the_unit_is_unchanged(built_fmus, tmp_path):
+    import json
+
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Error
+
+    fmu, md, log = _logged_unit(built_fmus["PMArmPlant"], tmp_path, "PMArmPlant")
+    try:
+        theta = [v.valueReference for v in md.modelVariables if v.name in ("theta1", "theta2")]
+        good = json.loads(_state_bytes(fmu))
+        good["unit"]["s"] = ["not", "a", "state", "!"]
+        bad = fmu.deSerializeFMUstate(json.dumps(good).encode())  # the shape is checked here, values on set
+        before = fmu.getReal(theta)
+        with pytest.raises(FMICallException) as exc:
+            fmu.setFMUstate(bad)
+        assert exc.value.status == fmi2Error
+        assert any("fmi2SetFMUstate" in m and "unchanged" in m for _, m in log)
+        assert fmu.getReal(theta) == before
+        fmu.doStep(0.0, 0.01)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+# -- issue 11, item 2: the fast value access answers what pythonfmu's generic one does ---------
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fast_value_access_equals_pythonfmu_generic_access(model):
+    from pythonfmu import Fmi2Slave
+
+    from fmus.interface import INTERFACES
+    from fmus.pmarm_plant import PMArmPlant
+    from fmus.sliding_mode_controller import SlidingModeController
+    from fmus.trajectory_source import TrajectorySource
+
+    cls = {"PMArmPlant": PMArmPlant, "SlidingModeController": SlidingModeController,
+           "TrajectorySource": TrajectorySource}[model]
+    unit = cls(instance_name="fast")
+    iface = INTERFACES[model]
+    by_type: dict[str, list[int]] = {}
+    for vr, v in enumerate(iface.variables):
+        by_type.setdefault(v.type, []).append(vr)
+    inputs = [vr for vr, v in enumerate(iface.variables) if v.causality == "input"]
+    generic = {"Real": Fmi2Slave.get_real, "Integer": Fmi2Slave.get_integer,
+               "Boolean": Fmi2Slave.get_boolean, "String": Fmi2Slave.get_string}
+    fast = {"Real": unit.get_real, "Integer": unit.get_integer, "Boolean": unit.get_boolean,
+            "String": unit.get_string}
+
+    def same() -> None:
+        for t, vrs in by_type.items():
+            a, b = fast[t](vrs), generic[t](unit, vrs)
+            assert a == b and [type(x) for x in a] == [type(x) for x in b], (t, a, b)
+            assert fast[t](vrs[::-1]) == generic[t](unit, vrs[::-1])
+
+    same()  # in initialization mode (outputs from the start values)
+    unit.exit_initialization_mode()
+    for k in range(3):
+        if inputs:
+            unit.set_real(inputs, [0.01 * (k + 1) * (i + 1) for i in range(len(inputs))])
+        same()
+        assert unit.do_step(k * 0.01, 0.01)
+        same()

@@ -449,9 +449,12 @@ def test_each_fmu_loads_and_steps(unit, model):
 @pytest.mark.integration
 def test_fixed_parameters_cannot_change_after_initialization(unit):
     u = unit("PMArmPlant").exit()
-    u.set(m1=20.0)
+    with pytest.raises(FMICallException) as exc:
+        u.set(m1=20.0)
+    assert exc.value.status == fmi2Error
     assert u.get("m1") == ArmParameters().m1
     assert any("parameter m1 is fixed" in m for m in u.messages(3))
+    u.step(0.0)  # the instance stays usable
 
 
 @pytest.mark.integration

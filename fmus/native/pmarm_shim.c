@@ -28,6 +28,16 @@
  * instance without entering pythonfmu, and makes its fmi2FreeInstance safe
  * (the broken instance is left to the process, a small leak).
  *
+ * Refused calls. pythonfmu 0.7 has no way for the Python side to answer
+ * fmi2Error and keep the instance: a call the unit refuses (unknown value
+ * reference, setting an output or a fixed parameter, a state buffer that is
+ * not the unit's; see fmus/_access.py) returns normally and calls
+ * pmarm_shim_call_failed(message) (ctypes) during the forwarded call. The
+ * shim then answers that call fmi2Error and leaves the instance usable; a
+ * non-NULL message (a printf format without arguments) is logged by the shim
+ * through the instance's logger (the unit logs its own otherwise). The flag is per thread and cleared before
+ * every forwarded call.
+ *
  * Build (see shim.py):
  *   cc -shared -fPIC -O2 -fvisibility=hidden -Ifmi2 \
  *      -DPMARM_LIBPYTHON='"..."' -DPMARM_PYTHONHOME='"..."' \
@@ -157,6 +167,70 @@ static void forget_broken(fmi2Component c)
     }
     pthread_mutex_unlock(&broken_lock);
 }
+/* The refusal of the call being forwarded on this thread (see "Refused calls"). */
+static __thread int call_failed;
+static __thread char call_failure[1024];
+
+FMI2_Export void pmarm_shim_call_failed(const char* message)
+{
+    call_failed = 1;
+    snprintf(call_failure, sizeof call_failure, "%s", message ? message : "");
+}
+
+/* Each live instance's logger, for the messages the shim logs itself. */
+#define PMARM_MAX_LOGGERS 1024
+static struct logger_record {
+    fmi2Component c;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+    char name[128];
+} loggers[PMARM_MAX_LOGGERS];
+static size_t n_loggers;
+
+static void remember_logger(fmi2Component c, fmi2String name, const fmi2CallbackFunctions* f)
+{
+    if (!c || !f || !f->logger) return;
+    pthread_mutex_lock(&broken_lock);
+    if (n_loggers < PMARM_MAX_LOGGERS) {
+        struct logger_record* r = &loggers[n_loggers++];
+        r->c = c;
+        r->logger = f->logger;
+        r->env = f->componentEnvironment;
+        snprintf(r->name, sizeof r->name, "%s", name ? name : "");
+    }
+    pthread_mutex_unlock(&broken_lock);
+}
+
+static void forget_logger(fmi2Component c)
+{
+    pthread_mutex_lock(&broken_lock);
+    for (size_t i = 0; i < n_loggers; ++i) {
+        if (loggers[i].c == c) {
+            loggers[i] = loggers[--n_loggers];
+            break;
+        }
+    }
+    pthread_mutex_unlock(&broken_lock);
+}
+
+/* fmi2Error for a refused call, its message (if any) logged for instance c. */
+static fmi2Status refused(fmi2Component c, fmi2Status s)
+{
+    call_failed = 0;
+    if (call_failure[0]) {
+        struct logger_record r = {0};
+        pthread_mutex_lock(&broken_lock);
+        for (size_t i = 0; i < n_loggers; ++i)
+            if (loggers[i].c == c) r = loggers[i];
+        pthread_mutex_unlock(&broken_lock);
+        /* the message is the format (its '%' doubled by the caller): hosts such as fmpy
+         * show the format without applying the arguments */
+        if (r.logger) r.logger(r.env, r.name, fmi2Error, "logStatusError", call_failure);
+        call_failure[0] = '\0';
+    }
+    return s < fmi2Error ? fmi2Error : s;
+}
+
 static int loaded;            /* 1 once the original library is usable */
 static int embedded;          /* 1 if this shim set up the embedded interpreter */
 static void* original;        /* dlopen handle of the original library (kept) */
@@ -322,6 +396,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     }
     fmi2Component c = orig.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
                                        functions, visible, loggingOn);
+    remember_logger(c, instanceName, functions);
     if (!c && embedded && functions && functions->logger) {
         /* pythonfmu 0.7 reports no reason (e.g. an ImportError) here. */
         const char* home = getenv("PYTHONHOME");
@@ -338,6 +413,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
 FMI2_Export void fmi2FreeInstance(fmi2Component c)
 {
     if (!loaded || !c) return;
+    forget_logger(c);
     if (is_broken(c)) {
         forget_broken(c); /* its Python objects are gone: freeing would release them again */
         return;
@@ -358,7 +434,10 @@ static fmi2Status instance_status(fmi2Component c, fmi2Status s)
     FMI2_Export fmi2Status fmi2##name params                                \
     {                                                                       \
         if (!loaded || is_broken(c)) return fmi2Error;                      \
-        return instance_status(c, orig.name args);                          \
+        call_failed = 0;                                                    \
+        call_failure[0] = '\0';                                             \
+        fmi2Status status_ = instance_status(c, orig.name args);            \
+        return call_failed ? refused(c, status_) : status_;                 \
     }
 PMARM_STATUS_FUNCTIONS(PMARM_FORWARD)
 #undef PMARM_FORWARD
