@@ -26,7 +26,8 @@ import os
 import sys
 from typing import Any, Callable
 
-__all__ = ["CallRefused", "ValueAccess", "report_refusal", "shim_reporter"]
+__all__ = ["CallRefused", "ValueAccess", "input_names", "report_refusal", "report_refusal_to_all", "shim_reporter",
+           "value_tables"]
 
 _OUTPUT, _PARAMETER, _INPUT = "output", "parameter", "input"
 _COERCE: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
@@ -76,6 +77,10 @@ def report_refusal_to_all(message: str) -> bool:
     return bool(reporters)
 
 
+def input_names(tables: dict[str, dict[int, tuple[str, str]]]) -> dict[str, dict[int, str]]:
+    return {t: {vr: name for vr, (source, name) in table.items() if source == _INPUT} for t, table in tables.items()}
+
+
 def value_tables(variables) -> dict[str, dict[int, tuple[str, str]]]:
     """{FMI type: {value reference: (source, name)}} for variables registered in order."""
     tables: dict[str, dict[int, tuple[str, str]]] = {t: {} for t in _COERCE}
@@ -94,6 +99,7 @@ class ValueAccess:
     """
 
     _tables: dict[str, dict[int, tuple[str, str]]]
+    _input_names: dict[str, dict[int, str]]  # the inputs of _tables: {type: {vr: name}}
 
     def get_real(self, vrs):
         return self._get(vrs, "Real")
@@ -140,6 +146,17 @@ class ValueAccess:
         return values
 
     def _set(self, vrs, values, fmi_type: str) -> None:
+        names = self._input_names[fmi_type]
+        if len(vrs) == len(values):  # the common call: inputs only
+            for vr in vrs:
+                if vr not in names:
+                    break
+            else:
+                inputs = self.inputs
+                for vr, value in zip(vrs, values):
+                    inputs[names[vr]] = float(value)
+                self._outputs = None
+                return None
         table = self._tables[fmi_type]
         entries = []
         for vr in vrs:

@@ -21,11 +21,17 @@ with fmpy):
 So the adapters never raise in ``do_step``, getters or setters: a failed step logs an
 error naming the cause and the time and returns False (nothing is committed, the unit
 stays at the step's start time, where a smaller step may succeed); a failed output
-evaluation logs an error and reads as NaN (and the next ``do_step`` fails). Only
-``exit_initialization_mode`` raises (pmarm_models.ParameterError / WorkspaceError with
-the parameter, or the time and the point): pythonfmu reports that as fmi2Fatal, and
-the native shim in every built FMU (fmus/native/pmarm_shim.c) turns this one-instance
-failure into the standard fmi2Error, keeping the broken instance safe to free.
+evaluation logs an error and reads as NaN (and the next ``do_step`` fails). A call the
+unit refuses (an unknown value reference, a variable of another type, setting an output
+or a fixed parameter, a state that is not the unit's) logs why and answers fmi2Error
+through the native shim, the instance staying usable (fmus/_access.py). Values are read
+and written through value-reference tables over the output cache (fmus._access), the
+same values pythonfmu's generic accessors give. Only ``exit_initialization_mode`` raises
+(pmarm_models.ParameterError / WorkspaceError with the parameter, or the time and the
+point): pythonfmu reports that as fmi2Fatal, and the native shim in every built FMU
+(fmus/native/pmarm_shim.c) turns this one-instance failure into the standard fmi2Error,
+keeping the broken instance safe to free. The unit's entry module inside the FMU is one
+statement (:func:`pythonfmu_entry`), so that an instance leaves nothing behind.
 """
 from __future__ import annotations
 
@@ -42,7 +48,15 @@ from pmarm_models import __version__ as PMARM_VERSION
 from pmarm_models.errors import ModelError
 from pmarm_models.reference import Experiment
 
-from ._access import CallRefused, ValueAccess, report_refusal, report_refusal_to_all, shim_reporter, value_tables
+from ._access import (
+    CallRefused,
+    ValueAccess,
+    input_names,
+    report_refusal,
+    report_refusal_to_all,
+    shim_reporter,
+    value_tables,
+)
 from .interface import Interface, Variable
 from .parameters import Value
 
@@ -141,6 +155,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         if "_tables" not in cls.__dict__:  # once per class: vr = position in interface.variables
             assert all(self.vars[i].name == v.name for i, v in enumerate(self.interface.variables))
             cls._tables = value_tables(self.interface.variables)
+            cls._input_names = input_names(cls._tables)
         self._reporter = shim_reporter(self.resources, self.modelName)
 
     # -- registration ------------------------------------------------------------------------

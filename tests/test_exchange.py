@@ -489,7 +489,7 @@ def test_validate_built_fmus(fmus):
 
 
 def _truncate(xml: bytes) -> bytes:
-    return xml[: len(xml) // 2]
+    return xml[: xml.index(b"\n", len(xml) // 2)]  # at a line end: not inside an attribute
 
 
 def _bad_causality(xml: bytes) -> bytes:

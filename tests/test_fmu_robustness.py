@@ -15,8 +15,6 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from tests.memory import rss_growth_per_call
-
 MODELS = ("PMArmPlant", "SlidingModeController", "TrajectorySource")
 
 
@@ -53,12 +51,43 @@ def test_an_instance_leaves_no_class_copy_and_no_sys_path_entry(built_fmus, tmp_
     assert len(sys.path) == path_length
 
 
+_LEAK_SCRIPT = r"""
+import json, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+sys.path.insert(0, sys.argv[2])
+from tests.memory import rss_growth_per_call
+md = read_model_description(sys.argv[1])
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="leak")
+def cycle():
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.doStep(0.0, 0.01)
+    fmu.terminate()
+    fmu.freeInstance()
+print(json.dumps(rss_growth_per_call(cycle, n=1000, warmup=300)))
+"""
+
+
 @pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("model", MODELS)
-def test_a_thousand_life_cycles_keep_the_memory_flat(built_fmus, tmp_path, model):
-    """Before the fix: 23 (plant), 16 (controller), 13 (trajectory) KiB per cycle."""
-    per_cycle = rss_growth_per_call(_life_cycle(_slave(built_fmus[model], tmp_path)), n=1000, warmup=500)
+def test_a_thousand_life_cycles_keep_the_memory_flat(built_fmus, model):
+    """In a fresh interpreter (the test session's own allocations would blur the slope).
+    Before the fix: 23 (plant), 16 (controller), 13 (trajectory) KiB per cycle; after,
+    measured 0.1-0.2 KiB."""
+    import json
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", _LEAK_SCRIPT, str(built_fmus[model]), str(root)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    per_cycle = json.loads(proc.stdout.strip().splitlines()[-1])
     assert per_cycle <= 1024, f"{model}: {per_cycle / 1024:.2f} KiB per life cycle"
 
 
