@@ -1,8 +1,8 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
-benchmarks/results.json with all results ({"sweep": ..., "master": ...}).
+benchmarks/results.json with all results ({"sweep": ..., "master": ..., "fmi": ...}).
 
 The sweep benchmark's options (--engine, --samples, --target, --repeat) pass through;
-``--only sweep`` or ``--only master`` runs one.
+``--only sweep``, ``--only master`` or ``--only fmi`` runs one.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks import sweep_bench
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", choices=("sweep", "master"))
+    ap.add_argument("--only", choices=("sweep", "master", "fmi"))
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
     args = ap.parse_args(argv)
@@ -28,6 +28,11 @@ def main(argv: list[str] | None = None) -> int:
 
         results["master"] = master_bench.run()
         print(master_bench.report(results["master"]), end="\n\n", flush=True)
+    if args.only in (None, "fmi"):
+        from benchmarks import fmi_bench
+
+        results["fmi"] = fmi_bench.run()
+        print(fmi_bench.report(results["fmi"]), end="\n\n", flush=True)
     if args.only in (None, "sweep"):
         try:
             results["sweep"] = sweep_bench.run_from_args(args)

@@ -29,7 +29,7 @@ from typing import Any, Callable
 __all__ = ["CallRefused", "ValueAccess", "input_names", "report_refusal", "report_refusal_to_all", "shim_reporter",
            "value_tables"]
 
-_OUTPUT, _PARAMETER, _INPUT = "output", "parameter", "input"
+_OUTPUT, _STATE, _PARAMETER, _INPUT = "output", "state", "parameter", "input"
 _COERCE: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 _PLACEHOLDER = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}
 _SHIM_SYMBOL = "pmarm_shim_call_failed"
@@ -81,11 +81,15 @@ def input_names(tables: dict[str, dict[int, tuple[str, str]]]) -> dict[str, dict
     return {t: {vr: name for vr, (source, name) in table.items() if source == _INPUT} for t, table in tables.items()}
 
 
-def value_tables(variables) -> dict[str, dict[int, tuple[str, str]]]:
-    """{FMI type: {value reference: (source, name)}} for variables registered in order."""
+def value_tables(variables, state_outputs=frozenset()) -> dict[str, dict[int, tuple[str, str]]]:
+    """{FMI type: {value reference: (source, name)}} for variables registered in order;
+    ``state_outputs`` are served from the state cache (outputs without direct feedthrough)."""
     tables: dict[str, dict[int, tuple[str, str]]] = {t: {} for t in _COERCE}
     for vr, v in enumerate(variables):
-        source = v.causality if v.causality in (_PARAMETER, _INPUT) else _OUTPUT
+        if v.causality in (_PARAMETER, _INPUT):
+            source = v.causality
+        else:
+            source = _STATE if v.name in state_outputs else _OUTPUT
         tables[v.type][vr] = (source, v.name)
     return tables
 
@@ -94,8 +98,9 @@ class ValueAccess:
     """get_*/set_* of pythonfmu's Fmi2Slave over ``_tables`` (see the module docstring).
 
     The host class provides ``params``, ``inputs``, ``_outputs`` (the cache, None when
-    stale), ``_current_outputs()``, ``_set_parameter_value(name, type, value)`` and
-    ``_refuse(message)``.
+    stale), ``_current_outputs()`` and ``_current_state_outputs()`` (the outputs without
+    direct feedthrough, kept when an input is set), ``_invalidate()``,
+    ``_set_parameter_value(name, type, value)`` and ``_refuse(message)``.
     """
 
     _tables: dict[str, dict[int, tuple[str, str]]]
@@ -127,7 +132,7 @@ class ValueAccess:
 
     def _get(self, vrs, fmi_type: str) -> list:
         table, coerce = self._tables[fmi_type], _COERCE[fmi_type]
-        out = None
+        out = state = None
         values = []
         for vr in vrs:
             entry = table.get(vr)
@@ -139,6 +144,10 @@ class ValueAccess:
                 if out is None:
                     out = self._current_outputs()
                 values.append(coerce(out[name]) if out else _PLACEHOLDER[fmi_type])
+            elif source is _STATE:
+                if state is None:
+                    state = self._current_state_outputs()
+                values.append(coerce(state[name]) if state else _PLACEHOLDER[fmi_type])
             elif source is _INPUT:
                 values.append(coerce(self.inputs[name]))
             else:
@@ -163,7 +172,7 @@ class ValueAccess:
             entry = table.get(vr)
             if entry is None:
                 return self._refuse(f"set{fmi_type}: {self._not_a(vr, fmi_type)}")
-            if entry[0] is _OUTPUT:
+            if entry[0] is _OUTPUT or entry[0] is _STATE:
                 return self._refuse(f"set{fmi_type}: {entry[1]} (valueReference {vr}) is not an input or a "
                                     "parameter: it cannot be set")
             if entry[0] is _PARAMETER and self.initialized:
@@ -177,7 +186,7 @@ class ValueAccess:
                 self.inputs[name] = float(value)
             else:
                 self._set_parameter_value(name, fmi_type, value)
-        self._outputs = None
+        self._invalidate()
 
     def _not_a(self, vr, fmi_type: str) -> str:
         known = sorted(self._tables[fmi_type])

@@ -121,6 +121,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
       may raise, e.g. a path point out of reach at the start time);
     * ``_evaluate() -> dict``: every output and calculated parameter at the current
       inputs and status (one call into pmarm_models; may raise a ModelError);
+    * optionally ``_evaluate_state() -> dict``: those of them without direct feedthrough;
     * ``_step(t, h)``: advance from t to t + h, committing only on success (may raise);
     * ``_unit_state() -> dict`` / ``_restore_unit_state(dict)``: the status beyond
       parameters, inputs and time, as JSON-compatible values (restored after the
@@ -148,13 +149,17 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         self.initialized = False
         self.config: Any = None  # model objects built from self.params
         self._outputs: dict[str, Value] | _Failed | None = None  # cache of _evaluate()
+        self._state_out: dict[str, Value] | _Failed | None = None  # cache of _evaluate_state()
         self._warned_time = False
         for v in self.interface.variables:
             self.register_variable(self._fmi_variable(v))
         cls = type(self)
         if "_tables" not in cls.__dict__:  # once per class: vr = position in interface.variables
             assert all(self.vars[i].name == v.name for i, v in enumerate(self.interface.variables))
-            cls._tables = value_tables(self.interface.variables)
+            split = cls._evaluate_state is not PmarmSlave._evaluate_state
+            state = {v.name for v in self.interface.variables
+                     if split and v.causality in ("output", "calculatedParameter") and not v.depends}
+            cls._tables = value_tables(self.interface.variables, frozenset(state))
             cls._input_names = input_names(cls._tables)
         self._reporter = shim_reporter(self.resources, self.modelName)
 
@@ -179,7 +184,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         if self.initialized:
             return self._refuse(f"parameter {name} is fixed: it can only be set before exitInitializationMode")
         self._set_parameter_value(name, fmi_type, value)
-        self._outputs = None
+        self._invalidate()
 
     def _set_parameter_value(self, name: str, fmi_type: str, value: Any) -> None:
         self.params[name] = _COERCE[fmi_type](value)
@@ -200,19 +205,27 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
             out = self._outputs = self._evaluate_safely()
         return {} if isinstance(out, _Failed) else out
 
-    def _evaluate_safely(self) -> dict[str, Value] | _Failed:
+    def _current_state_outputs(self) -> dict[str, Value]:
+        """The outputs without direct feedthrough (``_evaluate_state``), kept when an input
+        is set; {} when the evaluation failed."""
+        out = self._state_out
+        if out is None:
+            out = self._state_out = self._evaluate_safely(self._evaluate_state)
+        return {} if isinstance(out, _Failed) else out
+
+    def _evaluate_safely(self, evaluate=None) -> dict[str, Value] | _Failed:
         try:
             if self.config is None:
                 self.config = self._configure(self.params)
                 if not self.initialized:
                     self._reset_unit()
-            return self._evaluate()
+            return (evaluate or self._evaluate)()
         except _MODEL_FAILURES as exc:
             self._error(f"outputs at t = {self.time:.6g} s cannot be computed: {exc}; they read as NaN")
             return _Failed(exc)
 
     def _invalidate(self) -> None:
-        self._outputs = None
+        self._outputs = self._state_out = None
 
     def _evaluated(self) -> dict[str, Value]:
         """The current outputs, computed if needed; raises the evaluation's error."""
@@ -348,6 +361,12 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         raise NotImplementedError
 
     def _evaluate(self) -> dict[str, Value]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _evaluate_state(self) -> dict[str, Value]:  # optional
+        """The outputs that depend on no input (no ``depends``), as ``_evaluate`` gives them;
+        a subclass that defines it lets a read of those skip ``_evaluate`` after an input
+        was set (e.g. the plant's state, read by the controller before dp is set)."""
         raise NotImplementedError
 
     def _step(self, t: float, h: float) -> None:  # pragma: no cover - interface

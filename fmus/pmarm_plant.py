@@ -27,6 +27,7 @@ from typing import Any
 from pythonfmu.enums import Fmi2Status
 
 from pmarm_models.actuation import INITIAL_DIRECTION, pressures, update_direction
+from pmarm_models.arm import forward_kinematics
 from pmarm_models.errors import NonFiniteStateError
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
 from pmarm_models.plant import in_band, rk4_substeps
@@ -72,6 +73,14 @@ class PMArmPlant(PmarmSlave):
             "P_bs": y.P[0], "P_ts": y.P[1], "P_be": y.P[2], "P_te": y.P[3],
             "tau_s": y.tau[0], "tau_e": y.tau[1],
             "pressure_in_band": y.in_band,
+            "P0ts_used": model.nominal.P0ts, "P0be_used": model.nominal.P0be,
+        }
+
+    def _evaluate_state(self):
+        model, s = self.config[0], self.s
+        x, y = forward_kinematics((s[0], s[1]), model.arm)
+        return {
+            "theta1": s[0], "theta2": s[1], "dtheta1": s[2], "dtheta2": s[3], "x": x, "y": y,
             "P0ts_used": model.nominal.P0ts, "P0be_used": model.nominal.P0be,
         }
 

@@ -270,6 +270,9 @@ def test_fast_value_access_equals_pythonfmu_generic_access(model):
 
     same()  # in initialization mode (outputs from the start values)
     unit.exit_initialization_mode()
+    state = {n for t in unit._tables.values() for source, n in t.values() if source == "state"}
+    if state:  # the outputs without direct feedthrough, served from their own cache
+        assert set(unit._evaluate_state()) == state
     for k in range(3):
         if inputs:
             unit.set_real(inputs, [0.01 * (k + 1) * (i + 1) for i in range(len(inputs))])
