@@ -21,15 +21,24 @@ with fmpy):
 So the adapters never raise in ``do_step``, getters or setters: a failed step logs an
 error naming the cause and the time and returns False (nothing is committed, the unit
 stays at the step's start time, where a smaller step may succeed); a failed output
-evaluation logs an error and reads as NaN (and the next ``do_step`` fails). Only
-``exit_initialization_mode`` raises (pmarm_models.ParameterError / WorkspaceError with
-the parameter, or the time and the point): pythonfmu reports that as fmi2Fatal, and
-the native shim in every built FMU (fmus/native/pmarm_shim.c) turns this one-instance
-failure into the standard fmi2Error, keeping the broken instance safe to free.
+evaluation logs an error and reads as NaN (and the next ``do_step`` fails). A call the
+unit refuses (an unknown value reference, a variable of another type, setting an output
+or a fixed parameter, a state that is not the unit's) logs why and answers fmi2Error
+through the native shim, the instance staying usable (fmus/_access.py). Values are read
+and written through value-reference tables over the output cache (fmus._access), the
+same values pythonfmu's generic accessors give. Only ``exit_initialization_mode`` raises
+(pmarm_models.ParameterError / WorkspaceError with the parameter, or the time and the
+point): pythonfmu reports that as fmi2Fatal, and the native shim in every built FMU
+(fmus/native/pmarm_shim.c) turns this one-instance failure into the standard fmi2Error,
+keeping the broken instance safe to free. The unit's entry module inside the FMU is one
+statement (:func:`pythonfmu_entry`), so that an instance leaves nothing behind.
 """
 from __future__ import annotations
 
+import importlib
+import json
 import math
+import sys
 from typing import Any, ClassVar
 
 from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -39,10 +48,19 @@ from pmarm_models import __version__ as PMARM_VERSION
 from pmarm_models.errors import ModelError
 from pmarm_models.reference import Experiment
 
+from ._access import (
+    CallRefused,
+    ValueAccess,
+    input_names,
+    report_refusal,
+    report_refusal_to_all,
+    shim_reporter,
+    value_tables,
+)
 from .interface import Interface, Variable
 from .parameters import Value
 
-__all__ = ["PmarmSlave", "STATE_FORMAT"]
+__all__ = ["PmarmSlave", "STATE_FORMAT", "pythonfmu_entry"]
 
 STATE_FORMAT = 1  # version of the dict returned by _get_fmu_state
 _FMI_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
@@ -53,6 +71,36 @@ _NAN_OF = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}
 _DEFAULT_EXPERIMENT = Experiment()
 # Numerical failures of the model, reported as a failed step, never as a Python crash
 _MODEL_FAILURES = (ModelError, ArithmeticError, ValueError)
+_STATE_KEYS = ("format", "model", "params", "inputs", "time", "initialized", "unit")
+
+
+def pythonfmu_entry(namespace: dict[str, Any], module: str, name: str) -> None:
+    """Bind the adapter ``module.name`` into the entry module whose globals are ``namespace``.
+
+    pythonfmu 0.7's ``findClass`` (PySlaveInstance.cpp) runs at every fmi2Instantiate: it
+    imports the entry module, executes its source again with fresh locals, and for each
+    class bound in those locals leaks ``list(cls.__mro__)`` and the reprs of its items;
+    it then drops one reference to the module's globals that it never took. A module
+    that defines its classes so loses a copy of every class it binds per instance (the
+    ~20 KiB per cycle of issue 13). The entry is therefore one expression statement that
+    binds nothing in its locals: this function puts the class into the globals, answers
+    pythonfmu's look-up of the class found in the locals (the name "", none was found)
+    through a module ``__getattr__``, and keeps one reference to the globals for each
+    execution, so the one pythonfmu drops is its own.
+    """
+    cls = getattr(importlib.import_module(module), name)
+    namespace[name] = cls
+    if "__getattr__" not in namespace:
+        namespace["__getattr__"] = _class_getter(module, cls)
+    namespace.setdefault("_pythonfmu_executions", []).append(namespace)
+
+
+def _class_getter(module: str, cls: type):
+    def __getattr__(attr: str):
+        if attr == "":  # pythonfmu 0.7 asks for the class it found in the entry's locals: none
+            return cls
+        raise AttributeError(f"module {module!r} has no attribute {attr!r}")
+    return __getattr__
 
 
 class _Failed:
@@ -64,7 +112,7 @@ class _Failed:
         self.error = error
 
 
-class PmarmSlave(Fmi2Slave):
+class PmarmSlave(ValueAccess, Fmi2Slave):
     """Base of the pmarm adapters. Subclasses set ``interface`` and implement
 
     * ``_configure(params) -> object``: the model objects from the parameter values
@@ -73,6 +121,7 @@ class PmarmSlave(Fmi2Slave):
       may raise, e.g. a path point out of reach at the start time);
     * ``_evaluate() -> dict``: every output and calculated parameter at the current
       inputs and status (one call into pmarm_models; may raise a ModelError);
+    * optionally ``_evaluate_state() -> dict``: those of them without direct feedthrough;
     * ``_step(t, h)``: advance from t to t + h, committing only on success (may raise);
     * ``_unit_state() -> dict`` / ``_restore_unit_state(dict)``: the status beyond
       parameters, inputs and time, as JSON-compatible values (restored after the
@@ -91,6 +140,8 @@ class PmarmSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
+        if self.resources and sys.path.count(self.resources) > 1:
+            sys.path.remove(self.resources)  # pythonfmu 0.7 inserts it at every fmi2Instantiate
         self.modelName = self.interface.model_name
         self.params: dict[str, Value] = {v.name: v.start for v in self.interface.of("parameter")}
         self.inputs: dict[str, float] = {v.name: float(v.start) for v in self.interface.of("input")}
@@ -98,9 +149,19 @@ class PmarmSlave(Fmi2Slave):
         self.initialized = False
         self.config: Any = None  # model objects built from self.params
         self._outputs: dict[str, Value] | _Failed | None = None  # cache of _evaluate()
+        self._state_out: dict[str, Value] | _Failed | None = None  # cache of _evaluate_state()
         self._warned_time = False
         for v in self.interface.variables:
             self.register_variable(self._fmi_variable(v))
+        cls = type(self)
+        if "_tables" not in cls.__dict__:  # once per class: vr = position in interface.variables
+            assert all(self.vars[i].name == v.name for i, v in enumerate(self.interface.variables))
+            split = cls._evaluate_state is not PmarmSlave._evaluate_state
+            state = {v.name for v in self.interface.variables
+                     if split and v.causality in ("output", "calculatedParameter") and not v.depends}
+            cls._tables = value_tables(self.interface.variables, frozenset(state))
+            cls._input_names = input_names(cls._tables)
+        self._reporter = shim_reporter(self.resources, self.modelName)
 
     # -- registration ------------------------------------------------------------------------
     def _fmi_variable(self, v: Variable):
@@ -121,38 +182,50 @@ class PmarmSlave(Fmi2Slave):
     # -- values ------------------------------------------------------------------------------
     def _set_parameter(self, name: str, fmi_type: str, value: Any) -> None:
         if self.initialized:
-            self._error(f"parameter {name} is fixed: it can only be set before exitInitializationMode; "
-                        f"the value {value!r} is ignored")
-            return
+            return self._refuse(f"parameter {name} is fixed: it can only be set before exitInitializationMode")
+        self._set_parameter_value(name, fmi_type, value)
+        self._invalidate()
+
+    def _set_parameter_value(self, name: str, fmi_type: str, value: Any) -> None:
         self.params[name] = _COERCE[fmi_type](value)
         self.config = None
-        self._outputs = None
 
     def _set_input(self, name: str, value: float) -> None:
         self.inputs[name] = float(value)
         self._outputs = None
 
     def _output(self, name: str, fmi_type: str) -> Value:
+        out = self._current_outputs()
+        return out[name] if out else _NAN_OF[fmi_type]
+
+    def _current_outputs(self) -> dict[str, Value]:
+        """The output cache, computed if stale; {} when the evaluation failed (read as NaN)."""
         out = self._outputs
         if out is None:
             out = self._outputs = self._evaluate_safely()
-        if isinstance(out, _Failed):
-            return _NAN_OF[fmi_type]
-        return out[name]
+        return {} if isinstance(out, _Failed) else out
 
-    def _evaluate_safely(self) -> dict[str, Value] | _Failed:
+    def _current_state_outputs(self) -> dict[str, Value]:
+        """The outputs without direct feedthrough (``_evaluate_state``), kept when an input
+        is set; {} when the evaluation failed."""
+        out = self._state_out
+        if out is None:
+            out = self._state_out = self._evaluate_safely(self._evaluate_state)
+        return {} if isinstance(out, _Failed) else out
+
+    def _evaluate_safely(self, evaluate=None) -> dict[str, Value] | _Failed:
         try:
             if self.config is None:
                 self.config = self._configure(self.params)
                 if not self.initialized:
                     self._reset_unit()
-            return self._evaluate()
+            return (evaluate or self._evaluate)()
         except _MODEL_FAILURES as exc:
             self._error(f"outputs at t = {self.time:.6g} s cannot be computed: {exc}; they read as NaN")
             return _Failed(exc)
 
     def _invalidate(self) -> None:
-        self._outputs = None
+        self._outputs = self._state_out = None
 
     def _evaluated(self) -> dict[str, Value]:
         """The current outputs, computed if needed; raises the evaluation's error."""
@@ -172,6 +245,11 @@ class PmarmSlave(Fmi2Slave):
 
     def _warning(self, message: str) -> None:
         self._log(Fmi2Status.warning, message)
+
+    def _refuse(self, message: str) -> None:
+        """Refuse the current call: fmi2Error (via the shim), the instance stays usable."""
+        self._error(message)
+        report_refusal(self._reporter, None)
 
     # -- FMI life cycle ----------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: float | None = None, tolerance: float | None = None):
@@ -221,9 +299,19 @@ class PmarmSlave(Fmi2Slave):
         }
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        if state.get("format") != STATE_FORMAT or state.get("model") != self.modelName:
-            raise ModelError(f"not a {self.modelName} state (format {STATE_FORMAT}): "
-                             f"model {state.get('model')!r}, format {state.get('format')!r}")
+        """Restore ``state`` whole, or refuse it (fmi2Error) and keep the unit as it was."""
+        try:
+            state = self._checked_state(state)
+        except ValueError as exc:
+            return self._refuse(f"fmi2SetFMUstate: {exc}")
+        backup = self._get_fmu_state()
+        try:
+            self._apply_state(state)
+        except (*_MODEL_FAILURES, TypeError, KeyError) as exc:
+            self._apply_state(backup)
+            self._refuse(f"fmi2SetFMUstate: not a usable {self.modelName} state ({exc}); the unit is unchanged")
+
+    def _apply_state(self, state: dict[str, Any]) -> None:
         params = {n: _COERCE[self.interface.variable(n).type](v) for n, v in state["params"].items()}
         if params != self.params or self.config is None:
             self.params = params
@@ -236,6 +324,35 @@ class PmarmSlave(Fmi2Slave):
         self._restore_unit_state(state["unit"])
         self._invalidate()
 
+    @classmethod
+    def _checked_state(cls, state: Any) -> dict[str, Any]:
+        """``state`` if it has the shape of this unit's states; ValueError saying what is wrong."""
+        model = cls.interface.model_name
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT or state.get("model") != model:
+            got = (f"model {state.get('model')!r}, format {state.get('format')!r}" if isinstance(state, dict)
+                   else f"a {type(state).__name__}")
+            raise ValueError(f"not a {model} state (format {STATE_FORMAT}): {got}")
+        missing = [k for k in _STATE_KEYS if k not in state]
+        if missing:
+            raise ValueError(f"the {model} state lacks {', '.join(missing)}")
+        for key, names in (("params", cls.interface.of("parameter")), ("inputs", cls.interface.of("input"))):
+            if not isinstance(state[key], dict) or set(state[key]) != {v.name for v in names}:
+                raise ValueError(f"the {model} state's {key} are not the unit's {key}")
+        if not isinstance(state["time"], (int, float)) or not math.isfinite(state["time"]):
+            raise ValueError(f"the {model} state's time {state['time']!r} is not a finite number")
+        return state
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, state: bytes) -> dict[str, Any]:
+        try:
+            return cls._checked_state(json.loads(state.decode("utf-8")))
+        except ValueError as exc:  # also UnicodeDecodeError, JSONDecodeError
+            message = (f"{cls.interface.model_name}: fmi2DeSerializeFMUstate: {len(state)} bytes that are not "
+                       f"a {cls.interface.model_name} state: {exc}")
+        if not report_refusal_to_all(message):
+            raise CallRefused(message)
+        return {"format": None, "refused": message}  # what pythonfmu hands out; the call answers fmi2Error
+
     # -- for subclasses ----------------------------------------------------------------------
     def _configure(self, params: dict[str, Value]) -> Any:  # pragma: no cover - interface
         raise NotImplementedError
@@ -244,6 +361,12 @@ class PmarmSlave(Fmi2Slave):
         raise NotImplementedError
 
     def _evaluate(self) -> dict[str, Value]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _evaluate_state(self) -> dict[str, Value]:  # optional
+        """The outputs that depend on no input (no ``depends``), as ``_evaluate`` gives them;
+        a subclass that defines it lets a read of those skip ``_evaluate`` after an input
+        was set (e.g. the plant's state, read by the controller before dp is set)."""
         raise NotImplementedError
 
     def _step(self, t: float, h: float) -> None:  # pragma: no cover - interface

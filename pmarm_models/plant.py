@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+import math
 from math import isfinite
 
 from .actuation import ActuatorParameters, Direction, NominalPressures, clamp_pressures, pressures
@@ -19,7 +20,11 @@ from .kernel import accelerations, held_muscles, pulleys, torques
 from .linalg2 import Vec2
 from .muscle import P_MAX_KPA, P_MIN_KPA
 
-__all__ = ["State", "PlantModel", "PlantOutputs", "in_band"]
+__all__ = ["State", "PlantModel", "PlantOutputs", "in_band", "MAX_INTERNAL_STEP", "rk4_substeps"]
+
+#: The longest RK4 step [s] the plant takes: a communication step h is split into at
+#: least ceil(h / MAX_INTERNAL_STEP) steps, so every h a host chooses is integrated accurately.
+MAX_INTERNAL_STEP = 0.01
 
 State = tuple[float, float, float, float]  # θ1 [rad], θ2 [rad], θ̇1 [rad/s], θ̇2 [rad/s]
 Pressures = tuple[float, float, float, float]  # (bs, ts, be, te) [kPa]
@@ -136,3 +141,9 @@ class PlantModel:
         """Position, applied pressures, torques and band flag at state s under Δp
         (``held``: hold(dp, direction), if the caller has it)."""
         return PlantOutputs(*self.output_values(s, dp, direction, held))
+
+
+def rk4_substeps(h: float, substeps: int, max_step: float = MAX_INTERNAL_STEP) -> int:
+    """RK4 steps for a communication step h [s]: ``substeps``, or more so that none exceeds
+    ``max_step`` [s] (h = k * max_step up to rounding gives k)."""
+    return max(substeps, math.ceil(h / max_step * (1.0 - 1e-9)))

@@ -29,7 +29,7 @@ from .equilibrium import THETA_EQ, nominal_pressures
 from .errors import NonFiniteStateError, ParameterError
 from .muscle import P_MAX_KPA, P_MIN_KPA, coefficient_set
 from .paths import Path, joint_reference, make_path
-from .plant import PlantModel, State
+from .plant import PlantModel, State, rk4_substeps
 from .sliding_mode import ControllerModel, SlidingModeParameters, control_values
 from .timegrid import grid_steps
 
@@ -42,7 +42,8 @@ COUPLINGS = ("gauss-seidel", "jacobi")
 class Experiment:
     """Time grid and evaluation window.
 
-    stop_time [s], step: communication step h [s], substeps: RK4 steps per h,
+    stop_time [s], step: communication step h [s], substeps: RK4 steps per h (at least:
+    none is longer than plant.MAX_INTERNAL_STEP, see plant.rk4_substeps),
     transient [s]: errors count from t ≥ transient, coupling: see the module docstring.
     """
 
@@ -119,7 +120,8 @@ def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
     and e1, e2 (θ − θ*). Raises WorkspaceError / NonFiniteStateError with the time."""
     exp, plant, ctrl, model = loop.experiment, loop.plant, loop.controller, loop.model
     arm_ref = plant.arm  # the reference uses the true link lengths (known exactly)
-    n, h, substeps = exp.n_steps, exp.step, exp.substeps
+    n, h = exp.n_steps, exp.step
+    substeps = rk4_substeps(h, exp.substeps)
     rows: list[tuple[float, ...]] = []  # one per t_k, in the order of COLUMNS
     record = rows.append
 

@@ -1,0 +1,281 @@
+"""The built FMUs under stress: no memory kept per instance (issue 13, item 1).
+
+pythonfmu 0.7 executes the unit's entry module again at every fmi2Instantiate, keeps
+every class that execution binds (with its MRO list) and inserts the resources folder
+into sys.path each time; the entry modules bind nothing (fmus._slave.pythonfmu_entry)
+and the slave drops the duplicate sys.path entry. Checked here by counting (cheap) and
+by the resident set size over 1000 life cycles (slow).
+"""
+from __future__ import annotations
+
+import gc
+import sys
+
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+MODELS = ("PMArmPlant", "SlidingModeController", "TrajectorySource")
+
+
+def _slave(fmu, tmp_path) -> FMU2Slave:
+    md = read_model_description(str(fmu))
+    unpacked = extract(str(fmu), str(tmp_path / md.modelName))
+    return FMU2Slave(guid=md.guid, unzipDirectory=unpacked, modelIdentifier=md.coSimulation.modelIdentifier,
+                     instanceName="leak")
+
+
+def _life_cycle(fmu: FMU2Slave):
+    def cycle() -> None:
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.doStep(0.0, 0.01)
+        fmu.terminate()
+        fmu.freeInstance()
+    return cycle
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("model", MODELS)
+def test_an_instance_leaves_no_class_copy_and_no_sys_path_entry(built_fmus, tmp_path, model):
+    cycle = _life_cycle(_slave(built_fmus[model], tmp_path))
+    cycle()
+    path_length = len(sys.path)
+    for _ in range(20):
+        cycle()
+    gc.collect()
+    classes = [o for o in gc.get_objects() if isinstance(o, type) and o.__name__ == model]
+    assert len(classes) == 1, classes  # the adapter class, not one copy per fmi2Instantiate
+    assert len(sys.path) == path_length
+
+
+_LEAK_SCRIPT = r"""
+import json, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+sys.path.insert(0, sys.argv[2])
+from tests.memory import rss_growth_per_call
+md = read_model_description(sys.argv[1])
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="leak")
+def cycle():
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.doStep(0.0, 0.01)
+    fmu.terminate()
+    fmu.freeInstance()
+print(json.dumps(rss_growth_per_call(cycle, n=1000, warmup=300)))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.integration
+@pytest.mark.parametrize("model", MODELS)
+def test_a_thousand_life_cycles_keep_the_memory_flat(built_fmus, model):
+    """In a fresh interpreter (the test session's own allocations would blur the slope).
+    Before the fix: 23 (plant), 16 (controller), 13 (trajectory) KiB per cycle; after,
+    measured 0.1-0.2 KiB."""
+    import json
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", _LEAK_SCRIPT, str(built_fmus[model]), str(root)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    per_cycle = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert per_cycle <= 1024, f"{model}: {per_cycle / 1024:.2f} KiB per life cycle"
+
+
+# -- issue 13, item 5: the plant integrates any communication step accurately -------------------
+
+def _plant_theta_after(fmu: FMU2Slave, md, steps: list[float], start: dict) -> list[float]:
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr[n] for n in start], list(start.values()))
+        fmu.exitInitializationMode()
+        t = 0.0
+        for k, h in enumerate(steps):
+            fmu.doStep(t, h)
+            t = sum(steps[: k + 1])
+        return fmu.getReal([vr["theta1"], vr["theta2"]])
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+@pytest.mark.integration
+def test_one_long_plant_step_equals_the_short_steps_and_the_converged_answer(built_fmus, tmp_path):
+    from fmus.parameters import PLANT_PARAMETERS, plant_from
+    from pmarm_models.actuation import INITIAL_DIRECTION, update_direction
+
+    start = {"theta1_0": 0.2, "theta2_0": 1.3, "dp_s": 30.0, "dp_e": -20.0}  # substeps = 1 (default)
+    md = read_model_description(str(built_fmus["PMArmPlant"]))
+    fmu = _slave(built_fmus["PMArmPlant"], tmp_path)
+    one = _plant_theta_after(fmu, md, [1.0], start)
+    hundred = _plant_theta_after(fmu, md, [0.01] * 100, start)
+    assert one == pytest.approx(hundred, abs=1e-6)
+    # the converged answer, in-process: RK4 with steps of 1e-4 s
+    dp = (start["dp_s"], start["dp_e"])
+    model = plant_from({p.name: p.default for p in PLANT_PARAMETERS.values()})[0]
+    converged = model.step((0.2, 1.3, 0.0, 0.0), dp, update_direction((0.0, 0.0), dp, INITIAL_DIRECTION),
+                                  1.0, 10_000)
+    assert one == pytest.approx(converged[:2], abs=1e-5)
+
+
+# -- issue 13, item 6: a refused call answers fmi2Error and the instance stays usable ----------
+
+def _logged_unit(fmu_path, tmp_path, model):
+    from fmpy.fmi1 import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+
+    md = read_model_description(str(fmu_path))
+    fmu = _slave(fmu_path, tmp_path)
+    log: list[str] = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: log.append((status, msg.decode())))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu.instantiate(callbacks=cb, loggingOn=True)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu._pmarm_callbacks = cb  # kept alive with the instance
+    return fmu, md, log
+
+
+def _state_bytes(fmu) -> bytes:
+    state = fmu.getFMUstate()
+    blob = bytes(fmu.serializeFMUstate(state))
+    fmu.freeFMUstate(state)
+    return blob
+
+
+def _foreign(blob: bytes) -> bytes:
+    import json
+    d = json.loads(blob)
+    d["model"] = "SomeOtherModel"
+    return json.dumps(d).encode()
+
+
+def _refusals(md):
+    """(label, call(fmu, vr, good state bytes), expected words in the message)."""
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    output = next(v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real")
+    param = next(v.name for v in md.modelVariables if v.causality == "parameter" and v.type == "Real")
+    return [
+        ("getReal unknown vr", lambda f, b: f.getReal([99999]), "valueReference 99999 is not a variable"),
+        ("setReal unknown vr", lambda f, b: f.setReal([99999], [1.0]), "valueReference 99999 is not a variable"),
+        ("getInteger of a Real", lambda f, b: f.getInteger([vr[output]]), f"{output}, a Real variable"),
+        ("setReal on an output", lambda f, b: f.setReal([vr[output]], [1.0]), f"{output} (valueReference"),
+        ("fixed parameter", lambda f, b: f.setReal([vr[param]], [1.0]), f"parameter {param} is fixed"),
+        ("truncated state", lambda f, b: f.deSerializeFMUstate(b[: len(b) // 2]), "not a"),
+        ("corrupted state", lambda f, b: f.deSerializeFMUstate(bytes(255 - c for c in b)), "not a"),
+        ("foreign state", lambda f, b: f.deSerializeFMUstate(_foreign(b)), "model 'SomeOtherModel'"),
+    ]
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("model", MODELS)
+def test_a_refused_call_fails_alone_with_a_message_and_the_unit_goes_on(built_fmus, tmp_path, model):
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Error
+
+    fmu, md, log = _logged_unit(built_fmus[model], tmp_path, model)
+    try:
+        outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        fmu.doStep(0.0, 0.01)
+        good = _state_bytes(fmu)
+        expected = fmu.getReal(outputs)
+        for label, call, words in _refusals(md):
+            log.clear()
+            with pytest.raises(FMICallException) as exc:
+                call(fmu, good)
+            assert exc.value.status == fmi2Error, label
+            assert any(status == fmi2Error and words in m for status, m in log), (label, log)
+            assert fmu.getReal(outputs) == expected, label  # nothing changed
+        state = fmu.deSerializeFMUstate(good)  # a good state still restores
+        fmu.doStep(0.01, 0.01)
+        fmu.setFMUstate(state)
+        assert fmu.getReal(outputs) == expected
+        fmu.doStep(0.01, 0.01)
+        fmu.freeFMUstate(state)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+@pytest.mark.integration
+def test_a_state_of_the_wrong_shape_is_refused_and_the_unit_is_unchanged(built_fmus, tmp_path):
+    import json
+
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Error
+
+    fmu, md, log = _logged_unit(built_fmus["PMArmPlant"], tmp_path, "PMArmPlant")
+    try:
+        theta = [v.valueReference for v in md.modelVariables if v.name in ("theta1", "theta2")]
+        good = json.loads(_state_bytes(fmu))
+        good["unit"]["s"] = ["not", "a", "state", "!"]
+        bad = fmu.deSerializeFMUstate(json.dumps(good).encode())  # the shape is checked here, values on set
+        before = fmu.getReal(theta)
+        with pytest.raises(FMICallException) as exc:
+            fmu.setFMUstate(bad)
+        assert exc.value.status == fmi2Error
+        assert any("fmi2SetFMUstate" in m and "unchanged" in m for _, m in log)
+        assert fmu.getReal(theta) == before
+        fmu.doStep(0.0, 0.01)
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+
+
+# -- issue 11, item 2: the fast value access answers what pythonfmu's generic one does ---------
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fast_value_access_equals_pythonfmu_generic_access(model):
+    from pythonfmu import Fmi2Slave
+
+    from fmus.interface import INTERFACES
+    from fmus.pmarm_plant import PMArmPlant
+    from fmus.sliding_mode_controller import SlidingModeController
+    from fmus.trajectory_source import TrajectorySource
+
+    cls = {"PMArmPlant": PMArmPlant, "SlidingModeController": SlidingModeController,
+           "TrajectorySource": TrajectorySource}[model]
+    unit = cls(instance_name="fast")
+    iface = INTERFACES[model]
+    by_type: dict[str, list[int]] = {}
+    for vr, v in enumerate(iface.variables):
+        by_type.setdefault(v.type, []).append(vr)
+    inputs = [vr for vr, v in enumerate(iface.variables) if v.causality == "input"]
+    generic = {"Real": Fmi2Slave.get_real, "Integer": Fmi2Slave.get_integer,
+               "Boolean": Fmi2Slave.get_boolean, "String": Fmi2Slave.get_string}
+    fast = {"Real": unit.get_real, "Integer": unit.get_integer, "Boolean": unit.get_boolean,
+            "String": unit.get_string}
+
+    def same() -> None:
+        for t, vrs in by_type.items():
+            a, b = fast[t](vrs), generic[t](unit, vrs)
+            assert a == b and [type(x) for x in a] == [type(x) for x in b], (t, a, b)
+            assert fast[t](vrs[::-1]) == generic[t](unit, vrs[::-1])
+
+    same()  # in initialization mode (outputs from the start values)
+    unit.exit_initialization_mode()
+    state = {n for t in unit._tables.values() for source, n in t.values() if source == "state"}
+    if state:  # the outputs without direct feedthrough, served from their own cache
+        assert set(unit._evaluate_state()) == state
+    for k in range(3):
+        if inputs:
+            unit.set_real(inputs, [0.01 * (k + 1) * (i + 1) for i in range(len(inputs))])
+        same()
+        assert unit.do_step(k * 0.01, 0.01)
+        same()
