@@ -19,7 +19,6 @@ it. At t_N the command is what the controller would apply next.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from math import isfinite
 

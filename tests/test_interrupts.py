@@ -41,7 +41,7 @@ def test_ctrl_c_stops_a_run_with_130_and_keeps_marked_partial_results(tmp_path):
     (tmp_path / "long.toml").write_text(LONG)
     proc = _start(["run", "long.toml", "--no-plots", "--out", "out"], tmp_path)
     # the units are being loaded: from here on the interrupt is deferred to a step boundary
-    _wait_for(lambda: any((tmp_path / "tmp").glob("pmarm-plant-*")), proc, "unpacked plant")
+    _wait_for(lambda: any((tmp_path / "tmp").glob("pmarm-fmu-*")), proc, "an unpacked unit")
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

@@ -132,14 +132,18 @@ def test_joint_reference_derivatives_match_finite_differences_of_ik(kind, t):
     p, ref = joint_reference(path, t, arm)
     th = theta_star(path, t, arm)
     np.testing.assert_allclose(ref.theta, th, atol=1e-14)
-    # h2: a central second difference across a spline knot (the sampled path's third
-    # derivative jumps there) is off by about h2·jump; 1e-5 keeps that and the rounding
-    # (≈ 4 eps / h2² ≈ 4e-6) both below the tolerance
-    h1, h2 = 1e-6, 1e-5
+    h1, h2 = 1e-6, 1e-4
     d_fd = (theta_star(path, t + h1, arm) - theta_star(path, t - h1, arm)) / (2 * h1)
-    dd_fd = (theta_star(path, t + h2, arm) - 2 * th + theta_star(path, t - h2, arm)) / (h2 * h2)
     np.testing.assert_allclose(ref.dtheta, d_fd, atol=1e-7)
-    np.testing.assert_allclose(ref.ddtheta, dd_fd, atol=2e-5)
+    if kind == "sampled":
+        # across a knot the path's third derivative jumps, and a central second difference
+        # of θ* with h2 is off by about h2·jump: difference the (checked) θ̇* instead
+        dd_fd = (np.array(joint_reference(path, t + h1, arm)[1].dtheta)
+                 - np.array(joint_reference(path, t - h1, arm)[1].dtheta)) / (2 * h1)
+        np.testing.assert_allclose(ref.ddtheta, dd_fd, atol=1e-5)  # ≈ h1·jump ≈ 1e-6 at a knot
+    else:
+        dd_fd = (theta_star(path, t + h2, arm) - 2 * th + theta_star(path, t - h2, arm)) / (h2 * h2)
+        np.testing.assert_allclose(ref.ddtheta, dd_fd, atol=2e-5)
     # consistency with the kinematics: FK(θ*) = p, J θ̇* = ṗ
     assert forward_kinematics(ref.theta, arm) == pytest.approx((p.x, p.y), abs=1e-13)
     np.testing.assert_allclose(np.array(jacobian(ref.theta, arm)) @ np.array(ref.dtheta), (p.dx, p.dy), atol=1e-13)

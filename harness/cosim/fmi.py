@@ -9,6 +9,8 @@ the unit's last log message.
 """
 from __future__ import annotations
 
+import atexit
+import hashlib
 import shutil
 import tempfile
 from collections import deque
@@ -38,6 +40,34 @@ _OK_OR_WARNING = 1
 _FATAL = 4
 
 
+# One unpacked folder per FMU content and process, removed at exit. A folder is never
+# unpacked twice: the units' libraries (and pythonfmu's) do not unload, so a new folder per
+# run would map new copies of them and grow the process by ~1 MB a run; and extracting
+# into a folder whose library is loaded can crash the process.
+_UNPACKED: dict[str, Path] = {}
+
+
+def unpacked(fmu: Path) -> Path:
+    """The folder this process unpacked ``fmu`` into (unpacked now if it has none)."""
+    key = hashlib.sha256(Path(fmu).read_bytes()).hexdigest()
+    folder = _UNPACKED.get(key)
+    if folder is None or not folder.is_dir():
+        folder = Path(tempfile.mkdtemp(prefix="pmarm-fmu-"))
+        try:
+            extract(str(fmu), str(folder))
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)  # nothing left behind on a failed unpack
+            raise
+        _UNPACKED[key] = folder
+    return folder
+
+
+@atexit.register
+def _remove_unpacked() -> None:
+    for folder in _UNPACKED.values():
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def read_fmu_description(fmu: Path, validate: bool = True):
     """fmpy's ModelDescription of a checked FMU archive; FmuError naming the file otherwise."""
     check_archive(fmu, "modelDescription.xml", error=FmuError)
@@ -62,21 +92,18 @@ class FMUSlave:
         if self.md.coSimulation is None:
             raise SlaveError(name, "read_model_description", None, f"{self.fmu} has no co-simulation interface")
         self.variables = model_variables(self.fmu, self.md)
-        self._own_dir = unpack_dir is None
-        self._dir = Path(tempfile.mkdtemp(prefix=f"pmarm-{name}-")) if unpack_dir is None else Path(unpack_dir)
-        self.log: deque[str] = deque(maxlen=log_lines)
-        try:
+        if unpack_dir is None:
+            self._dir = unpacked(self.fmu)
+        else:
+            self._dir = Path(unpack_dir)
             extract(str(self.fmu), str(self._dir))
-            self._fmu = FMU2Slave(
-                guid=self.md.guid,
-                unzipDirectory=str(self._dir),
-                modelIdentifier=self.md.coSimulation.modelIdentifier,
-                instanceName=name,
-            )
-        except BaseException:
-            if self._own_dir:  # nothing left behind on a failed load
-                shutil.rmtree(self._dir, ignore_errors=True)
-            raise
+        self.log: deque[str] = deque(maxlen=log_lines)
+        self._fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=str(self._dir),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         f = self._fmu._functions  # the raw ctypes functions (no fmpy wrapper)
         self._get_real, self._set_real = f["fmi2GetReal"], f["fmi2SetReal"]
         self._get_int, self._set_int = f["fmi2GetInteger"], f["fmi2SetInteger"]
@@ -150,11 +177,9 @@ class FMUSlave:
             if self._c is not None and not self._fatal:
                 self._fmu._functions["fmi2FreeInstance"](self._c)
             self._c = None
+        finally:
             if not self._fatal:
                 self._fmu.freeLibrary()
-        finally:
-            if self._own_dir:
-                shutil.rmtree(self._dir, ignore_errors=True)
 
     # -- values: preallocated ports ---------------------------------------------
     def port(self, names: list[str]) -> "Port":
