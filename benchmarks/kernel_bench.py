@@ -59,7 +59,7 @@ def to_baseline(obj):
     Each dataclass becomes the baseline class of the same module and name, built from
     the baseline class's own init fields read off ``obj``.
     """
-    if isinstance(obj, new_paths.Path):
+    if isinstance(obj, new_paths.DesiredPath):
         return _baseline_path(obj)
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         module = type(obj).__module__.rsplit(".", 1)[-1]

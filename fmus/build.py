@@ -30,6 +30,7 @@ from pmarm_models.errors import ModelError
 from pmarm_models.reference import Experiment
 
 from . import parameters
+from .path_csv import read_path_csv
 from .interface import DECLARED_TYPES, INTERFACES, UNITS, Interface, Variable
 
 __all__ = ["MODELS", "BuildError", "build_fmus", "model_description", "variable_table"]
@@ -42,7 +43,7 @@ MODELS = {
     "SlidingModeController": "sliding_mode_controller.py",
     "TrajectorySource": "trajectory_source.py",
 }
-RUNTIME_MODULES = ("__init__.py", "_access.py", "_slave.py", "interface.py", "parameters.py", *MODELS.values())  # of fmus, bundled
+RUNTIME_MODULES = ("__init__.py", "_access.py", "_slave.py", "interface.py", "parameters.py", "path_csv.py", *MODELS.values())  # of fmus, bundled
 # The module pythonfmu loads (resources/<stem>.py): one statement that binds the bundled
 # adapter, see fmus._slave.pythonfmu_entry for why it defines no class of its own.
 ENTRY_SOURCE = '''"""pythonfmu entry of {model}: the adapter is fmus.{stem}, bundled beside this file."""
@@ -79,7 +80,7 @@ def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None
     out_dir.mkdir(parents=True, exist_ok=True)
     if path_csv is not None:
         try:
-            parameters.read_path_csv(path_csv)  # refuse a bad CSV now, not in the FMU
+            read_path_csv(path_csv)  # refuse a bad CSV now, not in the FMU
         except ModelError as exc:
             raise BuildError(f"path_csv: {exc}") from None
     install_shim = None

@@ -26,15 +26,12 @@ Parameter names (each unit is its own FMU, so there are no instance prefixes):
 * trajectory: ``path`` (spline|line|circle|sampled), ``path_file`` (a ``t,x,y`` CSV
   relative to the FMU's resources folder), ``time_offset`` [s] and ``l1 l2``.
 
-:func:`start_values` gives, for a :class:`~pmarm_models.reference.ClosedLoop`, every
-start value of the instances "trajectory", "controller" and "plant" under which the
-co-simulation of the three FMUs equals ``pmarm_models.reference.simulate(loop)``.
+Units, descriptions and ranges are the dataclass fields' metadata (``pmarm_models.fields``).
+The other direction, dataclasses → start values (the harness), is :mod:`fmus.start_values`.
 """
 from __future__ import annotations
 
-import csv
 import math
-import os
 from dataclasses import dataclass, fields
 from typing import Union
 
@@ -42,17 +39,21 @@ from pmarm_models.actuation import ActuatorParameters, NominalPressures
 from pmarm_models.arm import ArmParameters
 from pmarm_models.equilibrium import THETA_EQ, nominal_pressures
 from pmarm_models.errors import ParameterError
+from pmarm_models.fields import meta
 from pmarm_models.muscle import (
     COEFFICIENT_SETS,
-    LENGTH_UNITS,
+    P_MAX_KPA,
+    P_MIN_KPA,
     MuscleCoefficients,
     coefficient_set,
 )
-from pmarm_models.paths import PATH_KINDS, OffsetPath, Path, SampledPath, joint_reference, make_path
+from pmarm_models.paths import PATH_KINDS, DesiredPath, make_path
 from pmarm_models.plant import MAX_INTERNAL_STEP, PlantModel, State
-from pmarm_models.reference import ClosedLoop, Experiment
+from pmarm_models.reference import Experiment
 from pmarm_models.signals import PLANT_STATE_OUTPUTS
-from pmarm_models.sliding_mode import GAIN_MODES, ControllerModel, SlidingModeParameters
+
+from .path_csv import read_path_csv, resource_file
+from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
 
 __all__ = [
     "Value",
@@ -74,16 +75,6 @@ __all__ = [
     "plant_from",
     "controller_from",
     "trajectory_from",
-    "arm_values",
-    "actuator_values",
-    "nominal_values",
-    "plant_values",
-    "controller_values",
-    "trajectory_values",
-    "start_values",
-    "read_path_csv",
-    "write_path_csv",
-    "resource_file",
 ]
 
 Value = Union[float, int, bool, str]
@@ -124,99 +115,29 @@ def _fmi_type(value: Value) -> str:
     raise TypeError(f"no FMI type for {value!r}")
 
 
-# ---------------------------------------------------------------------------------------
-# What the dataclasses cannot say: field -> (unit, description, min, max[, choices])
-# ---------------------------------------------------------------------------------------
-
-_ARM_META = {
-    "l1": ("m", "upper-arm length l1 (shoulder to elbow)", 0.0, None),
-    "l2": ("m", "forearm length l2 (elbow to end effector)", 0.0, None),
-    "lc1": ("m", "distance shoulder to the upper arm's centre of mass lc1", 0.0, None),
-    "lc2": ("m", "distance elbow to the forearm's centre of mass lc2", 0.0, None),
-    "m1": ("kg", "upper-arm mass m1", 0.0, None),
-    "m2": ("kg", "forearm mass m2", 0.0, None),
-    "g": ("m/s2", "gravitational acceleration g", 0.0, None),
-}
-_ACT_META = {
-    "n_s": (None, "antagonist muscle pairs at the shoulder n_s", 1, None),
-    "n_e": (None, "antagonist muscle pairs at the elbow n_e", 1, None),
-    "r_s": ("m", "shoulder pulley radius r_s", 0.0, None),
-    "r_e": ("m", "elbow pulley radius r_e", 0.0, None),
-}
-# units of K and B per metre: with length_unit = "cm" the numbers are per centimetre
-_COEFF_META = {
-    "F0": ("N", "F0 of F(P) = F0 + F1 P (2.4)", None, None),
-    "F1": ("N/kPa", "F1 of F(P) = F0 + F1 P (2.4)", None, None),
-    "K0": ("N/m", "K0 of K(P) = K0 + K1 P (2.2), per length_unit", None, None),
-    "K1": ("N/(m.kPa)", "K1 of K(P) = K0 + K1 P (2.2), per length_unit", None, None),
-    "B0i": ("N.s/m", "B0 of B(P) = B0 + B1 P while inflating (2.3a), per length_unit", None, None),
-    "B1i": ("N.s/(m.kPa)", "B1 of B(P) while inflating (2.3a), per length_unit", None, None),
-    "B0d": ("N.s/m", "B0 of B(P) while deflating (2.3b), per length_unit", None, None),
-    "B1d": ("N.s/(m.kPa)", "B1 of B(P) while deflating (2.3b), per length_unit", None, None),
-    "length_unit": (None, "length unit L of the K and B coefficients of both muscle groups (N/L): m or cm",
-                    None, None, tuple(LENGTH_UNITS)),
-}
-# No min/max where pmarm_models accepts any value (nominal pressures, poses): the FMUs
-# accept exactly what the reference simulator accepts.
-_NOMINAL_META = {
-    "P0bs": ("kPa", "nominal shoulder bicep pressure P0bs (3.4)", None, None),
-    "P0ts": ("kPa", "nominal shoulder tricep pressure P0ts (3.4); ignored when nominal_from_equilibrium",
-             None, None),
-    "P0be": ("kPa", "nominal elbow bicep pressure P0be (3.5); ignored when nominal_from_equilibrium",
-             None, None),
-    "P0te": ("kPa", "nominal elbow tricep pressure P0te (3.5)", None, None),
-}
-_SMC_META = {
-    "mu1": ("1/s", "sliding-surface slope mu1 (5.3)", 0.0, None),
-    "mu2": ("1/s", "sliding-surface slope mu2 (5.3)", 0.0, None),
-    "Gamma1": ("rad/s", "boundary-layer width Gamma1 (5.11)", 0.0, None),
-    "Gamma2": ("rad/s", "boundary-layer width Gamma2 (5.11)", 0.0, None),
-    "gain_mode": (None, "switching gains: fixed (k1_fixed, k2_fixed) or bound ((5.9) from A, delta, eta)",
-                  None, None, GAIN_MODES),
-    "k1": ("rad/s2", "shoulder switching gain k1 when gain_mode = fixed", 0.0, None),
-    "k2": ("rad/s2", "elbow switching gain k2 when gain_mode = fixed", 0.0, None),
-    "A1": ("rad/s2", "bound A1 of the model error for gain_mode = bound (5.9)", 0.0, None),
-    "A2": ("rad/s2", "bound A2 of the model error for gain_mode = bound (5.9)", 0.0, None),
-    "delta11": ("1", "input-gain error bound delta11 for gain_mode = bound (5.9)", 0.0, None),
-    "delta12": ("1", "input-gain error bound delta12 for gain_mode = bound (5.9)", 0.0, None),
-    "delta21": ("1", "input-gain error bound delta21 for gain_mode = bound (5.9)", 0.0, None),
-    "delta22": ("1", "input-gain error bound delta22 for gain_mode = bound (5.9)", 0.0, None),
-    "eta1": ("rad/s2", "reaching margin eta1 for gain_mode = bound (5.9)", 0.0, None),
-    "eta2": ("rad/s2", "reaching margin eta2 for gain_mode = bound (5.9)", 0.0, None),
-}
 _SMC_RENAME = {"k1": "k1_fixed", "k2": "k2_fixed"}  # outputs k1, k2 keep the signals.py names
 
 
-def _check_meta(cls, meta: dict, skip: tuple[str, ...] = ()) -> None:
-    names = {f.name for f in fields(cls)} - set(skip)
-    if names != set(meta):
-        raise RuntimeError(
-            f"fmus.parameters is out of date with {cls.__name__}: fields {sorted(names)}, "
-            f"metadata for {sorted(meta)}"
-        )
-
-
-def _param(name: str, default: Value, meta: tuple) -> Parameter:
-    unit, description, lo, hi, *rest = meta
+def _param(name: str, default: Value, info: dict, description: str | None = None) -> Parameter:
+    """The FMU parameter of a dataclass field (its ``pmarm_models.fields.param`` metadata)."""
+    kind = _fmi_type(default)
     return Parameter(
         name=name,
-        type=_fmi_type(default),
+        type=kind,
         default=default,
-        description=description,
-        unit=unit if _fmi_type(default) == "Real" else None,
-        min=lo,
-        max=hi,
-        choices=rest[0] if rest else None,
+        description=description or info["description"],
+        unit=info["unit"] if kind == "Real" else None,
+        min=info["min"],
+        max=info["max"],
+        choices=info["choices"],
     )
 
 
-def _from_fields(cls, instance, meta: dict, rename: dict | None = None, prefix: str = "",
-                 skip: tuple[str, ...] = ()) -> list[Parameter]:
-    """One Parameter per dataclass field: name (renamed/prefixed), default from ``instance``."""
-    _check_meta(cls, meta, skip)
+def _from_fields(cls, instance, rename: dict | None = None, skip: tuple[str, ...] = ()) -> list[Parameter]:
+    """One Parameter per dataclass field: name (renamed), default from ``instance``."""
     rename = rename or {}
     return [
-        _param(prefix + rename.get(f.name, f.name), getattr(instance, f.name), meta[f.name])
+        _param(rename.get(f.name, f.name), getattr(instance, f.name), meta(f))
         for f in fields(cls)
         if f.name not in skip
     ]
@@ -242,14 +163,14 @@ def _set_name(c: MuscleCoefficients, joint: str) -> str:
 
 
 def _arm_parameters(names: tuple[str, ...] | None = None) -> list[Parameter]:
-    ps = _from_fields(ArmParameters, DEFAULT_ARM, _ARM_META)
+    ps = _from_fields(ArmParameters, DEFAULT_ARM)
     return [p for p in ps if names is None or p.name in names]
 
 
 def _actuator_parameters() -> list[Parameter]:
-    ps = _from_fields(ActuatorParameters, DEFAULT_ACT, _ACT_META, skip=JOINTS)
-    _check_meta(MuscleCoefficients, _COEFF_META)
-    ps.append(_param("length_unit", DEFAULT_ACT.shoulder.length_unit, _COEFF_META["length_unit"]))
+    ps = _from_fields(ActuatorParameters, DEFAULT_ACT, skip=JOINTS)
+    coefficient = {f.name: meta(f) for f in fields(MuscleCoefficients)}
+    ps.append(_param("length_unit", DEFAULT_ACT.shoulder.length_unit, coefficient["length_unit"]))
     for joint in JOINTS:
         c: MuscleCoefficients = getattr(DEFAULT_ACT, joint)
         ps.append(Parameter(
@@ -261,14 +182,14 @@ def _actuator_parameters() -> list[Parameter]:
             choices=COEFFICIENT_SETS + (CUSTOM_SET,),
         ))
         for name in _COEFF_NUMBERS:
-            unit, description, lo, hi = _COEFF_META[name]
-            ps.append(_param(f"{joint}_{name}", getattr(c, name),
-                             (unit, f"{joint} {description}; used when {joint}_set = {CUSTOM_SET}", lo, hi)))
+            info = coefficient[name]
+            ps.append(_param(f"{joint}_{name}", getattr(c, name), info,
+                             f"{joint} {info['description']}; used when {joint}_set = {CUSTOM_SET}"))
     return ps
 
 
 def _nominal_parameters() -> list[Parameter]:
-    ps = _from_fields(NominalPressures, DEFAULT_NOMINAL, _NOMINAL_META)
+    ps = _from_fields(NominalPressures, DEFAULT_NOMINAL)
     ps += [
         Parameter("theta1_eq", "Real", THETA_EQ[0],
                   "shoulder angle of the equilibrium pose for nominal_from_equilibrium (Section IV)", "rad"),
@@ -310,12 +231,12 @@ PLANT_PARAMETERS: dict[str, Parameter] = _as_dict(
                   "longest internal RK4 step: a communication step h takes max(substeps, "
                   "ceil(h / max_internal_step)) RK4 steps, so any h is integrated accurately", "s", 1e-6, None),
         Parameter("clamp_pressures", "Boolean", _PLANT_FIELDS["clamp"].default,
-                  "limit the applied pressures to the valid band [206.844, 620.532] kPa, as a real valve "
+                  f"limit the applied pressures to the valid band [{P_MIN_KPA}, {P_MAX_KPA}] kPa, as a real valve "
                   "would (false: the paper's model; excursions are only flagged)"),
     ]
 )
 
-_LAW_PARAMETERS = _from_fields(SlidingModeParameters, DEFAULT_CONTROLLER, _SMC_META, rename=_SMC_RENAME)
+_LAW_PARAMETERS = _from_fields(SlidingModeParameters, DEFAULT_CONTROLLER, rename=_SMC_RENAME)
 LAW_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in _LAW_PARAMETERS)  # SlidingModeParameters' fields
 
 CONTROLLER_PARAMETERS: dict[str, Parameter] = _as_dict(
@@ -424,164 +345,13 @@ def controller_from(values: dict[str, Value]) -> tuple[SlidingModeParameters, Co
     return smc, ControllerModel(arm, act, nominal_from(values, arm, act))
 
 
-def trajectory_from(values: dict[str, Value], resources: str | None) -> tuple[Path, ArmParameters, float]:
+def trajectory_from(values: dict[str, Value], resources: str | None) -> tuple[DesiredPath, ArmParameters, float]:
     """(path, arm for the inverse kinematics, time offset [s]); a sampled path is read from
     ``path_file`` in the folder ``resources``."""
     check_values(values, TRAJECTORY_PARAMETERS)
     if values["path"] == SAMPLED:
-        path: Path = read_path_csv(resource_file(resources, values["path_file"]))
+        path: DesiredPath = read_path_csv(resource_file(resources, values["path_file"]))
     else:
         path = make_path(values["path"])
     arm = ArmParameters(l1=values["l1"], l2=values["l2"])
     return path, arm, float(values["time_offset"])
-
-
-# ---------------------------------------------------------------------------------------
-# dataclasses -> values (the harness)
-# ---------------------------------------------------------------------------------------
-
-
-def arm_values(arm: ArmParameters) -> dict[str, Value]:
-    return {f.name: float(getattr(arm, f.name)) for f in fields(ArmParameters)}
-
-
-def actuator_values(act: ActuatorParameters) -> dict[str, Value]:
-    """Scalars, length_unit, and each group as its set name and its numbers."""
-    units = {getattr(act, joint).length_unit for joint in JOINTS}
-    if len(units) != 1:
-        raise ParameterError(
-            f"the FMUs have one length_unit for both muscle groups, got shoulder "
-            f"{act.shoulder.length_unit!r} and elbow {act.elbow.length_unit!r}"
-        )
-    out: dict[str, Value] = {f.name: getattr(act, f.name) for f in fields(ActuatorParameters) if f.name not in JOINTS}
-    for name in ("r_s", "r_e"):
-        out[name] = float(out[name])
-    out["length_unit"] = units.pop()
-    for joint in JOINTS:
-        c: MuscleCoefficients = getattr(act, joint)
-        out[f"{joint}_set"] = _set_name(c, joint)
-        out.update({f"{joint}_{n}": float(getattr(c, n)) for n in _COEFF_NUMBERS})
-    return out
-
-
-def nominal_values(nominal: NominalPressures) -> dict[str, Value]:
-    """The four pressures, explicit (nominal_from_equilibrium false, theta_eq at default)."""
-    out: dict[str, Value] = {f.name: float(getattr(nominal, f.name)) for f in fields(NominalPressures)}
-    out.update(theta1_eq=THETA_EQ[0], theta2_eq=THETA_EQ[1], nominal_from_equilibrium=False)
-    return out
-
-
-def plant_values(plant: PlantModel, initial_state: State, substeps: int = DEFAULT_EXPERIMENT.substeps) -> dict[str, Value]:
-    out = {**arm_values(plant.arm), **actuator_values(plant.act), **nominal_values(plant.nominal)}
-    out.update({f"{n}_0": float(v) for n, v in zip(PLANT_STATE_OUTPUTS, initial_state)})
-    out.update(substeps=substeps, max_internal_step=MAX_INTERNAL_STEP, clamp_pressures=bool(plant.clamp))
-    return _ordered(out, PLANT_PARAMETERS)
-
-
-def controller_values(params: SlidingModeParameters, model: ControllerModel) -> dict[str, Value]:
-    out: dict[str, Value] = {}
-    for f in fields(SlidingModeParameters):
-        v = getattr(params, f.name)
-        out[_SMC_RENAME.get(f.name, f.name)] = v if isinstance(v, str) else float(v)
-    out.update({**arm_values(model.arm), **actuator_values(model.act), **nominal_values(model.nominal)})
-    return _ordered(out, CONTROLLER_PARAMETERS)
-
-
-def trajectory_values(path: Path, arm: ArmParameters, sampled_path_file: str | None = None,
-                      time_offset: float = 0.0) -> dict[str, Value]:
-    """The trajectory's parameters for ``path``; a SampledPath needs the name of its CSV
-    in the FMU's resources (default :data:`SAMPLED_PATH_FILE`), written with
-    :func:`write_path_csv` and embedded with ``build_fmus(path_csv=...)``. An
-    OffsetPath becomes its inner path and ``time_offset``."""
-    if isinstance(path, OffsetPath):
-        path, time_offset = path.inner, time_offset + path.offset
-    if isinstance(path, SampledPath):
-        kind, file = SAMPLED, sampled_path_file or SAMPLED_PATH_FILE
-    elif path.kind in PATH_KINDS and type(make_path(path.kind)) is type(path):
-        kind, file = path.kind, sampled_path_file or SAMPLED_PATH_FILE
-    else:
-        raise ParameterError(f"path {path!r} cannot be given to the TrajectorySource: expected one of "
-                             f"{', '.join(PATH_KINDS)} or a SampledPath")
-    out = {"path": kind, "path_file": file, "time_offset": float(time_offset),
-           "l1": float(arm.l1), "l2": float(arm.l2)}
-    return _ordered(out, TRAJECTORY_PARAMETERS)
-
-
-def start_values(loop: ClosedLoop, sampled_path_file: str | None = None) -> dict[str, dict[str, Value]]:
-    """Every start value of the instances "trajectory", "controller", "plant" under which
-    the Gauss–Seidel co-simulation of the three FMUs equals ``reference.simulate(loop)``.
-
-    The trajectory uses the plant's true link lengths (as the reference does); the plant
-    starts at ``loop.initial_state`` or at rest on the path's first point; its RK4
-    substeps are the experiment's. For a SampledPath, ``sampled_path_file`` names its
-    CSV inside the TrajectorySource's resources.
-    """
-    exp = loop.experiment
-    s0 = loop.initial_state
-    if s0 is None:
-        _, ref0 = joint_reference(loop.path, exp.time(0), loop.plant.arm)
-        s0 = (ref0.theta[0], ref0.theta[1], 0.0, 0.0)
-    return {
-        "trajectory": trajectory_values(loop.path, loop.plant.arm, sampled_path_file),
-        "controller": controller_values(loop.controller, loop.model),
-        "plant": plant_values(loop.plant, s0, exp.substeps),
-    }
-
-
-def _ordered(values: dict[str, Value], table: dict[str, Parameter]) -> dict[str, Value]:
-    extra = set(values) - set(table)
-    missing = set(table) - set(values)
-    if extra or missing:
-        raise RuntimeError(f"parameter values do not match the table: extra {sorted(extra)}, missing {sorted(missing)}")
-    return {n: values[n] for n in table}
-
-
-# ---------------------------------------------------------------------------------------
-# sampled paths in the FMU's resources
-# ---------------------------------------------------------------------------------------
-
-
-def resource_file(resources: str | None, name: str) -> str:
-    """The file ``name`` inside the folder ``resources``; relative names only, no way out."""
-    if not name:
-        raise ParameterError("path_file is empty: expected a CSV file name relative to the FMU's resources")
-    parts = name.replace("\\", "/").split("/")
-    if name.startswith(("/", "\\")) or os.path.isabs(name) or ":" in parts[0] or ".." in parts:
-        raise ParameterError(f"path_file must be relative to the FMU's resources folder, got {name!r}")
-    if not resources:
-        raise ParameterError(f"the FMU's resources folder is unknown, cannot read path_file {name!r}")
-    return os.path.join(resources, *parts)
-
-
-def read_path_csv(file: str | os.PathLike) -> SampledPath:
-    """A SampledPath from a CSV with header ``t,x,y`` [s, m, m]; '#' lines are comments."""
-    rows: list[tuple[float, float, float]] = []
-    try:
-        with open(file, newline="", encoding="utf-8") as fh:
-            lines = [(i, line) for i, line in enumerate(fh, 1) if line.strip() and not line.lstrip().startswith("#")]
-    except OSError as exc:
-        raise ParameterError(f"cannot read the sampled path {os.fspath(file)!r}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ParameterError(f"sampled path {os.fspath(file)!r} is not a text file (a t,x,y CSV was expected)") from None
-    if not lines:
-        raise ParameterError(f"sampled path {os.fspath(file)!r} is empty: expected a header t,x,y and samples")
-    header = [h.strip().lower() for h in next(csv.reader([lines[0][1]]))]
-    if header != ["t", "x", "y"]:
-        raise ParameterError(f"sampled path {os.fspath(file)!r}: expected the header t,x,y, got {','.join(header)}")
-    for lineno, row in zip((i for i, _ in lines[1:]), csv.reader([line for _, line in lines[1:]])):
-        try:
-            t, x, y = (float(v) for v in row)
-        except ValueError:
-            raise ParameterError(
-                f"sampled path {os.fspath(file)!r} line {lineno}: expected three numbers t,x,y, got {','.join(row)!r}"
-            ) from None
-        rows.append((t, x, y))
-    return SampledPath([r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows])
-
-
-def write_path_csv(path: SampledPath, file: str | os.PathLike) -> None:
-    """Write ``path``'s samples as ``t,x,y`` with round-trip exact numbers (repr)."""
-    with open(file, "w", newline="", encoding="utf-8") as fh:
-        fh.write("t,x,y\n")
-        for t, x, y in zip(path.t, path.x, path.y):
-            fh.write(f"{t!r},{x!r},{y!r}\n")

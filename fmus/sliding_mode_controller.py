@@ -23,7 +23,8 @@ from typing import Any
 
 from pmarm_models.actuation import INITIAL_DIRECTION, update_direction
 from pmarm_models.errors import NonFiniteStateError
-from pmarm_models.sliding_mode import JointReference, control_law
+from pmarm_models.paths import JointReference
+from pmarm_models.sliding_mode import control_law
 
 from fmus import parameters
 from fmus.interface import CONTROLLER

@@ -69,7 +69,7 @@ def output_names() -> list[str]:
 
 def paper_system(loop: ClosedLoop, fmus: dict[str, Path], sampled_path_file: str | None = None) -> System:
     """The three units wired as ARCHITECTURE.md, with the loop's start values."""
-    from fmus.parameters import start_values
+    from fmus.start_values import start_values
 
     starts = start_values(loop, sampled_path_file=sampled_path_file)
     comps = tuple(Component(inst, Path(fmus[inst]), starts.get(inst, {})) for inst in INSTANCES)

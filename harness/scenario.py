@@ -35,9 +35,9 @@ from pmarm_models.arm import THETA1_RANGE, THETA2_RANGE, ArmParameters
 from pmarm_models.equilibrium import P0BS_PAPER, P0TE_PAPER, THETA_EQ, nominal_pressures
 from pmarm_models.errors import ModelError
 from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficient_set
-from pmarm_models.paths import PATH_KINDS, OffsetPath, Path as ModelPath, make_path
+from pmarm_models.paths import PATH_KINDS, DesiredPath, OffsetPath, make_path
 
-from fmus.parameters import read_path_csv
+from fmus.path_csv import read_path_csv
 from pmarm_models.plant import PlantModel
 from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
@@ -181,7 +181,7 @@ class Scenario(BaseModel):
     def path_label(self) -> str:
         return self.path.csv or self.path.kind or "spline"
 
-    def model_path(self) -> ModelPath:
+    def model_path(self) -> DesiredPath:
         if self.path.csv and self.path.kind:
             raise ScenarioError("[path]: give either kind or csv, not both")
         if self.path.csv:

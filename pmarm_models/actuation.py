@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 from .arm import ArmParameters, coriolis, gravity, inertia
 from .errors import ParameterError
+from .fields import param
 from .linalg2 import Mat2, Vec2, solve2
 from .muscle import P_MAX_KPA, P_MIN_KPA, IDEAL, MuscleCoefficients, muscle_force
 
@@ -53,10 +54,10 @@ class ActuatorParameters:
     shoulder, elbow: the (matched) muscle coefficients of each joint's group.
     """
 
-    n_s: int = 6
-    n_e: int = 3
-    r_s: float = 0.0762
-    r_e: float = 0.0508
+    n_s: int = param(6, None, "antagonist muscle pairs at the shoulder n_s", min=1)
+    n_e: int = param(3, None, "antagonist muscle pairs at the elbow n_e", min=1)
+    r_s: float = param(0.0762, "m", "shoulder pulley radius r_s", min=0.0)
+    r_e: float = param(0.0508, "m", "elbow pulley radius r_e", min=0.0)
     shoulder: MuscleCoefficients = field(default=IDEAL)
     elbow: MuscleCoefficients = field(default=IDEAL)
 
@@ -75,10 +76,12 @@ class ActuatorParameters:
 class NominalPressures:
     """Nominal pressures P0 [kPa] of (3.4)–(3.5): bicep/tricep, shoulder/elbow."""
 
-    P0bs: float
-    P0ts: float
-    P0be: float
-    P0te: float
+    P0bs: float = param(unit="kPa", description="nominal shoulder bicep pressure P0bs (3.4)")
+    P0ts: float = param(unit="kPa", description="nominal shoulder tricep pressure P0ts (3.4); "
+                        "ignored when nominal_from_equilibrium")
+    P0be: float = param(unit="kPa", description="nominal elbow bicep pressure P0be (3.5); "
+                        "ignored when nominal_from_equilibrium")
+    P0te: float = param(unit="kPa", description="nominal elbow tricep pressure P0te (3.5)")
 
     def as_tuple(self) -> tuple[float, float, float, float]:
         """(bs, ts, be, te), the order of summary.json."""

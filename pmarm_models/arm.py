@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 from .errors import ParameterError, WorkspaceError
+from .fields import param
 from .linalg2 import Mat2, Vec2, solve2
 
 __all__ = [
@@ -40,13 +41,13 @@ class ArmParameters:
     m1, m2: link masses [kg]; g: gravity [m/s²].
     """
 
-    l1: float = 0.46
-    l2: float = 0.46
-    lc1: float = 0.23
-    lc2: float = 0.23
-    m1: float = 10.0
-    m2: float = 10.0
-    g: float = 9.81
+    l1: float = param(0.46, "m", "upper-arm length l1 (shoulder to elbow)", min=0.0)
+    l2: float = param(0.46, "m", "forearm length l2 (elbow to end effector)", min=0.0)
+    lc1: float = param(0.23, "m", "distance shoulder to the upper arm's centre of mass lc1", min=0.0)
+    lc2: float = param(0.23, "m", "distance elbow to the forearm's centre of mass lc2", min=0.0)
+    m1: float = param(10.0, "kg", "upper-arm mass m1", min=0.0)
+    m2: float = param(10.0, "kg", "forearm mass m2", min=0.0)
+    g: float = param(9.81, "m/s2", "gravitational acceleration g", min=0.0)
 
     def __post_init__(self) -> None:
         for name in ("l1", "l2", "lc1", "lc2", "m1", "m2"):

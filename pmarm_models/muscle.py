@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 
 from .errors import ParameterError
+from .fields import param
 
 __all__ = [
     "P_MIN_KPA",
@@ -43,15 +44,17 @@ class MuscleCoefficients:
     ``i`` = inflation, ``d`` = deflation.
     """
 
-    F0: float = 179.2
-    F1: float = 1.39
-    K0: float = 5.71
-    K1: float = 0.0307
-    B0i: float = 1.01
-    B1i: float = 0.00691
-    B0d: float = 0.6
-    B1d: float = -0.000803
-    length_unit: str = "m"
+    # units of K and B per metre: with length_unit = "cm" the numbers are per centimetre
+    F0: float = param(179.2, "N", "F0 of F(P) = F0 + F1 P (2.4)")
+    F1: float = param(1.39, "N/kPa", "F1 of F(P) = F0 + F1 P (2.4)")
+    K0: float = param(5.71, "N/m", "K0 of K(P) = K0 + K1 P (2.2), per length_unit")
+    K1: float = param(0.0307, "N/(m.kPa)", "K1 of K(P) = K0 + K1 P (2.2), per length_unit")
+    B0i: float = param(1.01, "N.s/m", "B0 of B(P) = B0 + B1 P while inflating (2.3a), per length_unit")
+    B1i: float = param(0.00691, "N.s/(m.kPa)", "B1 of B(P) while inflating (2.3a), per length_unit")
+    B0d: float = param(0.6, "N.s/m", "B0 of B(P) while deflating (2.3b), per length_unit")
+    B1d: float = param(-0.000803, "N.s/(m.kPa)", "B1 of B(P) while deflating (2.3b), per length_unit")
+    length_unit: str = param("m", None, "length unit L of the K and B coefficients of both muscle groups (N/L): "
+                             "m or cm", choices=tuple(LENGTH_UNITS))
 
     def __post_init__(self) -> None:
         if self.length_unit not in LENGTH_UNITS:

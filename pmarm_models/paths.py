@@ -12,12 +12,13 @@ from dataclasses import dataclass
 
 from .arm import ArmParameters, inverse_kinematics
 from .errors import ParameterError, WorkspaceError
-from .sliding_mode import JointReference
+from .linalg2 import Vec2
 
 __all__ = [
+    "JointReference",
     "PATH_KINDS",
     "PathPoint",
-    "Path",
+    "DesiredPath",
     "SplinePath",
     "LinePath",
     "CirclePath",
@@ -32,6 +33,15 @@ _W = 0.4 * math.pi  # angular frequency of the paper's paths [rad/s]
 
 
 @dataclass(frozen=True)
+class JointReference:
+    """θ*, θ̇*, θ̈* [rad, rad/s, rad/s²]."""
+
+    theta: Vec2
+    dtheta: Vec2
+    ddtheta: Vec2
+
+
+@dataclass(frozen=True)
 class PathPoint:
     """Position [m], velocity [m/s], acceleration [m/s²] of the end effector."""
 
@@ -43,7 +53,7 @@ class PathPoint:
     ddy: float
 
 
-class Path:
+class DesiredPath:
     """A desired end-effector path p(t)."""
 
     kind = "path"
@@ -59,7 +69,7 @@ def _vertical_sine(t: float) -> tuple[float, float, float]:
     return 0.39624 + A * math.sin(a), A * _W * math.cos(a), -A * _W * _W * math.sin(a)
 
 
-class SplinePath(Path):
+class SplinePath(DesiredPath):
     """(6.2) sinusoidal spline: x = 0.1524 + 0.1219 t, y as (6.2b)."""
 
     kind = "spline"
@@ -69,7 +79,7 @@ class SplinePath(Path):
         return PathPoint(0.1524 + 0.1219 * t, y, 0.1219, dy, 0.0, ddy)
 
 
-class LinePath(Path):
+class LinePath(DesiredPath):
     """(6.4) vertical line: x = 0.6096, y as (6.4b)."""
 
     kind = "line"
@@ -79,7 +89,7 @@ class LinePath(Path):
         return PathPoint(0.6096, y, 0.0, dy, 0.0, ddy)
 
 
-class CirclePath(Path):
+class CirclePath(DesiredPath):
     """(6.5) circle: x = 0.36576 + 0.3048 sin(0.4πt − 0.7754), y = 0.36576 + 0.3048 cos(0.4πt + 2.3462)."""
 
     kind = "circle"
@@ -134,7 +144,7 @@ class _NaturalSpline:
         return val, der, dd
 
 
-class SampledPath(Path):
+class SampledPath(DesiredPath):
     """A path from samples (t_i, x_i, y_i), interpolated by natural cubic splines.
 
     Outside [t_0, t_n] the end cubic pieces are extrapolated.
@@ -164,10 +174,10 @@ class SampledPath(Path):
         return PathPoint(x, y, dx, dy, ddx, ddy)
 
 
-class OffsetPath(Path):
+class OffsetPath(DesiredPath):
     """``inner`` evaluated at t + offset: the path time runs ``offset`` seconds ahead."""
 
-    def __init__(self, inner: Path, offset: float):
+    def __init__(self, inner: DesiredPath, offset: float):
         if not math.isfinite(offset):
             raise ParameterError(f"time offset must be finite, got {offset!r}")
         self.inner, self.offset, self.kind = inner, float(offset), inner.kind
@@ -176,7 +186,7 @@ class OffsetPath(Path):
         return self.inner.point(t + self.offset)
 
 
-def make_path(kind: str) -> Path:
+def make_path(kind: str) -> DesiredPath:
     """The paper path named ``kind``: "spline", "line" or "circle"."""
     paths = {"spline": SplinePath, "line": LinePath, "circle": CirclePath}
     if kind not in paths:
@@ -184,7 +194,7 @@ def make_path(kind: str) -> Path:
     return paths[kind]()
 
 
-def joint_reference(path: Path, t: float, arm: ArmParameters) -> tuple[PathPoint, JointReference]:
+def joint_reference(path: DesiredPath, t: float, arm: ArmParameters) -> tuple[PathPoint, JointReference]:
     """The path point at t and the joint reference θ*, θ̇*, θ̈* through (A6) and J.
 
     θ̇* = J⁻¹ ṗ, θ̈* = J⁻¹ (p̈ − J̇ θ̇*): arm.jacobian and arm.jacobian_dot and linalg2.solve2,

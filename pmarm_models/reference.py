@@ -27,7 +27,7 @@ from .arm import ArmParameters
 from .equilibrium import THETA_EQ, nominal_pressures
 from .errors import NonFiniteStateError, ParameterError
 from .muscle import P_MAX_KPA, P_MIN_KPA, coefficient_set
-from .paths import Path, joint_reference, make_path
+from .paths import DesiredPath, joint_reference, make_path
 from .plant import PlantModel, State, rk4_substeps
 from .sliding_mode import ControllerModel, SlidingModeParameters, control_values
 from .timegrid import grid_steps
@@ -76,13 +76,13 @@ class ClosedLoop:
     plant: PlantModel
     controller: SlidingModeParameters
     model: ControllerModel
-    path: Path
+    path: DesiredPath
     experiment: Experiment = field(default_factory=Experiment)
     initial_state: State | None = None  # None: at rest on the path's first point
 
 
 def paper_loop(
-    path: str | Path = "spline",
+    path: str | DesiredPath = "spline",
     coefficients: str = "set1",
     mass: float = 10.0,
     length_unit: str = "m",

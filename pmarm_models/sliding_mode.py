@@ -21,15 +21,17 @@ from functools import cached_property
 from .actuation import ActuatorParameters, Direction, NominalPressures
 from .arm import ArmParameters
 from .errors import ModelError, ParameterError
+from .fields import param
 from .kernel import drift_and_gain as kernel_drift_and_gain
 from .kernel import model_constants, pulleys
 from .linalg2 import Mat2, Vec2, solve2
+from .paths import JointReference
 
 __all__ = [
     "GAIN_MODES",
     "SlidingModeParameters",
     "ControllerModel",
-    "JointReference",
+
     "ControlOutput",
     "sat",
     "sliding_variables",
@@ -50,21 +52,22 @@ class SlidingModeParameters:
     eta [rad/s²]).
     """
 
-    mu1: float = 5.0
-    mu2: float = 5.0
-    Gamma1: float = 1.0
-    Gamma2: float = 1.0
-    gain_mode: str = "fixed"
-    k1: float = 50.0
-    k2: float = 50.0
-    A1: float = 12.5
-    A2: float = 15.0
-    delta11: float = 0.5
-    delta12: float = 0.0
-    delta21: float = 0.0
-    delta22: float = 0.5
-    eta1: float = 0.1
-    eta2: float = 0.1
+    mu1: float = param(5.0, "1/s", "sliding-surface slope mu1 (5.3)", min=0.0)
+    mu2: float = param(5.0, "1/s", "sliding-surface slope mu2 (5.3)", min=0.0)
+    Gamma1: float = param(1.0, "rad/s", "boundary-layer width Gamma1 (5.11)", min=0.0)
+    Gamma2: float = param(1.0, "rad/s", "boundary-layer width Gamma2 (5.11)", min=0.0)
+    gain_mode: str = param("fixed", None, "switching gains: fixed (k1_fixed, k2_fixed) or bound ((5.9) from A, "
+                           "delta, eta)", choices=GAIN_MODES)
+    k1: float = param(50.0, "rad/s2", "shoulder switching gain k1 when gain_mode = fixed", min=0.0)
+    k2: float = param(50.0, "rad/s2", "elbow switching gain k2 when gain_mode = fixed", min=0.0)
+    A1: float = param(12.5, "rad/s2", "bound A1 of the model error for gain_mode = bound (5.9)", min=0.0)
+    A2: float = param(15.0, "rad/s2", "bound A2 of the model error for gain_mode = bound (5.9)", min=0.0)
+    delta11: float = param(0.5, "1", "input-gain error bound delta11 for gain_mode = bound (5.9)", min=0.0)
+    delta12: float = param(0.0, "1", "input-gain error bound delta12 for gain_mode = bound (5.9)", min=0.0)
+    delta21: float = param(0.0, "1", "input-gain error bound delta21 for gain_mode = bound (5.9)", min=0.0)
+    delta22: float = param(0.5, "1", "input-gain error bound delta22 for gain_mode = bound (5.9)", min=0.0)
+    eta1: float = param(0.1, "rad/s2", "reaching margin eta1 for gain_mode = bound (5.9)", min=0.0)
+    eta2: float = param(0.1, "rad/s2", "reaching margin eta2 for gain_mode = bound (5.9)", min=0.0)
 
     def __post_init__(self) -> None:
         if self.gain_mode not in GAIN_MODES:
@@ -129,15 +132,6 @@ class ControllerModel:
         return kernel_drift_and_gain(
             theta[0], theta[1], dtheta[0], dtheta[1], self.arm.constants, cache["pulleys"], c[0], c[1]
         )
-
-
-@dataclass(frozen=True)
-class JointReference:
-    """θ*, θ̇*, θ̈* [rad, rad/s, rad/s²]."""
-
-    theta: Vec2
-    dtheta: Vec2
-    ddtheta: Vec2
 
 
 @dataclass(frozen=True)

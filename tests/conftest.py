@@ -21,7 +21,7 @@ SAMPLED_PATH_Y = [0.3 for _ in SAMPLED_PATH_T]
 def built_fmus(tmp_path_factory) -> dict[str, Path]:
     """{model name: .fmu}: PMArmPlant, SlidingModeController, TrajectorySource."""
     from fmus.build import build_fmus
-    from fmus.parameters import write_path_csv
+    from fmus.path_csv import write_path_csv
     from pmarm_models.paths import SampledPath
 
     root = tmp_path_factory.mktemp("fmus")

@@ -172,7 +172,7 @@ EXPORTED = {"spline_set1_20kg": (20.0, "set1", "spline"), "circle_set3": (10.0, 
 
 @pytest.mark.parametrize("name", list(EXPORTED))
 def test_export_ssp_of_paper_experiment(name, exported, fmus):
-    from fmus.parameters import start_values
+    from fmus.start_values import start_values
 
     ssp = exported(name)
     files = members(ssp)

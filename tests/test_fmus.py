@@ -36,7 +36,7 @@ from fmpy.fmi2 import (
 from fmpy.validation import validate_fmu
 from lxml import etree
 
-from fmus import interface, parameters
+from fmus import interface, parameters, path_csv, start_values
 from fmus.build import BuildError, build_fmus, variable_table
 from fmus.pmarm_plant import PMArmPlant
 from fmus.sliding_mode_controller import SlidingModeController
@@ -54,7 +54,8 @@ from pmarm_models.signals import (
     CONTROLLER_OUTPUTS,
     TRAJECTORY_OUTPUTS,
 )
-from pmarm_models.sliding_mode import JointReference, SlidingModeParameters, control_law
+from pmarm_models.paths import JointReference
+from pmarm_models.sliding_mode import SlidingModeParameters, control_law
 
 MODELS = ("PMArmPlant", "SlidingModeController", "TrajectorySource")
 H = Experiment().step
@@ -97,7 +98,7 @@ def test_parameter_names_and_defaults_come_from_the_dataclasses():
     ids=["spline-set1", "circle-set3-cm-20kg", "line-ideal-bound"],
 )
 def test_start_values_rebuild_the_loop_exactly(loop):
-    sv = parameters.start_values(loop)
+    sv = start_values.start_values(loop)
     assert set(sv) == {"trajectory", "controller", "plant"}
     plant, s0, substeps = parameters.plant_from(sv["plant"])
     assert plant == loop.plant and substeps == loop.experiment.substeps
@@ -115,12 +116,12 @@ def test_start_values_custom_coefficients_and_sampled_path(tmp_path):
     loop = replace(loop, plant=replace(loop.plant, act=replace(loop.plant.act, shoulder=custom)),
                    path=SampledPath([0.0, 1.0, 2.0], [0.3, 0.35, 0.4], [0.3, 0.32, 0.3]),
                    initial_state=(0.1, 1.0, 0.0, 0.0))
-    sv = parameters.start_values(loop, sampled_path_file="paths/my.csv")
+    sv = start_values.start_values(loop, sampled_path_file="paths/my.csv")
     assert sv["plant"]["shoulder_set"] == "custom" and sv["plant"]["elbow_set"] == "set2"
     assert parameters.plant_from(sv["plant"])[:2] == (loop.plant, (0.1, 1.0, 0.0, 0.0))
     assert sv["trajectory"]["path"] == "sampled" and sv["trajectory"]["path_file"] == "paths/my.csv"
     (tmp_path / "paths").mkdir()
-    parameters.write_path_csv(loop.path, tmp_path / "paths" / "my.csv")
+    path_csv.write_path_csv(loop.path, tmp_path / "paths" / "my.csv")
     path, _, _ = parameters.trajectory_from(sv["trajectory"], str(tmp_path))
     assert (path.t, path.x, path.y) == (loop.path.t, loop.path.x, loop.path.y)
     assert path.point(0.7) == loop.path.point(0.7)
@@ -153,20 +154,20 @@ def test_invalid_parameters_name_the_parameter(table, name, value, match):
 @pytest.mark.parametrize("name", ["/etc/passwd", "../secret.csv", "a/../../b.csv", ""])
 def test_path_file_stays_inside_the_resources(tmp_path, name):
     with pytest.raises(ParameterError, match="path_file"):
-        parameters.resource_file(str(tmp_path), name)
+        path_csv.resource_file(str(tmp_path), name)
 
 
 def test_path_csv_round_trip_is_exact_and_errors_name_the_line(tmp_path):
     p = SampledPath([0.0, 0.1, 0.3], [0.1 + 0.2, 1 / 3, 0.5], [math.pi / 10, 0.2, 0.25])
-    parameters.write_path_csv(p, tmp_path / "p.csv")
-    q = parameters.read_path_csv(tmp_path / "p.csv")
+    path_csv.write_path_csv(p, tmp_path / "p.csv")
+    q = path_csv.read_path_csv(tmp_path / "p.csv")
     assert (q.t, q.x, q.y) == (p.t, p.x, p.y)
     (tmp_path / "bad.csv").write_text("t,x,y\n0,0.3,0.3\n# comment\n1,abc,0.3\n")
     with pytest.raises(ParameterError, match=r"line 4: expected three numbers"):
-        parameters.read_path_csv(tmp_path / "bad.csv")
+        path_csv.read_path_csv(tmp_path / "bad.csv")
     (tmp_path / "hdr.csv").write_text("time,x,y\n0,0.3,0.3\n1,0.3,0.3\n")
     with pytest.raises(ParameterError, match="header t,x,y"):
-        parameters.read_path_csv(tmp_path / "hdr.csv")
+        path_csv.read_path_csv(tmp_path / "hdr.csv")
 
 
 def test_build_refuses_a_bad_path_csv_before_building(tmp_path):
@@ -499,7 +500,7 @@ def test_plant_at_the_section_iv_equilibrium_stays_put(unit, length_unit):
 def test_controller_outputs_equal_the_control_law(unit, gain_mode):
     smc = SlidingModeParameters(gain_mode=gain_mode)
     loop = paper_loop("spline", "set1", controller=smc)
-    u = unit("SlidingModeController", **parameters.start_values(loop)["controller"]).exit()
+    u = unit("SlidingModeController", **start_values.start_values(loop)["controller"]).exit()
     rng = random.Random(20240 + len(gain_mode))
     inputs = list(CONTROLLER_INPUTS)
     outputs = ["dp_s", "dp_e", "sigma1", "sigma2", "k1", "k2"]
@@ -707,7 +708,7 @@ def test_fmu_state_get_set_serialize_round_trip(unit, model):
 def test_closed_loop_equals_the_reference(unit, case, coupling):
     loop = paper_loop(*case, experiment=Experiment(coupling=coupling))
     want = simulate(loop)
-    sv = parameters.start_values(loop)
+    sv = start_values.start_values(loop)
     traj = unit("TrajectorySource", **sv["trajectory"]).exit()
     ctrl = unit("SlidingModeController", **sv["controller"]).exit()
     plant = unit("PMArmPlant", **sv["plant"]).exit()

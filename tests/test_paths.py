@@ -15,7 +15,7 @@ from pmarm_models.paths import (
     PATH_KINDS,
     CirclePath,
     LinePath,
-    Path,
+    DesiredPath,
     PathPoint,
     SampledPath,
     SplinePath,
@@ -38,7 +38,7 @@ def smooth_path(n=201, t0=0.0, t1=5.0):
     return SampledPath(ts, [p[0] for p in xy], [p[1] for p in xy])
 
 
-def central_derivatives(path: Path, t: float, h: float):
+def central_derivatives(path: DesiredPath, t: float, h: float):
     """(ẋ, ẏ, ẍ, ÿ) by central differences of point().x, .y."""
     pm, p0, pp = path.point(t - h), path.point(t), path.point(t + h)
     return (
@@ -149,7 +149,7 @@ def test_joint_reference_derivatives_match_finite_differences_of_ik(kind, t):
     np.testing.assert_allclose(np.array(jacobian(ref.theta, arm)) @ np.array(ref.dtheta), (p.dx, p.dy), atol=1e-13)
 
 
-class _Leaving(Path):
+class _Leaving(DesiredPath):
     """Leaves the reach of the Section VI arm (0.92 m) after t = 0.5 s."""
 
     def point(self, t):

@@ -21,7 +21,7 @@ from pmarm_models.arm import ArmParameters, forward_kinematics, inverse_kinemati
 from pmarm_models.equilibrium import THETA_EQ, nominal_pressures
 from pmarm_models.errors import NonFiniteStateError, ParameterError, WorkspaceError
 from pmarm_models.muscle import COEFFICIENT_SETS, IDEAL, P_MAX_KPA, P_MIN_KPA, coefficient_set
-from pmarm_models.paths import PATH_KINDS, Path, PathPoint, joint_reference
+from pmarm_models.paths import PATH_KINDS, DesiredPath, PathPoint, joint_reference
 from pmarm_models.plant import PlantModel, in_band
 from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment, metrics, paper_loop, simulate
 from pmarm_models.sliding_mode import SlidingModeParameters, control_law
@@ -320,7 +320,7 @@ def test_paper_loop_doubled_mass_keeps_the_10_kg_controller():
         shoulder=IDEAL.with_length_unit("cm"), elbow=IDEAL.with_length_unit("cm")))
 
 
-class _Leaving(Path):
+class _Leaving(DesiredPath):
     def point(self, t):
         x = 0.5 if t < 0.3 - 1e-9 else 1.5
         return PathPoint(x, 0.2, 0.0, 0.0, 0.0, 0.0)

@@ -19,7 +19,7 @@ def command(out: Path, path_csv: Path | None, native_shim: bool) -> None:
 
     from ..errors import FmuError
 
-    from fmus.parameters import read_path_csv
+    from fmus.path_csv import read_path_csv
 
     from ..run import check_out_dir
 
