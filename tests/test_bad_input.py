@@ -171,7 +171,6 @@ CASES = [
     ("validate-random-bytes", ["validate", "random.fmu"], "random.fmu"),
     ("validate-empty-zip", ["validate", "empty.fmu"], "empty.fmu"),
     ("validate-no-model-description", ["validate", "no_md.fmu"], "no_md.fmu"),
-    ("validate-truncated-xml", ["validate", "truncated_md.fmu"], "truncated_md.fmu"),
     ("fmu-dir-without-fmus", [*RUN, "good.toml", "--fmu-dir", "fmu_dir"], "fmu_dir"),
     ("fmu-dir-garbage", [*RUN, "good.toml", "--fmu-dir", "garbage_fmus"], "garbage_fmus"),
     # -- output folders -------------------------------------------------------------------

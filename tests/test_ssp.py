@@ -242,7 +242,7 @@ def test_read_rejects_path_traversal(tmp_path):
     with zipfile.ZipFile(bad, "w") as z:
         z.writestr("SystemStructure.ssd", "<x/>")
         z.writestr("../evil.txt", "x")
-    with pytest.raises(ValueError, match="unsafe path"):
+    with pytest.raises(ValueError, match="leads out of the archive"):
         read_ssp(bad, tmp_path / "x")
     assert not (tmp_path / "evil.txt").exists()
 

@@ -354,7 +354,7 @@ def _rows_of(report) -> list[dict]:
 @pytest.mark.integration
 def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "harness.cli", "sweep", "--samples", "150", "--seed", "5", "--engine", "reference",
+    cmd = [sys.executable, "-m", "harness.cli", "sweep", "--samples", "600", "--seed", "5", "--engine", "reference",
            "--workers", "2", "--no-plots", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
@@ -386,12 +386,12 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
     alive = [p for p in family if psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
     assert not alive, f"processes outlived the interrupted sweep: {alive}"
     n_before = len(_rows(out))
-    assert 10 <= n_before < 150
+    assert 10 <= n_before < 600
 
     done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, timeout=300)
     assert done.returncode == 0, done.stderr.decode()[-2000:]
     rows = _rows(out)
-    assert len(rows) == 150 and sorted(r["sample_id"] for r in rows) == list(range(150))
+    assert len(rows) == 600 and sorted(r["sample_id"] for r in rows) == list(range(600))
 
 
 # -- the command line -------------------------------------------------------------------------

@@ -12,13 +12,13 @@ def command(fmus: tuple[Path, ...]) -> None:
     """fmpy validation of the given FMUs (default: the built ones)."""
     from fmpy.validation import validate_fmu
 
-    from ..cosim.fmi import read_fmu_description
-    from ..errors import RunStopped
+    from ..archives import check_archive
+    from ..errors import FmuError, RunStopped
     from ..fmu_cache import ensure_fmus
 
     paths = list(fmus) or list(ensure_fmus().values())
-    for p in paths:  # a file that is no FMU at all is a user error (exit 2), before any report
-        read_fmu_description(p, validate=False)
+    for p in paths:  # a file that is no FMU archive at all is a user error (exit 2), before any report;
+        check_archive(p, "modelDescription.xml", error=FmuError)  # what is wrong inside one is the report
     bad = 0
     for p in paths:
         problems = validate_fmu(str(p))
