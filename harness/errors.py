@@ -20,6 +20,7 @@ __all__ = [
     "RunStopped",
     "SweepError",
     "StoreMismatch",
+    "CrosscheckError",
     "STATUS_LABELS",
 ]
 
@@ -58,6 +59,10 @@ class SweepError(UserError):
 
 class StoreMismatch(SweepError):
     """The sweep store was made by a sweep with another identity."""
+
+
+class CrosscheckError(UserError):
+    """A crosscheck cannot start: an unknown host, a bad tolerance or output folder."""
 
 
 class EngineUnavailable(UserError):

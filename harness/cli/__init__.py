@@ -24,6 +24,7 @@ COMMANDS = {
     "export-ssp": "export_ssp",
     "sweep": "sweep",
     "examples": "examples",
+    "crosscheck": "crosscheck",
 }
 
 

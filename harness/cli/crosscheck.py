@@ -1,0 +1,48 @@
+"""``pmarm crosscheck``: every FMI host on the machine against its baseline → OUT/crosscheck.json, junit.xml, .md."""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import click
+
+
+@click.command("crosscheck")
+@click.argument("scenarios", nargs=-1, type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--example", "examples", multiple=True, metavar="NAME",
+              help="A scenario shipped with pmarm (repeatable; pmarm examples lists them).")
+@click.option("--paper", is_flag=True, help="The twelve experiments of Section VI.")
+@click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
+@click.option("--hosts", metavar="LIST", help="Comma-separated hosts (default: all): harness, reference, libcosim, "
+              "ecos, ecos-cli, c-host, fmpy-single, container.")
+@click.option("--tolerance", type=float, metavar="T", help="One tolerance for every host and signal "
+              "(default per host: 1e-12 in process, 1e-9 binary hosts, the printed precision for ecos-cli).")
+@click.option("--out", type=click.Path(path_type=Path, file_okay=False), required=True,
+              help="Folder for crosscheck.json, junit.xml and crosscheck.md.")
+@click.option("--keep-work", is_flag=True, help="Keep the hosts' files (SSPs, CSVs) in OUT/work.")
+def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, keep_work) -> int:
+    """Run the same system in every host and compare: exit 1 when a host fails, 0 otherwise.
+
+    Hosts that are not installed are reported as skipped, with what to install."""
+    from ..crosscheck import plan, run_crosscheck, write_report
+    from ..errors import CrosscheckError
+
+    if out.exists() and not out.is_dir():
+        raise CrosscheckError(f"--out {out} is not a folder")
+    p = plan(scenarios, examples, paper, hosts=hosts, fmu_dir=fmu_dir, tolerance=tolerance)
+
+    def show(check) -> None:
+        theta = check.max_theta()
+        detail = f"max|Δθ| {theta:.3g}" if theta is not None else ""
+        tail = f"  {check.message}" if check.status in ("fail", "error", "skipped") else ""
+        click.echo(f"{check.experiment:18s} {check.label:24s} {check.status:8s} {detail}{tail}")
+
+    if keep_work:
+        report = run_crosscheck(p, out / "work", on_check=show)
+    else:
+        with tempfile.TemporaryDirectory(prefix="pmarm-crosscheck-") as tmp:
+            report = run_crosscheck(p, Path(tmp), on_check=show)
+    paths = write_report(report, out)
+    counts = ", ".join(f"{n} {s}" for s, n in report.counts().items() if n)
+    click.echo(f"{'passed' if report.passed else 'FAILED'}: {counts} → {paths['junit']}")
+    return 0 if report.passed else 1

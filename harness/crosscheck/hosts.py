@@ -1,0 +1,291 @@
+"""The hosts of the crosscheck: who runs the system, and what each is compared with.
+
+===================  =========================================================  ======================  =========
+row                  what runs                                                  baseline                tolerance
+===================  =========================================================  ======================  =========
+harness (g.-s.)      our master over the three FMUs (fmpy), Gauss–Seidel         reference (g.-s.)       1e-12
+harness (jacobi)     the same, Jacobi                                            reference (jacobi)      1e-12
+reference            pmarm_models' monolithic closed loop, in process           — (the baseline)        —
+libcosim             the exported SSP in libcosim (child process)                harness (jacobi)        1e-9
+ecos                 the exported SSP in Ecos through ecospy (child process)    harness (jacobi)        1e-9
+ecos-cli             the SSP in the wheel's ``ecos`` binary, no Python env       harness (jacobi)        CSV digits
+c-host               each FMU alone in host.c (plain C), recorded inputs         harness (jacobi)        1e-9
+fmpy-single          each FMU alone in ``fmpy.simulate_fmu``, recorded inputs    harness (jacobi)        1e-12
+container            the closed loop as one FMU (harness.container)              its coupling's run      1e-9
+===================  =========================================================  ======================  =========
+
+libcosim, Ecos and ecos-cli are Jacobi masters (docs/EXCHANGE.md), so they are compared
+with the harness run Jacobi. They record a unit's *inputs* differently (libcosim: the
+value used in the step that just ended; Ecos: the value just transferred, and it
+re-evaluates the controller's direct-feedthrough command after that transfer), so only
+outputs are compared, and for Ecos the command the plant received (``plant.dp_s``) stands
+for ``controller.dp_s`` (see harness.engines.ecos). ecos-cli prints 6 decimals: its
+tolerance is half a unit of the last printed digit plus 1e-9. The replays are explained
+in :mod:`harness.crosscheck.replay`.
+
+A host whose software is missing is *skipped* with what to install (``available()``);
+one that cannot run an experiment raises :class:`HostSkipped` (e.g. FMUs without the
+native shim). To wire the container: ``harness.container`` defines
+``crosscheck_result(trial) -> (Result, coupling)`` (see :func:`_container`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Callable
+
+from pmarm_models.reference import COUPLINGS
+
+from ..errors import EngineError
+from ..results import Result
+from .compare import COMPARED
+
+__all__ = ["Host", "HOSTS", "HOST_NAMES", "HostSkipped", "Observed", "Trial", "IN_PROCESS_TOL", "BINARY_TOL",
+           "CONTAINER_MODULE", "CONTAINER_HOOK"]
+
+IN_PROCESS_TOL = 1e-12
+BINARY_TOL = 1e-9
+CONTAINER_MODULE, CONTAINER_HOOK = "harness.container", "crosscheck_result"
+ENGINES_HINT = "pip install 'pmarm[engines]'"
+
+
+class HostSkipped(Exception):
+    """A host cannot run this experiment here; the message says why."""
+
+
+@dataclass
+class Observed:
+    """What a host produced: the compared signals under the harness's names, optional
+    per-signal tolerances, and (for hosts that choose it at run time) the baseline."""
+
+    result: Result
+    tolerances: dict | None = None
+    baseline: tuple[str, str] | None = None
+
+
+class Trial:
+    """One experiment of the crosscheck: its loop in both couplings, the FMUs, and the
+    runs and files several hosts share (each made once). ``tools`` is shared by all
+    trials of a crosscheck (the compiled host, the copied ecos binary)."""
+
+    def __init__(self, name: str, scenario, fmu_dir: Path | None, workdir: Path, tools: dict):
+        self.name, self.scenario, self.fmu_dir, self.tools = name, scenario, fmu_dir, tools
+        self.workdir = Path(workdir)
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        loop = scenario.closed_loop()
+        self.loops = {c: dataclasses.replace(loop, experiment=dataclasses.replace(loop.experiment, coupling=c))
+                      for c in COUPLINGS}
+        self.path_csv = scenario.path_csv_file
+        self._runs: dict = {}
+
+    @cached_property
+    def fmus(self) -> dict[str, Path]:
+        from ..fmu_cache import ensure_fmus
+
+        return ensure_fmus(self.fmu_dir, path_csv=self.path_csv)
+
+    def system(self, coupling: str = "jacobi"):
+        from ..paper import paper_system
+
+        return paper_system(self.loops[coupling], self.fmus, sampled_path_file="path.csv" if self.path_csv else None)
+
+    def run(self, engine: str, coupling: str) -> Result:
+        """The run of ``engine`` ("harness" or "reference") in ``coupling`` (made once);
+        EngineError when it stopped."""
+        from ..engines import RunRequest, run_request
+
+        key = (engine, coupling)
+        if key not in self._runs:
+            request = RunRequest(loop=self.loops[coupling], path_csv=self.path_csv, fmu_dir=self.fmu_dir)
+            self._runs[key] = run_request(engine, request)
+        result = self._runs[key]
+        if result.error is not None:
+            raise EngineError(engine, f"run stopped: {result.error}")
+        return result
+
+    @cached_property
+    def ssp(self) -> Path:
+        from ..ssp import write_ssp
+
+        path = self.workdir / f"{self.name}.ssp"
+        write_ssp(self.system("jacobi"), path)
+        return path
+
+    def tool(self, key: str, make: Callable[[Path], Path]) -> Path:
+        if key not in self.tools:
+            self.tools[key] = make(self.workdir.parent / "tools" / key)
+        return self.tools[key]
+
+    def require_shim(self, host: str) -> None:
+        from fmus.native.shim import has_shim
+
+        plain = [p.name for p in self.fmus.values() if not has_shim(p)]
+        if plain:
+            raise HostSkipped(f"{host} needs the native shim, missing in {', '.join(plain)} "
+                              "(build the FMUs with pmarm build)")
+
+
+@dataclass(frozen=True)
+class Host:
+    """One row of the matrix. name: the --hosts name; baseline: (engine, coupling) it is
+    compared with (None: it is the baseline; a host may name another at run time,
+    :class:`Observed`); tolerance: the default (None: per signal, from the host)."""
+
+    name: str
+    label: str
+    kind: str
+    baseline: tuple[str, str] | None
+    tolerance: float | None
+    run: Callable[[Trial], Observed]
+    available: Callable[[], str | None] = lambda: None
+    what: str = ""
+
+    @property
+    def baseline_label(self) -> str:
+        return f"{self.baseline[0]} ({self.baseline[1]})" if self.baseline else "—"
+
+
+# ------------------------------------------------------------------ the runs
+
+
+def _harness(coupling: str):
+    return lambda trial: Observed(trial.run("harness", coupling))
+
+
+def _reference(trial: Trial) -> Observed:
+    return Observed(trial.run("reference", "gauss-seidel"))
+
+
+def _engine_available(name: str):
+    def available() -> str | None:
+        from ..engines import engine_module
+        from ..errors import EngineUnavailable
+
+        try:
+            engine_module(name)
+        except EngineUnavailable as exc:
+            return str(exc)
+        return None
+
+    return available
+
+
+def _libcosim(trial: Trial) -> Observed:
+    from ..engines import libcosim
+
+    return Observed(libcosim.run_ssp(trial.ssp, COMPARED))
+
+
+ECOS_COLUMNS = {n: n.replace("controller.", "plant.") if n.startswith("controller.dp") else n for n in COMPARED}
+
+
+def _rename(result: Result, columns: dict[str, str], engine: str) -> Result:
+    """The Result with column ``columns[name]`` under ``name``."""
+    return Result(result.time, {n: result[c] for n, c in columns.items()},
+                  {n: result.units.get(c, "") for n, c in columns.items()}, engine=engine)
+
+
+def _ecos(trial: Trial) -> Observed:
+    from ..engines import ecos
+
+    r = ecos.run_ssp(trial.ssp, sorted(set(ECOS_COLUMNS.values())))
+    return Observed(_rename(r, ECOS_COLUMNS, "ecos"))
+
+
+def _ecos_cli_available() -> str | None:
+    from .native import ecos_binaries, missing_libraries
+
+    folder = ecos_binaries()
+    if folder is None:
+        return f"the ecos command line comes with ecospy: {ENGINES_HINT}"
+    missing = missing_libraries(folder / "ecos")
+    if missing:
+        return f"ecos needs system libraries {missing} (Debian: apt-get install -y libtbb12)"
+    return None
+
+
+def _ecos_cli(trial: Trial) -> Observed:
+    import numpy as np
+
+    from ..ssp import PARAMETER_SET_NAME
+    from .native import ecos_cli, read_ecos_csv_columns, run_ecos_cli
+
+    trial.require_shim("ecos-cli")
+    exe = trial.tool("ecos", ecos_cli)
+    setup = trial.system().experiment
+    cwd = trial.workdir / "ecos-cli"
+    proc = run_ecos_cli(exe, trial.ssp, cwd, setup.step, setup.stop_time, PARAMETER_SET_NAME)
+    if proc.returncode != 0:
+        tail = " ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
+        raise EngineError("ecos-cli", f"ecos simulate exited with status {proc.returncode}: {tail}")
+    cells = {n: "{}::{}[REAL]".format(*c.split(".", 1)) for n, c in ECOS_COLUMNS.items()}
+    precision: dict = {}
+    data = read_ecos_csv_columns(cwd / f"{trial.ssp.stem}.csv", ["time", *cells.values()], precision)
+    result = Result(np.asarray(data["time"]), {n: data[c] for n, c in cells.items()}, engine="ecos-cli")
+    tolerances = {n: precision[c] + BINARY_TOL for n, c in {"time": "time", **cells}.items()}
+    return Observed(result, tolerances)
+
+
+def _c_host_available() -> str | None:
+    from .native import find_cc
+
+    return None if find_cc() else "no C compiler (cc, gcc or clang on PATH; Debian: apt-get install -y gcc)"
+
+
+def _c_host(trial: Trial) -> Observed:
+    from .native import compile_host, find_cc
+    from .replay import c_host_unit, replay
+
+    trial.require_shim("c-host")
+    host = trial.tool("c-host", lambda dest: compile_host(find_cc(), dest))
+    run_unit = c_host_unit(host, trial.workdir / "c-host")
+    return Observed(replay(trial.system("jacobi"), trial.run("harness", "jacobi"), run_unit, "c-host"))
+
+
+def _fmpy_single(trial: Trial) -> Observed:
+    from .replay import fmpy_unit, replay
+
+    return Observed(replay(trial.system("jacobi"), trial.run("harness", "jacobi"), fmpy_unit, "fmpy-single"))
+
+
+def _container_available() -> str | None:
+    if importlib.util.find_spec(CONTAINER_MODULE) is None:
+        return "not built here yet"
+    if not hasattr(importlib.import_module(CONTAINER_MODULE), CONTAINER_HOOK):
+        return f"not built here yet ({CONTAINER_MODULE} has no {CONTAINER_HOOK}())"
+    return None
+
+
+def _container(trial: Trial) -> Observed:
+    """``harness.container.crosscheck_result(trial) -> (Result, coupling)``: the closed-loop
+    FMU run (e.g. by fmpy.simulate_fmu) with the compared signals under the harness's
+    names, and the coupling its container implements ("gauss-seidel" or "jacobi")."""
+    result, coupling = getattr(importlib.import_module(CONTAINER_MODULE), CONTAINER_HOOK)(trial)
+    return Observed(result, baseline=("harness", coupling))
+
+
+HOSTS = [
+    Host("harness", "harness (gauss-seidel)", "in-process", ("reference", "gauss-seidel"), IN_PROCESS_TOL,
+         _harness("gauss-seidel"), what="our master over the FMUs (fmpy), Gauss–Seidel"),
+    Host("harness", "harness (jacobi)", "in-process", ("reference", "jacobi"), IN_PROCESS_TOL,
+         _harness("jacobi"), what="our master over the FMUs (fmpy), Jacobi"),
+    Host("reference", "reference", "in-process", None, None, _reference,
+         what="pmarm_models' monolithic closed loop (the baseline)"),
+    Host("libcosim", "libcosim", "binary", ("harness", "jacobi"), BINARY_TOL, _libcosim,
+         _engine_available("libcosim"), "the SSP in libcosim (libcosimpy)"),
+    Host("ecos", "ecos", "binary", ("harness", "jacobi"), BINARY_TOL, _ecos, _engine_available("ecos"),
+         "the SSP in Ecos (ecospy)"),
+    Host("ecos-cli", "ecos-cli", "csv", ("harness", "jacobi"), None, _ecos_cli, _ecos_cli_available,
+         "the SSP in the ecos binary, no Python in its environment"),
+    Host("c-host", "c-host", "binary", ("harness", "jacobi"), BINARY_TOL, _c_host, _c_host_available,
+         "each FMU alone in host.c (plain C), recorded inputs"),
+    Host("fmpy-single", "fmpy-single", "in-process", ("harness", "jacobi"), IN_PROCESS_TOL, _fmpy_single,
+         what="each FMU alone in fmpy.simulate_fmu, recorded inputs"),
+    Host("container", "container", "binary", ("harness", "jacobi"), BINARY_TOL, _container, _container_available,
+         "the closed loop as one FMU container"),
+]
+HOST_NAMES = list(dict.fromkeys(h.name for h in HOSTS))

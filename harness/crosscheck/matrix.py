@@ -1,0 +1,156 @@
+"""The crosscheck matrix: every selected host × every experiment, each checked against its baseline.
+
+:func:`plan` checks the input (scenarios, hosts, tolerance, FMU folder) before anything
+runs and raises a :class:`harness.errors.UserError` for a bad one; :func:`run_crosscheck`
+runs the plan and returns a :class:`Report` (written by :mod:`harness.crosscheck.report`).
+"""
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from ..errors import CrosscheckError, PmarmError
+from .compare import Check, compare
+from .hosts import HOST_NAMES, HOSTS, Host, HostSkipped, Trial
+
+__all__ = ["Plan", "Report", "select_hosts", "load_experiments", "plan", "run_crosscheck", "run_check"]
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a crosscheck runs: (name, Scenario) pairs, the host rows, the tolerance override."""
+
+    experiments: list
+    hosts: list[Host]
+    fmu_dir: Path | None = None
+    tolerance: float | None = None
+
+
+@dataclass
+class Report:
+    """The checks of a crosscheck, host rows × experiments."""
+
+    experiments: list[str]
+    hosts: list[Host]
+    tolerance: float | None
+    checks: list[Check] = field(default_factory=list)
+    skipped: dict[str, str] = field(default_factory=dict)  # host row → why it is not available
+
+    @property
+    def passed(self) -> bool:
+        return not any(c.failed for c in self.checks)
+
+    def counts(self) -> dict[str, int]:
+        out = {s: 0 for s in ("pass", "fail", "error", "skipped", "baseline")}
+        for c in self.checks:
+            out[c.status] += 1
+        return out
+
+    def check(self, label: str, experiment: str) -> Check | None:
+        return next((c for c in self.checks if c.label == label and c.experiment == experiment), None)
+
+
+def select_hosts(names: str | None) -> list[Host]:
+    """The host rows of a comma-separated list (None or "all": every host)."""
+    if names is None or names.strip() == "all":
+        return list(HOSTS)
+    wanted = [n.strip() for n in names.split(",") if n.strip()]
+    unknown = [n for n in wanted if n not in HOST_NAMES]
+    if unknown or not wanted:
+        raise CrosscheckError(f"--hosts: unknown host(s) {', '.join(unknown) or '(none given)'}: "
+                              f"expected a comma-separated list of {', '.join(HOST_NAMES)}")
+    return [h for h in HOSTS if h.name in wanted]
+
+
+def load_experiments(scenarios, examples=(), paper: bool = False) -> list:
+    """(name, Scenario) of every SCENARIO file, --example and (paper) Section VI experiment;
+    the default scenario when none is given. ScenarioError for a bad one."""
+    from ..paper import PAPER_EXPERIMENTS, example_path
+    from ..scenario import load_scenario
+
+    paths = [Path(p) for p in scenarios] + [example_path(e) for e in examples]
+    if paper:
+        paths += [example_path(e[0]) for e in PAPER_EXPERIMENTS]
+    out, seen = [], set()
+    for p in paths or [None]:
+        sc = load_scenario(p)
+        name = p.stem if p is not None else sc.name
+        base, k = name, 2
+        while name in seen:
+            name, k = f"{base}-{k}", k + 1
+        seen.add(name)
+        out.append((name, sc))
+    return out
+
+
+def plan(scenarios=(), examples=(), paper=False, hosts: str | None = None, fmu_dir: Path | None = None,
+         tolerance: float | None = None) -> Plan:
+    """A checked crosscheck: UserError (one line) for anything wrong, before any run."""
+    from ..fmu_cache import ensure_fmus
+
+    if tolerance is not None and not (math.isfinite(tolerance) and tolerance >= 0):
+        raise CrosscheckError(f"--tolerance must be a finite number >= 0, got {tolerance!r}")
+    rows = select_hosts(hosts)
+    experiments = load_experiments(scenarios, examples, paper)
+    if fmu_dir is not None:
+        ensure_fmus(Path(fmu_dir))  # FmuError naming the missing FMUs
+    return Plan(experiments, rows, Path(fmu_dir) if fmu_dir else None, tolerance)
+
+
+def run_check(host: Host, trial: Trial, tolerance: float | None) -> Check:
+    """One host × one experiment; never raises for a host's failure (status "error")."""
+    check = Check(host.name, host.label, trial.name, host.baseline_label)
+    start = time.perf_counter()
+    try:
+        observed = host.run(trial)
+        if host.baseline is None:  # the reference: the baseline of the in-process hosts
+            check.status, check.rows = "baseline", len(observed.result.time)
+            check.message = "the baseline of the harness rows"
+            return check
+        base = observed.baseline or host.baseline
+        check.baseline = f"{base[0]} ({base[1]})"
+        try:
+            baseline = trial.run(*base)
+        except PmarmError as exc:
+            check.status, check.message = "error", f"the baseline {check.baseline} failed: {exc}"
+            return check
+        per_signal = None if tolerance is not None else observed.tolerances
+        default = tolerance if tolerance is not None else (host.tolerance or 0.0)
+        compare(check, observed.result, baseline, default, per_signal)
+    except HostSkipped as exc:
+        check.status, check.message = "skipped", str(exc)
+    except PmarmError as exc:
+        check.status, check.message = "error", str(exc)
+    except Exception as exc:  # a host's library failing in an unforeseen way is a failed check
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        check.status = "error"
+        check.message = f"{type(exc).__name__}: {exc} ({Path(where.filename).name}:{where.lineno})"
+    finally:
+        check.seconds = time.perf_counter() - start
+    return check
+
+
+def run_crosscheck(p: Plan, workdir: Path, on_check: Callable[[Check], None] | None = None) -> Report:
+    """Every host row of ``p`` on every experiment (files of the runs in ``workdir``)."""
+    report = Report([name for name, _ in p.experiments], p.hosts, p.tolerance)
+    for host in p.hosts:
+        reason = host.available()
+        if reason:
+            report.skipped[host.label] = reason
+    tools: dict = {}
+    for name, scenario in p.experiments:
+        trial = Trial(name, scenario, p.fmu_dir, Path(workdir) / name, tools)
+        for host in p.hosts:
+            if host.label in report.skipped:
+                check = Check(host.name, host.label, name, host.baseline_label, "skipped",
+                              message=report.skipped[host.label])
+            else:
+                check = run_check(host, trial, p.tolerance)
+            report.checks.append(check)
+            if on_check is not None:
+                on_check(check)
+    return report
