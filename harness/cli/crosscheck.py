@@ -15,7 +15,7 @@ import click
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--hosts", metavar="LIST", help="Comma-separated hosts (default: all): harness, reference, libcosim, "
               "ecos, ecos-cli, c-host, fmpy-single, container.")
-@click.option("--tolerance", type=float, metavar="T", help="One tolerance for every host and signal "
+@click.option("--tolerance", type=float, metavar="T", help="One tolerance for every host and signal, times the signal's scale max(1, max |value|) "
               "(default per host: 1e-12 in process, 1e-9 binary hosts, the printed precision for ecos-cli).")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), required=True,
               help="Folder for crosscheck.json, junit.xml and crosscheck.md.")

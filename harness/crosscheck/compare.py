@@ -4,6 +4,12 @@ The compared signals are the ones docs/EXCHANGE.md compares: the plant's state, 
 controller's command and the trajectory's reference, and the time grid.  A host's
 Result carries them under the harness's names (a host that records a signal under
 another name maps it, e.g. Ecos's ``plant.dp_s`` for ``controller.dp_s``).
+
+A tolerance T is applied to the signal's scale: a signal passes when max |Δ| ≤ T ·
+max(1, max |baseline|) (in the signal's unit). The command is hundreds of kPa and the
+harness and the reference compute it in a different order, so it differs by ~1e-12 kPa
+(3e-15 relative) where the angles differ by 5e-16 rad. A host's own per-signal
+tolerance (ecos-cli: the printed precision) is absolute.
 """
 from __future__ import annotations
 
@@ -36,7 +42,8 @@ class Signal:
 
     name: str
     max_abs_diff: float
-    tolerance: float
+    tolerance: float  # the bound applied (already scaled)
+    scale: float = 1.0
 
     @property
     def passed(self) -> bool:
@@ -44,7 +51,8 @@ class Signal:
 
     def as_dict(self) -> dict:
         d = self.max_abs_diff
-        return {"max_abs_diff": d if math.isfinite(d) else str(d), "tolerance": self.tolerance, "passed": self.passed}
+        return {"max_abs_diff": d if math.isfinite(d) else str(d), "tolerance": self.tolerance, "scale": self.scale,
+                "passed": self.passed}
 
 
 @dataclass
@@ -89,8 +97,9 @@ class Check:
 def compare(check: Check, result, baseline, tolerance: float, per_signal: dict | None = None) -> Check:
     """Fill ``check`` with every signal of :data:`SIGNALS` ``result`` has, against ``baseline``.
 
-    tolerance: for every signal, unless ``per_signal`` names one. A result with another
-    number of rows, or missing a compared signal, fails.
+    tolerance: for every signal (times its scale), unless ``per_signal`` names one (an
+    absolute bound). A result with another number of rows, or none of the compared
+    signals, fails.
     """
     per_signal = per_signal or {}
     check.rows = len(result.time)
@@ -98,8 +107,13 @@ def compare(check: Check, result, baseline, tolerance: float, per_signal: dict |
     for name in SIGNALS:
         if name != "time" and name in missing:
             continue
-        tol = per_signal.get(name, tolerance)
-        check.signals.append(Signal(name, max_abs(result[name], baseline[name]), tol))
+        diff = max_abs(result[name], baseline[name])
+        if name in per_signal:
+            check.signals.append(Signal(name, diff, per_signal[name]))
+        else:
+            values = np.asarray(baseline[name], dtype=float)
+            scale = max(1.0, float(np.max(np.abs(values)))) if values.size else 1.0
+            check.signals.append(Signal(name, diff, tolerance * scale, scale))
     bad = [s.name for s in check.signals if not s.passed]
     if len(result.time) != len(baseline.time):
         check.status, check.message = "fail", f"{len(result.time)} rows, the baseline has {len(baseline.time)}"
