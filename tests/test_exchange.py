@@ -28,6 +28,8 @@ from lxml import etree
 
 import fmpy
 from harness.cli import cli
+from harness.crosscheck.compare import COMPARED, STATES, max_abs
+from harness.crosscheck.hosts import ECOS_COLUMNS
 from harness.engines import ecos as ecos_engine, libcosim as libcosim_engine
 from harness.paper import experiment_data
 from harness.results import Result
@@ -39,6 +41,7 @@ from tests.native.conftest import (
     find_cc,
     native_env,
     read_ecos_csv_columns,
+    run_c_host,
     run_ecos_cli,
     unpack,
 )
@@ -51,16 +54,14 @@ MODELS = {"trajectory": "TrajectorySource", "controller": "SlidingModeController
 
 # ARCHITECTURE.md, "The signals between the units", written out (not generated) on purpose
 REFERENCES = ("theta1_ref", "theta2_ref", "dtheta1_ref", "dtheta2_ref", "ddtheta1_ref", "ddtheta2_ref")
-STATES = ("theta1", "theta2", "dtheta1", "dtheta2")
 ARCHITECTURE_CONNECTIONS = {
     *(("trajectory", n, "controller", n) for n in REFERENCES),
     *(("plant", n, "controller", n) for n in STATES),
     *(("controller", n, "plant", n) for n in ("dp_s", "dp_e")),
 }
 
-# compared columns: the plant's state [rad, rad/s], the control [kPa], the reference [rad]
-COMPARED = [f"plant.{n}" for n in STATES] + ["controller.dp_s", "controller.dp_e",
-                                             "trajectory.theta1_ref", "trajectory.theta2_ref"]
+# compared columns (COMPARED, harness.crosscheck.compare): the plant's state [rad, rad/s],
+# the control [kPa], the reference [rad]
 STOP, STEP = 5.0, 0.01  # the paper experiments' DefaultExperiment
 N_ROWS = round(STOP / STEP) + 1
 
@@ -73,10 +74,6 @@ CSV_TOL = 0.5e-6 + 1e-9
 def agreement(what: str, diffs: dict[str, float]) -> None:
     """Print the measured agreement (shown with `pytest -s`; quoted in docs/EXCHANGE.md)."""
     print(f"\n[agreement] {what}: " + ", ".join(f"{k} {v:.3g}" for k, v in diffs.items()))
-
-
-def max_abs(a, b) -> float:
-    return float(np.max(np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))))
 
 
 # ------------------------------------------------------------------ fixtures
@@ -293,10 +290,7 @@ ENGINE_EXPERIMENTS = ["spline_set1", "circle_set3", "line_set2"]
 # is direct feedthrough: Ecos's "controller.dp_s" at t_k is re-evaluated from theta(t_k)
 # (a value no unit ever receives), while the plant's input "plant.dp_s" at t_k holds
 # what the harness records as the controller's output at t_k.
-ENGINE_COLUMNS = {
-    "libcosim": {n: n for n in COMPARED},
-    "ecos": {n: n.replace("controller.", "plant.") if n.startswith("controller.dp") else n for n in COMPARED},
-}
+ENGINE_COLUMNS = {"libcosim": {n: n for n in COMPARED}, "ecos": ECOS_COLUMNS}
 ENGINES = {"libcosim": libcosim_engine, "ecos": ecos_engine}
 
 
@@ -376,21 +370,6 @@ def c_host(tmp_path_factory) -> Path:
     ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True).stdout
     assert "libpython" not in ldd, ldd  # no Python in the process unless the shim loads it
     return exe
-
-
-def run_c_host(host: Path, fmu: Path, workdir: Path, n_steps: int, h: float,
-               sets: dict[str, float], gets: list[str]) -> np.ndarray:
-    """host.c on the unpacked fmu: real values set before initialization, the `gets`
-    read after initialization and after each doStep; rows (time, *gets), %.17g parsed."""
-    md = fmpy.read_model_description(str(fmu))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    cmd = [str(host), str(unpack(fmu, workdir)), md.coSimulation.modelIdentifier, md.guid, str(n_steps), repr(h),
-           *(f"{vr[n]}={v!r}" for n, v in sets.items()), *(str(vr[n]) for n in gets)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=native_env())
-    assert proc.returncode == 0, proc.stderr
-    lines = proc.stdout.strip().splitlines()
-    assert lines[0].split(",") == ["time", *(str(vr[n]) for n in gets)]
-    return np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
 
 
 def run_fmpy(fmu: Path, n_steps: int, h: float, sets: dict[str, float], gets: list[str]) -> np.ndarray:

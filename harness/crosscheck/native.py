@@ -110,6 +110,9 @@ def run_c_host(host: Path, fmu: Path, workdir: Path, n_steps: int, h: float, set
         tail = " ".join(proc.stderr.strip().splitlines()[-3:])
         raise EngineError("c-host", f"{fmu.name} exited with status {proc.returncode}: {tail}")
     lines = proc.stdout.strip().splitlines()
+    expected = ["time", *(str(var[n].valueReference) for n in gets)]
+    if not lines or lines[0].split(",") != expected:
+        raise EngineError("c-host", f"{fmu.name}: header {lines[:1]}, expected {','.join(expected)}")
     return np.array([[float(x) for x in line.split(",")] for line in lines[1:]]).reshape(-1, len(gets) + 1)
 
 

@@ -1,11 +1,12 @@
 """Shared helpers for the native-host tests: toy pythonfmu FMUs, a C compiler,
-the C host of host.c, the ecos command line and an environment without Python hints.
+the C host of harness/crosscheck/host.c, the ecos command line and an environment
+without Python hints.
 
-The plain functions find_cc, compile_host, ecos_cli, run_ecos_cli, read_ecos_csv_columns,
-unpack and native_env are also imported by tests/test_exchange.py."""
+The native hosts themselves are product code (harness.crosscheck.native, used by
+``pmarm crosscheck``); find_cc and ecos_cli here turn their "not here" into a test
+failure. tests/test_exchange.py imports these names from here."""
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -17,11 +18,20 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-HERE = Path(__file__).resolve().parent
-FMI2_HEADERS = REPO / "fmus" / "native" / "fmi2"
 
-if str(REPO) not in sys.path:  # make `fmus.native.shim` importable from any cwd
+if str(REPO) not in sys.path:  # make `fmus.native.shim` and `harness` importable from any cwd
     sys.path.insert(0, str(REPO))
+
+from harness.crosscheck import native  # noqa: E402
+from harness.crosscheck.native import (  # noqa: E402,F401 - re-exported for the tests
+    compile_host,
+    native_env,
+    read_ecos_csv_columns,
+    run_c_host,
+    run_ecos_cli,
+    unpack,
+)
+from harness.errors import EngineError  # noqa: E402
 
 # y' = k*u, y(0) = y0, forward Euler (exact for constant u).
 INTEGRATOR = '''
@@ -121,31 +131,13 @@ def model_info(fmu: Path) -> dict:
     }
 
 
-def unpack(fmu: Path, dest: Path) -> Path:
-    shutil.rmtree(dest, ignore_errors=True)
-    with zipfile.ZipFile(fmu) as zf:
-        zf.extractall(dest)
-    return dest
-
-
-def native_env(**extra: str) -> dict:
-    """The caller's environment without anything that would help Python load:
-    no LD_PRELOAD, PYTHONHOME, PYTHONPATH, PMARM_LIBPYTHON, venv, and a PATH
-    whose only python3 is the system's (a different 3.11 than the build one)."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("LD_PRELOAD", "LD_LIBRARY_PATH", "PYTHONHOME", "PYTHONPATH",
-                        "PMARM_LIBPYTHON", "VIRTUAL_ENV", "PYTHONSTARTUP")}
-    env["PATH"] = "/usr/bin:/bin"
-    env.update(extra)
-    return env
-
-
 def find_cc() -> str:
-    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if name and shutil.which(name):
-            return shutil.which(name)
-    pytest.fail("no C compiler (cc/gcc/clang) on PATH: the native-host tests need one "
-                "(Debian: apt-get install -y gcc)")
+    """The C compiler; fails the test when there is none."""
+    cc = native.find_cc()
+    if cc is None:
+        pytest.fail("no C compiler (cc/gcc/clang) on PATH: the native-host tests need one "
+                    "(Debian: apt-get install -y gcc)")
+    return cc
 
 
 @pytest.fixture(scope="session")
@@ -153,71 +145,18 @@ def cc() -> str:
     return find_cc()
 
 
-def compile_host(cc: str, dest: Path) -> Path:
-    """tests/native/host.c compiled warning-free into dest/host, linked only with -ldl."""
-    exe = Path(dest) / "host"
-    proc = subprocess.run(
-        [cc, "-O2", "-Wall", "-Wextra", "-Werror", f"-I{FMI2_HEADERS}", str(HERE / "host.c"),
-         "-o", str(exe), "-ldl"],
-        capture_output=True, text=True,
-    )
-    assert proc.returncode == 0, f"compiling host.c failed:\n{proc.stderr}"
-    return exe
-
-
 @pytest.fixture(scope="session")
 def host_exe(cc, tmp_path_factory) -> Path:
-    """tests/native/host.c compiled warning-free, linked only with -ldl."""
+    """harness/crosscheck/host.c compiled warning-free, linked only with -ldl."""
     return compile_host(cc, tmp_path_factory.mktemp("host"))
 
 
 def ecos_cli(dest: Path) -> Path:
-    """The `ecos` command line of the ecospy wheel (with its `proxyfmu`), copied into
-    dest with the run bit set (the wheel ships them without it); fails the test when
-    a system library is missing (libtbb12)."""
-    import ecospy
-
-    src = Path(ecospy.__file__).parent / "binaries"
-    for name in ("ecos", "proxyfmu"):
-        shutil.copy2(src / name, Path(dest) / name)
-        os.chmod(Path(dest) / name, 0o755)
-    exe = Path(dest) / "ecos"
-    ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True)
-    missing = [line.strip() for line in ldd.stdout.splitlines() if "not found" in line]
-    if missing:
-        pytest.fail(f"ecos needs system libraries: {missing} (Debian: apt-get install -y libtbb12)")
-    return exe
-
-
-def run_ecos_cli(ecos: Path, ssp: Path, cwd: Path, step: float, stop_time: float,
-                 parameter_set: str | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
-    """`ecos simulate` of ssp in cwd (the CSV goes to cwd/<stem of ssp>.csv) with
-    native_env(): no LD_PRELOAD, no Python variables, TMPDIR = cwd/tmp (ecos unpacks
-    the FMUs to $TMPDIR/ecos_* and leaves them there).  ecos accumulates time and
-    skips a last step that would pass stopTime by rounding, so it is asked for
-    stop_time + step/2."""
-    cwd = Path(cwd)
-    (cwd / "tmp").mkdir(parents=True, exist_ok=True)
-    cmd = [str(ecos), "simulate", "--path", str(ssp), "--stepSize", repr(step),
-           "--stopTime", repr(stop_time + step / 2), "--logLevel", "warn"]
-    if parameter_set is not None:
-        cmd += ["--parameterSet", parameter_set]
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout,
-                          env=native_env(TMPDIR=str(cwd / "tmp")))
-
-
-def read_ecos_csv_columns(path: Path, names: list[str]) -> dict[str, "np.ndarray"]:
-    """The named columns (e.g. "time", "plant::theta1[REAL]") of an ecos CSV as floats;
-    other columns (also [STR] ones, which are not numbers) are not parsed."""
-    import numpy as np
-
-    lines = Path(path).read_text().strip().splitlines()
-    header = [h.strip() for h in lines[0].split(",")]
-    missing = [n for n in names if n not in header]
-    assert not missing, f"{path}: no columns {missing}; header: {header}"
-    index = [header.index(n) for n in names]
-    rows = [line.split(",") for line in lines[1:]]
-    return {n: np.array([float(r[i]) for r in rows]) for n, i in zip(names, index)}
+    """The wheel's `ecos` binary copied with its run bit; fails the test when it cannot run here."""
+    try:
+        return native.ecos_cli(dest)
+    except EngineError as exc:
+        pytest.fail(str(exc))
 
 
 @pytest.fixture(scope="session")

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import native_env
+from conftest import ecos_cli, read_ecos_csv_columns, run_ecos_cli
 
 pytestmark = pytest.mark.integration
 
@@ -70,19 +70,8 @@ SSV = f"""<?xml version="1.0" encoding="UTF-8"?>
 @pytest.fixture(scope="module")
 def ecos_exe(tmp_path_factory) -> Path:
     """ecos and proxyfmu from the ecospy wheel, copied with the run bit set
-    (the wheel ships them without it)."""
-    import ecospy
-
-    src = Path(ecospy.__file__).parent / "binaries"
-    dest = tmp_path_factory.mktemp("ecos_bin")
-    for name in ("ecos", "proxyfmu"):
-        shutil.copy2(src / name, dest / name)
-        os.chmod(dest / name, 0o755)
-    ldd = subprocess.run(["ldd", str(dest / "ecos")], capture_output=True, text=True)
-    missing = [line.strip() for line in ldd.stdout.splitlines() if "not found" in line]
-    if missing:
-        pytest.fail(f"ecos needs system libraries: {missing} (Debian: apt-get install -y libtbb12)")
-    return dest / "ecos"
+    (the wheel ships them without it; harness.crosscheck.native.ecos_cli)."""
+    return ecos_cli(tmp_path_factory.mktemp("ecos_bin"))
 
 
 def write_ssp(root: Path, fmus: dict[str, Path], proxy_source: bool = False) -> Path:
@@ -97,21 +86,7 @@ def write_ssp(root: Path, fmus: dict[str, Path], proxy_source: bool = False) -> 
 
 
 def run_ecos(ecos: Path, ssp: Path, cwd: Path) -> subprocess.CompletedProcess:
-    cwd.mkdir(parents=True, exist_ok=True)
-    (cwd / "tmp").mkdir(exist_ok=True)  # ecos unpacks FMUs to $TMPDIR/ecos_* and leaves them there
-    # ecos accumulates time and skips a last step that would pass stopTime by
-    # rounding, so ask for half a step more.
-    cmd = [str(ecos), "simulate", "--path", str(ssp), "--stepSize", str(STEP), "--stopTime", str(STOP + STEP / 2),
-           "--parameterSet", "integratorParams", "--logLevel", "warn"]
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=300,
-                          env=native_env(TMPDIR=str(cwd / "tmp")))
-
-
-def read_ecos_csv(path: Path) -> dict[str, np.ndarray]:
-    lines = path.read_text().strip().splitlines()
-    header = [h.strip() for h in lines[0].split(",")]
-    rows = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
-    return {name: rows[:, i] for i, name in enumerate(header)}
+    return run_ecos_cli(ecos, ssp, cwd, STEP, STOP, "integratorParams")
 
 
 def test_ecos_cli_fails_without_shim(ecos_exe, toy_fmus, tmp_path):
@@ -129,9 +104,8 @@ def test_ecos_cli_runs_shimmed_ssp(ecos_exe, shimmed_fmus, tmp_path, proxy_sourc
 
     csv = tmp_path / "run" / "toy_ssp.csv"
     assert csv.is_file(), list((tmp_path / "run").iterdir())
-    data = read_ecos_csv(csv)
-    assert {"iterations", "time", "integrator::y[REAL]", "integrator::u[REAL]", "integrator::k[REAL]",
-            "source::s[REAL]", "source::a[REAL]"} <= set(data)
+    data = read_ecos_csv_columns(csv, ["iterations", "time", "integrator::y[REAL]", "integrator::u[REAL]",
+                                       "integrator::k[REAL]", "source::s[REAL]", "source::a[REAL]"])
     t = np.arange(round(STOP / STEP) + 1) * STEP
     np.testing.assert_array_equal(data["iterations"], np.arange(len(t)))
     np.testing.assert_allclose(data["time"], t, atol=1e-9)
