@@ -101,10 +101,10 @@ def test_junit_records_failures_errors_and_skips_natively():
 
 def test_ecos_csv_precision_is_half_the_last_printed_digit(tmp_path):
     csv = tmp_path / "x.csv"
-    csv.write_text("iterations, time, a::b[REAL]\n0, 0.00000, 1.250000\n1, 0.0100000, -2.000001\n")
+    csv.write_text("iterations, time, a::b[REAL]\n0, 0, 1.250000\n1, 0.01, -2.000001\n2, 5, 0.000000\n")
     precision: dict = {}
     data = read_ecos_csv_columns(csv, ["time", "a::b[REAL]"], precision)
-    assert list(data["a::b[REAL]"]) == [1.25, -2.000001]
+    assert list(data["a::b[REAL]"]) == [1.25, -2.000001, 0.0] and list(data["time"]) == [0.0, 0.01, 5.0]
     assert precision == {"time": pytest.approx(0.5e-5), "a::b[REAL]": pytest.approx(0.5e-6)}
 
 

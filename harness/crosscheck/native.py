@@ -172,10 +172,13 @@ def read_ecos_csv_columns(path: Path, names: list[str], precision: dict | None =
     """The named columns (e.g. "time", "plant::theta1[REAL]") of an ecos CSV as floats;
     other columns (also [STR] ones, which are not numbers) are not parsed.
 
-    precision: filled with name → half a unit of the last printed digit (the coarsest
-    in the column): how far a printed value can be from the double. EngineError for a
-    missing column.
+    precision: filled with name → how far a printed value can be from the double: half
+    a unit of the last decimal for a column printed with a fixed number of decimals
+    (ecos's reals, "%f"), else half a unit of the 6th significant digit of its largest
+    value (ecos's time, "%g"). EngineError for a missing column.
     """
+    import math
+
     import numpy as np
 
     lines = Path(path).read_text().strip().splitlines()
@@ -190,6 +193,10 @@ def read_ecos_csv_columns(path: Path, names: list[str], precision: dict | None =
         cells = [r[i].strip() for r in rows]
         out[n] = np.array([float(c) for c in cells])
         if precision is not None:
-            decimals = min(len(c.partition(".")[2]) if "e" not in c.lower() else 0 for c in cells)
-            precision[n] = 0.5 * 10.0 ** -decimals
+            decimals = {len(c.partition(".")[2]) if "e" not in c.lower() else -1 for c in cells}
+            if len(decimals) == 1 and min(decimals) >= 0:
+                precision[n] = 0.5 * 10.0 ** -decimals.pop()
+            else:
+                top = float(np.max(np.abs(out[n]))) if len(cells) else 0.0
+                precision[n] = 0.5 * 10.0 ** (math.floor(math.log10(top)) - 5) if top > 0 else 0.0
     return out

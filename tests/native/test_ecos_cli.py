@@ -13,7 +13,6 @@ stopTime + stepSize/2.
 """
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 from pathlib import Path
