@@ -6,7 +6,7 @@ trajectories elsewhere.
 2. `pmarm run --ssp` of it equals `pmarm run` of the scenario (harness engine);
 3. libcosim and Ecos (Python bindings) reproduce the harness's Jacobi trajectories;
 4. the native `ecos` command line runs the package with no Python in its environment;
-5. a plain C program (tests/native/host.c) runs each FMU;
+5. a plain C program (harness/crosscheck/host.c, the crosscheck's c-host) runs each FMU;
 6. `pmarm validate` accepts the FMUs and names what is wrong with a broken one.
 
 The FMUs are built once per session, with the native shim (fmus/native/README.md).
