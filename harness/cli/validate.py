@@ -1,4 +1,4 @@
-"""``pmarm validate``: fmpy's validation of FMUs."""
+"""``pmarm validate``: every checker's verdict on FMUs (harness.validation)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,22 +9,27 @@ import click
 @click.command("validate")
 @click.argument("fmus", nargs=-1, type=click.Path(path_type=Path, exists=True, dir_okay=False))
 def command(fmus: tuple[Path, ...]) -> None:
-    """fmpy validation of the given FMUs (default: the built ones)."""
-    from fmpy.validation import validate_fmu
-
+    """Validate the given FMUs (default: the built ones) with fmpy and fmu-manipulation-toolbox."""
     from ..errors import RunStopped
     from ..fmu_cache import ensure_fmus
+    from ..validation import validate
 
     paths = list(fmus) or list(ensure_fmus().values())
     bad = 0
     for p in paths:
-        problems = validate_fmu(str(p))
-        if problems:
-            bad += 1
-            click.echo(f"{p}: {len(problems)} problem(s)")
-            for msg in problems:
-                click.echo(f"  - {msg}")
-        else:
-            click.echo(f"{p}: valid")
+        results = validate(p)
+        problems = sum(len(r.messages) for r in results if not r.ok)
+        bad += problems > 0
+        click.echo(f"{p}: {problems} problem(s)" if problems else f"{p}: valid")
+        for r in results:
+            checks = f" ({', '.join(r.checks)})" if r.checks else ""
+            if r.status == "invalid":
+                click.echo(f"  {r.checker}: {len(r.messages)} problem(s){checks}")
+                for msg in r.messages:
+                    click.echo(f"    - {msg}")
+            elif r.status == "skipped":
+                click.echo(f"  {r.checker}: skipped, {'; '.join(r.messages)}")
+            else:
+                click.echo(f"  {r.checker}: valid{checks}")
     if bad:
         raise RunStopped(f"{bad} of {len(paths)} FMU(s) failed validation")

@@ -1,0 +1,111 @@
+"""FMU validation by two independent checkers, reported per checker.
+
+* ``fmpy``: :func:`fmpy.validation.validate_fmu` — the modelDescription.xml against the
+  FMI 2.0 schema, plus fmpy's own rules (units, declared types, ModelStructure indices,
+  variable names under the naming convention, …).
+* ``fmu-manipulation-toolbox``: the checkers of ``fmutool -check`` through its Python API
+  (:func:`fmu_manipulation_toolbox.checker.get_checkers`): the XSD of the FMU's FMI
+  version ("FMU Generic Conformity Checks") and the rules the schema cannot express
+  ("FMU Semantic Checks": unique names, causality × variability, initial and start,
+  ModelStructure). Checkers other packages register under the toolbox's entry point
+  group run too.
+
+A checker that is not installed gives a ``skipped`` result saying what to install; it is
+never left out silently.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["CheckResult", "CHECKERS", "check_fmpy", "check_toolbox", "validate"]
+
+TOOLBOX = "fmu-manipulation-toolbox"
+TOOLBOX_INSTALL = "pip install 'pmarm[container]'"
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """What one checker said about one FMU.
+
+    status: "valid", "invalid" (``messages`` are the problems) or "skipped"
+        (``messages`` say why and how to install the checker);
+    checks: the names of the checks that ran.
+    """
+
+    checker: str
+    status: str
+    messages: tuple[str, ...] = ()
+    checks: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.status != "invalid"
+
+
+def check_fmpy(fmu: Path) -> CheckResult:
+    """fmpy's validate_fmu."""
+    from fmpy.validation import validate_fmu
+
+    try:
+        problems = validate_fmu(str(fmu))
+    except Exception as exc:  # fmpy raises bare Exceptions on unreadable archives
+        problems = [f"{type(exc).__name__}: {exc}"]
+    checks = ("validate_fmu",)
+    if problems:
+        return CheckResult("fmpy", "invalid", tuple(str(p) for p in problems), checks)
+    return CheckResult("fmpy", "valid", (), checks)
+
+
+class _Records(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.records: list[logging.LogRecord] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.records.append(record)
+
+
+def check_toolbox(fmu: Path) -> CheckResult:
+    """The checkers of ``fmutool -check`` (fmu-manipulation-toolbox), when installed."""
+    try:
+        from fmu_manipulation_toolbox.checker import get_checkers
+        from fmu_manipulation_toolbox.operations import FMU, FMUError, OperationError
+    except ImportError:
+        return CheckResult(TOOLBOX, "skipped", (f"not installed ({TOOLBOX_INSTALL})",))
+    logger = logging.getLogger("fmu_manipulation_toolbox")
+    handler = _Records()
+    saved = (logger.level, logger.propagate)
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    logger.propagate = False  # the findings are returned, not printed
+    checks: list[str] = []
+    failure: str | None = None
+    try:
+        with FMU(str(fmu)) as archive:
+            for checker in get_checkers():
+                operation = checker()
+                checks.append(repr(operation))
+                archive.apply_operation(operation)
+    except (FMUError, OperationError) as exc:
+        failure = f"{type(exc).__name__}: {exc.reason}"
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(saved[0])
+        logger.propagate = saved[1]
+    errors = [r.getMessage() for r in handler.records if r.levelno >= logging.ERROR]
+    if failure:
+        errors.append(failure)
+    if errors:
+        warnings = [f"warning: {r.getMessage()}" for r in handler.records if r.levelno == logging.WARNING]
+        return CheckResult(TOOLBOX, "invalid", tuple(errors + warnings), tuple(checks))
+    return CheckResult(TOOLBOX, "valid", tuple(r.getMessage() for r in handler.records), tuple(checks))
+
+
+CHECKERS = {"fmpy": check_fmpy, TOOLBOX: check_toolbox}
+
+
+def validate(fmu: Path) -> list[CheckResult]:
+    """Every checker's result for ``fmu``, in the order of :data:`CHECKERS`."""
+    return [check(Path(fmu)) for check in CHECKERS.values()]
