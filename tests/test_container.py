@@ -332,6 +332,9 @@ def test_toolbox_names_a_semantic_error(closed_loop_fmu, tmp_path):
     fmpy_result, toolbox = validate(bad)
     assert toolbox.status == "invalid"
     assert any("plant.theta1" in m for m in toolbox.messages), toolbox.messages
+    assert fmpy_result.status == "invalid"
+    # the second checker sees what fmpy does not: <Outputs> lists a variable that is no output
+    assert any("<Outputs>" in m for m in toolbox.messages) and not any("Outputs" in m for m in fmpy_result.messages)
     r = invoke(["validate", bad])
     assert r.exit_code == 1
     assert "fmu-manipulation-toolbox:" in r.output and "problem(s)" in r.output
