@@ -10,6 +10,11 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # `fmus` and `pmarm_models` importable from any working directory
     sys.path.insert(0, str(REPO))
 
+# The venv's pythonfmu, imported before any FMU runs in this process: a pythonfmu FMU run
+# in process (fmpy) puts its resources folder on sys.path, and a first `import pythonfmu`
+# after that would get the FMU's bundled copy, which has no binaries to build FMUs with.
+import pythonfmu.builder  # noqa: E402,F401
+
 # The sampled path embedded in TrajectorySource (resources/path.csv): t = 0 … 3 s, in
 # reach until x ≈ 0.87 m (t ≈ 1.6 s), then on to x = 2 m, out of the arm's reach.
 SAMPLED_PATH_T = [k / 10 for k in range(31)]
