@@ -16,6 +16,7 @@ never left out silently.
 from __future__ import annotations
 
 import logging
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,7 +51,7 @@ def check_fmpy(fmu: Path) -> CheckResult:
 
     try:
         problems = validate_fmu(str(fmu))
-    except Exception as exc:  # fmpy raises bare Exceptions on unreadable archives
+    except (zipfile.BadZipFile, OSError) as exc:  # not a zip archive, unreadable
         problems = [f"{type(exc).__name__}: {exc}"]
     checks = ("validate_fmu",)
     if problems:

@@ -347,3 +347,21 @@ def test_missing_toolbox_is_reported_as_skipped(closed_loop_fmu, monkeypatch):
     assert r.exit_code == 0, r.output
     assert "  fmpy: valid (validate_fmu)" in r.output.splitlines()
     assert "  fmu-manipulation-toolbox: skipped, not installed (pip install 'pmarm[container]')" in r.output
+
+
+def test_not_an_fmu_is_invalid_for_both_checkers(tmp_path):
+    from harness.validation import validate
+
+    junk = tmp_path / "junk.fmu"
+    junk.write_text("not a zip archive")
+    results = validate(junk)
+    assert [(r.checker, r.status) for r in results] == [("fmpy", "invalid"), ("fmu-manipulation-toolbox", "invalid")]
+    assert "not a zip file" in results[0].messages[0] and "not a ZIP archive" in results[1].messages[0]
+
+
+def test_build_without_the_toolbox_says_what_to_install(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "fmu_manipulation_toolbox.container", None)
+    r = CliRunner().invoke(cli, ["build", "--closed-loop", "--example", EXAMPLE, "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2
+    assert "pip install 'pmarm[container]'" in r.output
+    assert not (tmp_path / "out").exists()
