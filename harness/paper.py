@@ -28,6 +28,10 @@ __all__ = [
     "paper_system",
     "loop_from_system",
     "output_names",
+    "DERIVED_OUTPUTS",
+    "recording_plan",
+    "pressure_in_band",
+    "with_all_outputs",
     "experiment_data",
     "example_toml",
     "examples",
@@ -37,7 +41,7 @@ __all__ = [
 # instance name -> model name (the FMU file is <model>.fmu), in the order the units run
 INSTANCES = {"trajectory": TRAJECTORY.model_name, "controller": CONTROLLER.model_name, "plant": PLANT.model_name}
 FMU_FILES = {inst: f"{model}.fmu" for inst, model in INSTANCES.items()}
-_OUTPUTS = {"trajectory": signals.TRAJECTORY_OUTPUTS, "controller": signals.CONTROLLER_OUTPUTS, "plant": signals.PLANT_OUTPUTS}
+_INTERFACES = {"trajectory": TRAJECTORY, "controller": CONTROLLER, "plant": PLANT}
 
 # (name, section, path, coefficient set, link mass [kg])
 PAPER_EXPERIMENTS = [
@@ -63,8 +67,63 @@ FIGURES = {
 
 
 def output_names() -> list[str]:
-    """"instance.variable" of every Real output of the three units (signals.py's tables)."""
-    return [f"{inst}.{n}" for inst, table in _OUTPUTS.items() for n in table]
+    """"instance.variable" of every output of the three units (Real and Boolean), in
+    modelDescription order: the columns of every engine's results.csv."""
+    return [f"{inst}.{v.name}" for inst, iface in _INTERFACES.items() for v in iface.of("output")]
+
+
+def _type_of(column: str) -> str:
+    inst, _, name = column.partition(".")
+    return _INTERFACES[inst].variable(name).type
+
+
+def recording_plan(types: tuple[str, ...]) -> list[str]:
+    """What an engine that records only variables of ``types`` records of the paper's
+    system: every output of those types, and the variables the others are derived from."""
+    record = [n for n in output_names() if _type_of(n) in types]
+    for column, (sources, _) in DERIVED_OUTPUTS.items():
+        if _type_of(column) not in types:
+            record += [s for s in sources if s not in record]
+    return record
+
+
+def pressure_in_band(loop: ClosedLoop, dp_s, dp_e) -> list[float]:
+    """plant.pressure_in_band (1.0 / 0.0) for the pressure differentials the plant holds
+    (``pmarm_models.plant.in_band`` of the commanded pressures (3.4)–(3.5), before any clamp)."""
+    from pmarm_models.actuation import pressures
+    from pmarm_models.plant import in_band
+
+    nominal = loop.plant.nominal
+    return [float(in_band(pressures(nominal, (a, b)))) for a, b in zip(dp_s, dp_e)]
+
+
+# outputs an engine that cannot record their type gets from variables it can record:
+# column -> (the variables it is computed from, f(loop, *their columns))
+DERIVED_OUTPUTS = {"plant.pressure_in_band": (("plant.dp_s", "plant.dp_e"), pressure_in_band)}
+
+
+def with_all_outputs(result, loop: ClosedLoop):
+    """``result`` with the columns of :func:`output_names`, in that order.
+
+    An output the engine could not record is computed from the variables of
+    :data:`DERIVED_OUTPUTS` it recorded instead (which are then dropped); one that
+    cannot be computed either is all NaN (documented per engine in docs/EXCHANGE.md).
+    """
+    import numpy as np
+
+    from .results import Result
+
+    cols, units = {}, {}
+    for name in output_names():
+        if name in result.columns:
+            cols[name], units[name] = result.columns[name], result.units.get(name, "")
+        elif name in DERIVED_OUTPUTS and all(s in result.columns for s in DERIVED_OUTPUTS[name][0]):
+            sources, derive = DERIVED_OUTPUTS[name]
+            cols[name] = np.asarray(derive(loop, *(result.columns[s] for s in sources)), dtype=float)
+            units[name] = ""
+        else:
+            cols[name], units[name] = np.full(len(result.time), np.nan), ""
+    return Result(result.time, cols, units, result.engine, result.error)
 
 
 def paper_system(loop: ClosedLoop, fmus: dict[str, Path], sampled_path_file: str | None = None) -> System:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Result", "write_atomic", "write_json", "summarize", "subsample"]
+__all__ = ["Result", "current_umask", "write_atomic", "write_json", "summarize", "subsample"]
 
 
 @dataclass
@@ -81,16 +81,36 @@ class Result:
         )
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where the system allows.
+
+    Linux reports it in /proc/self/status (``Umask:``); elsewhere it is read by setting
+    and restoring it (``os.umask``), which is not atomic against other threads.
+    """
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_atomic(path: Path, writer, mode: str = "w", **open_kwargs) -> None:
     """Write ``path`` through a temporary file in its folder, then rename.
 
     ``writer(f)`` receives the open temporary file. Nothing half-written is ever left
-    at ``path``: on any error the temporary file is removed.
+    at ``path``: on any error the temporary file is removed. The file gets the mode a
+    plain ``open()`` would give it, 0o666 less the umask (mkstemp's own is 0o600).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~current_umask())
         with os.fdopen(fd, mode, **open_kwargs) as f:
             writer(f)
         os.replace(tmp, path)

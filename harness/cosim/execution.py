@@ -87,7 +87,8 @@ class Master:
 
     slaves: instance name → Slave (already created, not instantiated).
     order: connections in dependency order (harness.cosim.checks.plan_system).
-    record: "instance.variable" names of Real outputs to record.
+    record: "instance.variable" names of the variables to record (numbers: Real, Integer,
+        Boolean, Enumeration).
     algorithm: a name of :data:`ALGORITHMS`; record_every: steps between recorded rows.
     """
 

@@ -1,8 +1,8 @@
 """Observers of an execution: the recorder that becomes the Result, and progress.
 
-The :class:`Recorder` reads every recorded output with one call per unit (a NumPy view
-of the unit's ctypes buffer where it has one) into a preallocated array, at the steps
-of its schedule (every ``every``-th step, and the last).
+The :class:`Recorder` reads every recorded variable with one call per unit and type (a
+NumPy view of the unit's ctypes buffer where it has one) into a preallocated float
+array, at the steps of its schedule (every ``every``-th step, and the last).
 """
 from __future__ import annotations
 
@@ -13,7 +13,10 @@ import numpy as np
 
 from ..results import Result
 
-__all__ = ["Recorder", "record_schedule"]
+__all__ = ["RECORDABLE_TYPES", "Recorder", "record_schedule"]
+
+# the FMI types recorded as numbers (a result column is a float array)
+RECORDABLE_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
 
 
 def record_schedule(n_steps: int, every: int) -> list[int]:
@@ -27,18 +30,27 @@ def record_schedule(n_steps: int, every: int) -> list[int]:
 
 
 class Recorder:
-    """Records ``names`` ("instance.variable", Real outputs) of ``slaves`` on a schedule."""
+    """Records ``names`` ("instance.variable": Real, Integer, Boolean or Enumeration
+    variables) of ``slaves`` on a schedule, as floats (a Boolean as 0.0 / 1.0).
+
+    One port per unit and type (a port holds one FMI type), so a unit's Booleans are
+    read with one fmi2GetBoolean; the columns keep the order of ``names``.
+    """
 
     def __init__(self, slaves: dict, names: list[str], n_steps: int, every: int = 1):
         self.rows = record_schedule(n_steps, every)
         self._row_of = {k: i for i, k in enumerate(self.rows)}
-        by_unit: dict[str, list[str]] = {}
-        for name in names:
+        self.names = list(dict.fromkeys(names))
+        groups: dict[tuple[str, str], list[tuple[int, str]]] = {}
+        self.units = {}
+        for j, name in enumerate(self.names):
             inst, var = name.split(".", 1)
-            by_unit.setdefault(inst, []).append(var)
-        self.names = [f"{inst}.{v}" for inst, vs in by_unit.items() for v in vs]
-        self.units = {f"{inst}.{v}": slaves[inst].variables[v].unit for inst, vs in by_unit.items() for v in vs}
-        self._by_unit = by_unit
+            info = slaves[inst].variables[var]
+            if info.type not in RECORDABLE_TYPES:
+                raise ValueError(f"{name}: cannot record a {info.type} variable (only {', '.join(RECORDABLE_TYPES)})")
+            groups.setdefault((inst, info.type), []).append((j, var))
+            self.units[name] = info.unit
+        self._groups = groups
         self._slaves = slaves
         self._ports: list = []
         self.data = np.full((len(self.rows), len(self.names)), np.nan)
@@ -46,21 +58,22 @@ class Recorder:
 
     def open(self) -> None:
         """Create the ports (after instantiation)."""
-        for inst, vars_ in self._by_unit.items():
-            port = self._slaves[inst].port(vars_)
+        for (inst, _), members in self._groups.items():
+            port = self._slaves[inst].port([var for _, var in members])
             view = np.ctypeslib.as_array(port.values) if isinstance(port.values, ctypes.Array) else None
-            self._ports.append((port, view, len(vars_)))
+            cols = [j for j, _ in members]
+            where = slice(cols[0], cols[-1] + 1) if cols == list(range(cols[0], cols[-1] + 1)) else np.array(cols)
+            self._ports.append((port, view, where))
 
     def observe(self, k: int) -> None:
         """Record the row of step ``k`` if it is on the schedule."""
         i = self._row_of.get(k)
         if i is None:
             return
-        row, j = self.data[i], 0
-        for port, view, n in self._ports:
+        row = self.data[i]
+        for port, view, where in self._ports:
             v = port.read()
-            row[j : j + n] = view if view is not None else v
-            j += n
+            row[where] = view if view is not None else v
         self.done = i + 1
 
     def result(self, t0: float, h: float, engine: str, error: str | None) -> Result:

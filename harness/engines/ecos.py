@@ -58,9 +58,10 @@ from ..results import Result
 from ..ssp import parameter_set_names
 from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
 
-__all__ = ["ENGINE", "NAME", "available", "run", "run_ssp"]
+__all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
 ENGINE = NAME = "ecos"
+RECORDS = ("Real", "Integer", "Boolean")  # the variable types it can record
 
 
 def _pip_tbb() -> Path | None:
@@ -128,7 +129,7 @@ def run_ssp(
     _import_ecospy()
     from ecospy import EcosLib, EcosSimulation
 
-    req = prepare(ENGINE, ssp_path, variables, stop_time, step, ("Real", "Integer", "Boolean"))
+    req = prepare(ENGINE, ssp_path, variables, stop_time, step, RECORDS)
     ssp_path, table, setup, h = req.ssp_path, req.table, req.setup, req.setup.step
     n_steps = setup.n_steps
     sets = parameter_set_names(ssp_path)
@@ -197,7 +198,7 @@ def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_ste
 
 def run(request) -> Result:
     """The paper's system of ``request``, exported as an SSP and run here (engine contract)."""
-    return run_paper_system(run_ssp, ENGINE, request)
+    return run_paper_system(run_ssp, ENGINE, request, RECORDS)
 
 
 if __name__ == "__main__":

@@ -179,14 +179,16 @@ def prepare(engine: str, ssp_path, variables, stop_time, step, types: tuple[str,
     return Prepared(ssp_path, table, exp.start_time, setup, step is not None)
 
 
-def run_paper_system(run_ssp, engine: str, request):
+def run_paper_system(run_ssp, engine: str, request, types: tuple[str, ...]):
     """The paper's system of ``request`` as an SSP in a temporary folder, run by ``run_ssp``.
 
-    Records every output of the three units; a run that stops returns the partial
-    Result (``error`` set), one that cannot start raises EngineError.
+    types: what the engine can record. Every output of the three units is in the
+    Result (:func:`harness.paper.with_all_outputs`: one of another type is derived from
+    recorded inputs where it can be); a run that stops returns the partial Result
+    (``error`` set), one that cannot start raises EngineError.
     """
     from ..fmu_cache import ensure_fmus
-    from ..paper import output_names, paper_system
+    from ..paper import paper_system, recording_plan, with_all_outputs
     from ..ssp import write_ssp
 
     fmus = ensure_fmus(request.fmu_dir, path_csv=request.path_csv)
@@ -195,8 +197,9 @@ def run_paper_system(run_ssp, engine: str, request):
         ssp = Path(tmp) / "system.ssp"
         write_ssp(system, ssp)
         try:
-            return run_ssp(ssp, output_names(), stop_time=system.experiment.stop_time, step=system.experiment.step)
+            result = run_ssp(ssp, recording_plan(types), stop_time=system.experiment.stop_time, step=system.experiment.step)
         except EngineError as exc:
             if exc.result is None:
                 raise
-            return exc.result  # what was computed until the stop, with .error set
+            result = exc.result  # what was computed until the stop, with .error set
+    return with_all_outputs(result, request.loop)

@@ -5,6 +5,7 @@ from typing import Callable
 
 from ..cosim.checks import plan_system
 from ..cosim.execution import Master
+from ..cosim.observers import RECORDABLE_TYPES
 from ..cosim.system import System
 from ..results import Result
 
@@ -18,12 +19,14 @@ def available() -> str | None:
 
 
 def record_list(variables: dict) -> list[str]:
-    """"instance.variable" of every Real output of the units (variables: instance → VariableInfo table)."""
+    """"instance.variable" of every output of the units that is a number (Real, Integer,
+    Boolean, Enumeration; not String), in modelDescription order (variables: instance →
+    VariableInfo table)."""
     return [
         f"{inst}.{v.name}"
         for inst, vs in variables.items()
         for v in vs.values()
-        if v.causality == "output" and v.type == "Real"
+        if v.causality == "output" and v.type in RECORDABLE_TYPES
     ]
 
 

@@ -66,9 +66,10 @@ from ..results import Result
 from ..ssp import NS_OSP, NS_SSC, NS_SSD, OSP_ANNOTATION_TYPE, open_ssd
 from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
 
-__all__ = ["ENGINE", "NAME", "available", "run", "run_ssp"]
+__all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
 ENGINE = NAME = "libcosim"
+RECORDS = ("Real", "Integer")  # the variable types it can record
 _NS = 1_000_000_000
 
 
@@ -151,7 +152,7 @@ def run_ssp(
     except OSError as e:  # shared library (or a dependency of it) missing
         raise EngineError(ENGINE, f"cannot load libcosimc: {e}") from e
 
-    req = prepare(ENGINE, ssp_path, variables, stop_time, step, ("Real", "Integer"))
+    req = prepare(ENGINE, ssp_path, variables, stop_time, step, RECORDS)
     ssp_path, h, n_steps = req.ssp_path, req.setup.step, req.setup.n_steps
 
     log_output_level(CosimLogLevel.WARNING)
@@ -227,7 +228,7 @@ def _run_and_record(execution, table, n_steps: int):
 
 def run(request) -> Result:
     """The paper's system of ``request``, exported as an SSP and run here (engine contract)."""
-    return run_paper_system(run_ssp, ENGINE, request)
+    return run_paper_system(run_ssp, ENGINE, request, RECORDS)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from pmarm_models.errors import ModelError
 from pmarm_models.reference import simulate
 
 from ..errors import ScenarioError
+from ..paper import output_names, pressure_in_band
 from ..results import Result
 
 __all__ = ["NAME", "available", "run"]
@@ -25,7 +26,11 @@ def available() -> str | None:
 
 
 def run(request) -> Result:
-    """Every output of the three units, as the reference computes them, at every step."""
+    """Every output of the three units, as the reference computes them, at every step.
+
+    plant.pressure_in_band is ``pmarm_models.plant.in_band`` of the commanded pressures
+    for the Δp the plant applies (the reference's dp_s, dp_e), as the plant FMU reports it.
+    """
     try:
         out = simulate(request.loop)
     except ModelError as exc:
@@ -35,4 +40,6 @@ def run(request) -> Result:
         for name, (unit, _) in table.items():
             columns[f"{inst}.{name}"] = np.asarray(out[name], dtype=float)
             units[f"{inst}.{name}"] = unit
-    return Result(np.asarray(out["time"]), columns, units, engine=NAME)
+    columns["plant.pressure_in_band"] = np.asarray(pressure_in_band(request.loop, out["dp_s"], out["dp_e"]))
+    order = output_names()
+    return Result(np.asarray(out["time"]), {n: columns[n] for n in order}, {n: units.get(n, "") for n in order}, engine=NAME)
