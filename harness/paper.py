@@ -139,12 +139,14 @@ def paper_system(loop: ClosedLoop, fmus: dict[str, Path], sampled_path_file: str
     return System(comps, tuple(conns), ExperimentSetup(e.start_time, e.stop_time, e.step))
 
 
-def loop_from_system(system: System, workdir: Path) -> ClosedLoop:
+def loop_from_system(system: System, workdir: Path, coupling: str | None = None,
+                     transient: float | None = None) -> ClosedLoop:
     """The closed loop an (SSP) system describes, from its units' start values.
 
     Missing parameters take the FMUs' defaults; a sampled path is read from the
-    TrajectorySource's resources (unpacked into ``workdir``). ScenarioError when the
-    start values do not describe a pmarm loop.
+    TrajectorySource's resources (unpacked into ``workdir``); coupling and transient (the
+    SSP's pmarm annotation) default to the Experiment's. ScenarioError when the start
+    values do not describe a pmarm loop.
     """
     from fmus import parameters as fp
     from pmarm_models.paths import OffsetPath
@@ -162,13 +164,15 @@ def loop_from_system(system: System, workdir: Path) -> ClosedLoop:
         plant, s0, substeps = fp.plant_from(values("plant", fp.PLANT_PARAMETERS))
         law, model = fp.controller_from(values("controller", fp.CONTROLLER_PARAMETERS))
         path, _, offset = fp.trajectory_from(values("trajectory", fp.TRAJECTORY_PARAMETERS), str(resources / "resources"))
+        e = system.experiment
+        given = {k: v for k, v in (("coupling", coupling), ("transient", transient)) if v is not None}
+        experiment = Experiment(start_time=e.start_time, stop_time=e.stop_time, step=e.step, substeps=substeps, **given)
     except ModelError as exc:
         raise ScenarioError(f"the system's start values do not describe a pmarm loop: {exc}") from None
-    e = system.experiment
     return ClosedLoop(
         plant=plant, controller=law, model=model,
         path=OffsetPath(path, offset) if offset else path,
-        experiment=Experiment(start_time=e.start_time, stop_time=e.stop_time, step=e.step, substeps=substeps),
+        experiment=experiment,
         initial_state=s0,
     )
 

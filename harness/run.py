@@ -1,13 +1,13 @@
 """One run into an output folder: the scenario's or an SSP's system, its summary and files.
 
-:func:`run_ssp` runs an SSP's system with our master and reads back the closed loop it
+:func:`run_ssp` runs an SSP's system on an engine and reads back the closed loop it
 describes (for the summary); :func:`write_run` writes OUT/results.csv, OUT/summary.json
 and the figures, and raises RunStopped (after writing the partial results) when the run
 stopped early.
 """
 from __future__ import annotations
 
-import dataclasses
+import logging
 import tempfile
 from pathlib import Path
 
@@ -18,23 +18,45 @@ from .results import Result, summarize, write_json
 
 __all__ = ["run_ssp", "write_run"]
 
+_log = logging.getLogger("pmarm.run")
 
-def run_ssp(ssp: Path, scenario, progress=None):
-    """(result, loop, described) of the SSP's system run by our master.
 
-    The coupling, the transient window and the record interval come from ``scenario``
-    (the flags); everything else from the SSP.
+def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int = 1):
+    """(result, loop, described) of the SSP's system run by ``engine``.
+
+    Everything comes from the SSP: the units' start values (the closed loop, for the
+    summary), the time grid, and — from its pmarm annotation (``export-ssp``) — the
+    coupling our master uses and the summary's transient window. ``harness`` runs it with
+    our master; ``libcosim`` and ``ecos`` run the file itself (their ``run_ssp``), and every
+    output of the three units is in the result as with a scenario
+    (:func:`harness.paper.with_all_outputs`). The reference engine runs no SSPs.
     """
+    from .engines import engine_module
     from .engines.harness import run_system
-    from .paper import loop_from_system
-    from .ssp import read_ssp
+    from .errors import EngineError, ScenarioError
+    from .paper import loop_from_system, recording_plan, with_all_outputs
+    from .results import subsample
+    from .ssp import read_pmarm_experiment, read_ssp
 
-    own = scenario.closed_loop().experiment
+    if engine == "reference":
+        raise ScenarioError("--ssp: the reference engine runs scenarios, not SSPs (use harness, libcosim or ecos)")
+    module = engine_module(engine)
+    settings = read_pmarm_experiment(ssp)
     with tempfile.TemporaryDirectory(prefix="pmarm-ssp-") as tmp:
         system = read_ssp(ssp, Path(tmp))
-        loop = loop_from_system(system, Path(tmp))
-        result = run_system(system, own.coupling, progress=progress, record_every=scenario.record_every)
-    loop = dataclasses.replace(loop, experiment=dataclasses.replace(loop.experiment, transient=own.transient))
+        loop = loop_from_system(system, Path(tmp), **settings)
+        if engine == "harness":
+            result = run_system(system, loop.experiment.coupling, progress=progress, record_every=record_every)
+        else:
+            if loop.experiment.coupling != "jacobi":
+                _log.info("%s couples Jacobi: the SSP's coupling %r is the harness's", engine, loop.experiment.coupling)
+            try:
+                result = module.run_ssp(Path(ssp), recording_plan(module.RECORDS))
+            except EngineError as exc:
+                if exc.result is None:
+                    raise
+                result = exc.result  # partial, with .error set
+            result = subsample(with_all_outputs(result, loop), record_every)
     return result, loop, {"ssp": str(ssp)}
 
 

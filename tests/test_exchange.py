@@ -233,9 +233,15 @@ def test_export_ssp_of_paper_experiment(name, exported, fmus):
 
 @pytest.mark.parametrize("coupling", [None, "jacobi"], ids=["default-coupling", "jacobi"])
 def test_run_ssp_equals_run(coupling, exported, fmu_dir, tmp_path):
+    """The coupling travels in the SSP (export-ssp --coupling, read back by run --ssp)."""
     name = "spline_set1"
     flags = ["--coupling", coupling] if coupling else []
-    r = invoke(["run", "--ssp", exported(name), *flags, "--no-plots", "--out", tmp_path / "ssp"])
+    ssp = exported(name)
+    if coupling:
+        ssp = tmp_path / "coupled.ssp"
+        r = invoke(["export-ssp", scenario_toml(name, tmp_path), "--fmu-dir", fmu_dir, *flags, "--out", ssp])
+        assert r.exit_code == 0, r.output
+    r = invoke(["run", "--ssp", ssp, "--no-plots", "--out", tmp_path / "ssp"])
     assert r.exit_code == 0, r.output
     r = invoke(["run", scenario_toml(name, tmp_path), "--fmu-dir", fmu_dir, *flags, "--no-plots",
                 "--out", tmp_path / "scenario"])

@@ -142,3 +142,171 @@ def test_foreign_pressure_in_band_agrees_with_harness_jacobi(engine, runs_20kg):
         assert changed.size == 0
     else:  # one row earlier in Ecos, at the excursion's start
         assert changed.size == 1 and a[changed[0]] == 0.0 and b[changed[0]] == 1.0
+
+
+# ------------------------------------------------------------------ the units' messages
+
+
+def _pmarm(*args, cwd=None):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "harness.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+
+
+BAND_WARNING = r"^warning: plant at t = 1\.03 s: from t = 1\.03 s the commanded pressures leave the valid band"
+
+
+@pytest.mark.integration
+def test_unit_warnings_reach_stderr_with_instance_and_time(tmp_path):
+    """The 20 kg set-1 run leaves the pressure band at t = 1.03 s: the plant's warning is on
+    stderr, once, naming the instance and the time; stderr is no terminal, so no progress bar."""
+    import re
+
+    p = _pmarm("run", "--example", "spline_set1_20kg", "--no-plots", "--out", tmp_path / "o", "--log-file", tmp_path / "run.log")
+    assert p.returncode == 0, p.stderr
+    lines = p.stderr.splitlines()
+    assert len([line for line in lines if re.match(BAND_WARNING, line)]) == 1, p.stderr
+    assert all(line.startswith("warning: plant at t = ") for line in lines), p.stderr  # no bar, no other noise
+    assert "P_bs = 206.836 kPa" in p.stderr  # the unit's own words
+    logged = (tmp_path / "run.log").read_text().splitlines()
+    assert len(logged) == 1 and re.search(BAND_WARNING[1:], logged[0]) and re.match(r"\d{4}-\d\d-\d\d ", logged[0])
+    assert p.stdout.startswith(str(tmp_path / "o"))  # the summary line
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("flags, shown", [(["--log-level", "error"], False), (["-q"], False), (["--log-level", "info"], True)])
+def test_log_level_and_quiet(tmp_path, flags, shown):
+    r = invoke(["run", "--example", "spline_set1_20kg", "--no-plots", "--out", tmp_path / "o", *flags])
+    assert r.exit_code == 0, r.output
+    assert ("leave the valid band" in r.stderr) == shown
+    assert (r.stdout == "") == ("-q" in flags)
+    assert (tmp_path / "o" / "results.csv").is_file()
+
+
+@pytest.mark.integration
+def test_units_messages_go_through_logging_not_print(caplog, capfd):
+    """harness modules never print: the message is a logging record of ``pmarm.fmu.plant``
+    carrying the instance and the simulation time."""
+    import logging
+
+    from harness.engines import run_scenario
+    from harness.paper import example_path
+    from harness.scenario import load_scenario
+
+    with caplog.at_level(logging.INFO, logger="pmarm"):
+        r = run_scenario(load_scenario(example_path("spline_set1_20kg")), engine="harness")
+    assert r.error is None
+    records = [x for x in caplog.records if x.name == "pmarm.fmu.plant"]
+    assert [(x.levelno, x.instance, x.sim_time, x.fmi_status) for x in records] == [(logging.WARNING, "plant", 1.03, "warning")]
+    assert records[0].getMessage().startswith("from t = 1.03 s the commanded pressures leave")
+    assert capfd.readouterr() == ("", "")
+
+
+def test_progress_only_on_a_terminal_unless_asked(monkeypatch):
+    from harness.cli.common import Output
+
+    class Tty:
+        def __init__(self, tty):
+            self.tty = tty
+
+        def isatty(self):
+            return self.tty
+
+        def write(self, s):
+            pass
+
+    for tty in (False, True):
+        monkeypatch.setattr("sys.stderr", Tty(tty))
+        assert Output().progress is tty
+        assert Output(progress=True).progress is True and Output(progress=False).progress is False
+        assert Output(quiet=True, progress=True).progress is False
+        assert Output(progress=False).progress_bar("x")[0] is None
+
+
+# ------------------------------------------------------------------ run --ssp on an engine
+
+
+@pytest.fixture(scope="module")
+def ssp_20kg(tmp_path_factory):
+    """`pmarm export-ssp --example spline_set1_20kg --coupling jacobi` (FMUs from the cache)."""
+    out = tmp_path_factory.mktemp("ssp") / "arm.ssp"
+    r = invoke(["export-ssp", "--example", "spline_set1_20kg", "--coupling", "jacobi", "--out", out])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+@pytest.mark.integration
+def test_export_ssp_writes_the_coupling_and_run_ssp_reads_it_back(ssp_20kg, tmp_path, runs_20kg):
+    from fmpy.ssp.ssd import read_ssd
+
+    from harness.ssp import read_pmarm_experiment
+
+    assert read_pmarm_experiment(ssp_20kg) == {"coupling": "jacobi", "transient": 1.0}
+    read_ssd(str(ssp_20kg), validate=True)  # still schema-valid SSP 1.0 with our annotation
+    default = tmp_path / "default.ssp"
+    assert invoke(["export-ssp", "--example", "spline_set1_20kg", "--out", default]).exit_code == 0
+    assert read_pmarm_experiment(default) == {"coupling": "gauss-seidel", "transient": 1.0}
+    r = invoke(["run", "--ssp", ssp_20kg, "--no-plots", "--out", tmp_path / "o"])
+    assert r.exit_code == 0, r.output
+    a, b = Result.from_csv(tmp_path / "o" / "results.csv"), runs_20kg("harness", "--coupling", "jacobi")
+    assert a.names == b.names and all(np.array_equal(a[n], b[n]) for n in a.names)  # Jacobi, bit for bit
+    assert not np.array_equal(a["plant.theta1"], runs_20kg("harness")["plant.theta1"])  # not Gauss–Seidel
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("engine", ["ecos", "libcosim"])
+def test_run_ssp_runs_in_the_chosen_engine(engine, ssp_20kg, tmp_path, runs_20kg):
+    """`run --ssp FILE --engine ecos` runs the file in Ecos: its own time grid (Ecos adds
+    t += h: 6e-14 s off at 5 s, libcosim's nanoseconds < 1e-15 s), the summary says the
+    engine, and the arm equals harness-Jacobi's to 1e-9 rad."""
+    import json
+
+    from harness.engines import engine_module
+    from harness.errors import EngineUnavailable
+
+    try:
+        engine_module(engine)
+    except EngineUnavailable as exc:
+        pytest.skip(str(exc))
+    r = invoke(["run", "--ssp", ssp_20kg, "--engine", engine, "--no-plots", "--out", tmp_path / "o"])
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["engine"] == engine and summary["scenario"] == {"ssp": str(ssp_20kg)}
+    a, b = Result.from_csv(tmp_path / "o" / "results.csv"), runs_20kg("harness", "--coupling", "jacobi")
+    assert a.names == b.names and len(a.time) == len(b.time) == 501
+    dt = np.max(np.abs(a.time - b.time))  # harness: t0 + k h; libcosim: integer ns; Ecos: t += h
+    assert dt < 1e-12 and (dt > 2e-15) == (engine == "ecos")
+    for n in ("plant.theta1", "plant.theta2", "plant.dtheta1", "plant.dtheta2"):
+        assert np.max(np.abs(a[n] - b[n])) < 1e-9, n
+    assert set(a["plant.pressure_in_band"]) == {0.0, 1.0}
+
+
+@pytest.mark.parametrize(
+    "flags, named",
+    [
+        (["--mass", "20"], "--mass"),
+        (["--coupling", "jacobi"], "--coupling"),
+        (["--example", "spline_set1"], "--example"),
+        (["--path", "line", "--coefficients", "set2"], "--path, --coefficients"),
+        (["--fmu-dir", "."], "--fmu-dir"),
+        (["scenario.toml"], "SCENARIO"),
+    ],
+)
+def test_scenario_flags_with_ssp_are_refused_with_one_line(tmp_path, flags, named):
+    ssp = tmp_path / "any.ssp"
+    ssp.write_bytes(b"not read: refused before")
+    (tmp_path / "scenario.toml").write_text("")
+    p = _pmarm("run", "--ssp", ssp, *flags, "--out", tmp_path / "o", "--log-file", tmp_path / "l" / "run.log", cwd=tmp_path)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: --ssp runs the SSP's own system: {named} cannot"), p.stderr
+    assert not (tmp_path / "o").exists() and not (tmp_path / "l").exists()  # nothing written
+
+
+def test_reference_engine_runs_no_ssp(tmp_path):
+    ssp = tmp_path / "any.ssp"
+    ssp.write_bytes(b"")
+    p = _pmarm("run", "--ssp", ssp, "--engine", "reference", "--out", tmp_path / "o")
+    assert p.returncode == 2 and p.stderr.startswith("error: --ssp: the reference engine runs scenarios, not SSPs")
+    assert not (tmp_path / "o").exists()

@@ -1,6 +1,8 @@
-"""What the commands share: the scenario options and the progress bar (tqdm)."""
+"""What the commands share: the scenario options, the output options (log level, log
+file, quiet, progress) and the progress bar (tqdm)."""
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
@@ -10,7 +12,13 @@ from pmarm_models.muscle import COEFFICIENT_SETS
 from pmarm_models.paths import PATH_KINDS
 from pmarm_models.reference import COUPLINGS
 
-__all__ = ["scenario_options", "scenario_from_options", "progress_bar"]
+__all__ = ["scenario_options", "scenario_from_options", "SCENARIO_FLAGS", "output_options", "Output", "progress_bar"]
+
+# the flags of scenario_options, as click names them (SCENARIO is "scenario")
+SCENARIO_FLAGS = {"scenario": "SCENARIO", "example": "--example", "path_kind": "--path", "path_csv": "--path-csv",
+                  "coefficients": "--coefficients", "mass": "--mass", "length_unit": "--length-unit",
+                  "coupling": "--coupling"}
+LOG_LEVELS = ("error", "warning", "info", "debug")
 
 
 def scenario_options(f):
@@ -64,3 +72,100 @@ def progress_bar(label: str):
             state["bar"].close()
 
     return cb, close
+
+
+def output_options(f):
+    """--log-level, --log-file, -q/--quiet, --progress/--no-progress (see :class:`Output`)."""
+    for opt in reversed(
+        [
+            click.option("--log-level", type=click.Choice(LOG_LEVELS), default="warning", show_default=True,
+                         help="The units' and pmarm's messages shown on stderr (FMI ok → info)."),
+            click.option("--log-file", type=click.Path(path_type=Path, dir_okay=False),
+                         help="Also write the messages (at --log-level, with the wall time) to this file."),
+            click.option("-q", "--quiet", is_flag=True, help="Only errors on stderr; no progress, no summary line."),
+            click.option("--progress/--no-progress", default=None, help="Progress bar (default: when stderr is a terminal)."),
+        ]
+    ):
+        f = opt(f)
+    return f
+
+
+class _Format(logging.Formatter):
+    """``warning: plant at t = 1.03 s: message`` (instance and simulation time when the record has them)."""
+
+    def __init__(self, wall_time: bool = False):
+        super().__init__("%(asctime)s " if wall_time else "")
+        self.wall_time = wall_time
+
+    def format(self, record: logging.LogRecord) -> str:
+        head = f"{record.levelname.lower()}: "
+        instance, t = getattr(record, "instance", None), getattr(record, "sim_time", None)
+        if instance:
+            head += f"{instance}{'' if t is None else f' at t = {t:.6g} s'}: "
+        text = head + record.getMessage()
+        return f"{self.formatTime(record)} {text}" if self.wall_time else text
+
+
+class _StderrHandler(logging.Handler):
+    """Writes to the current sys.stderr, above a running progress bar (tqdm.write)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        from tqdm import tqdm
+
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:
+            self.handleError(record)
+
+
+class _FileHandler(logging.FileHandler):
+    """A log file created (with its folder) at the first message, so a refused command writes nothing."""
+
+    def _open(self):
+        Path(self.baseFilename).parent.mkdir(parents=True, exist_ok=True)
+        return super()._open()
+
+
+class Output:
+    """How a command talks: the log handlers on the ``pmarm`` logger, the progress bar,
+    the summary line. A context manager; leaving it removes its handlers."""
+
+    def __init__(self, log_level: str = "warning", log_file: Path | None = None, quiet: bool = False,
+                 progress: bool | None = None):
+        self.quiet = quiet
+        self.progress = (not quiet) and (sys.stderr.isatty() if progress is None else progress)
+        level = getattr(logging, log_level.upper())
+        self._handlers: list[logging.Handler] = []
+        stderr = _StderrHandler(logging.ERROR if quiet else level)
+        stderr.setFormatter(_Format())
+        self._handlers.append(stderr)
+        if log_file is not None:
+            file = _FileHandler(log_file, mode="w", encoding="utf-8", delay=True)
+            file.setLevel(level)
+            file.setFormatter(_Format(wall_time=True))
+            self._handlers.append(file)
+        self._logger = logging.getLogger("pmarm")
+        self._old_level = self._logger.level
+
+    def __enter__(self) -> "Output":
+        for h in self._handlers:
+            self._logger.addHandler(h)
+        self._logger.setLevel(min(h.level for h in self._handlers))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for h in self._handlers:
+            self._logger.removeHandler(h)
+            h.close()
+        self._logger.setLevel(self._old_level)
+
+    def echo(self, message: str) -> None:
+        """A result line on stdout (not with --quiet)."""
+        if not self.quiet:
+            click.echo(message)
+
+    def progress_bar(self, label: str):
+        """(callback(k, n), close()) of :func:`progress_bar`, or (None, no-op) without progress."""
+        if not self.progress:
+            return None, lambda: None
+        return progress_bar(label)

@@ -13,7 +13,11 @@ from .common import scenario_from_options, scenario_options
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False))
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("out/pmarm.ssp"), show_default=True)
 def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, fmu_dir, out) -> None:
-    """Write the scenario's system as an SSP 1.0 package (FMUs inside)."""
+    """Write the scenario's system as an SSP 1.0 package (FMUs inside).
+
+    The coupling (--coupling or the scenario's) and the transient window go into the SSP
+    as a pmarm annotation that `pmarm run --ssp` reads back; other tools skip it.
+    """
     from ..fmu_cache import ensure_fmus
     from ..paper import paper_system
     from ..ssp import write_ssp
@@ -21,6 +25,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling)
     csv_path = sc.path_csv_file
     fmus = ensure_fmus(fmu_dir, path_csv=csv_path)
-    system = paper_system(sc.closed_loop(), fmus, sampled_path_file="path.csv" if csv_path else None)
-    write_ssp(system, out)
+    loop = sc.closed_loop()
+    system = paper_system(loop, fmus, sampled_path_file="path.csv" if csv_path else None)
+    write_ssp(system, out, experiment={"coupling": loop.experiment.coupling, "transient": loop.experiment.transient})
     click.echo(str(out))

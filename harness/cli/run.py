@@ -6,37 +6,57 @@ from pathlib import Path
 import click
 
 from ..engines import ENGINES
-from .common import progress_bar, scenario_from_options, scenario_options
+from .common import SCENARIO_FLAGS, Output, output_options, scenario_from_options, scenario_options
 
 
 @click.command("run")
 @scenario_options
 @click.option("--engine", type=click.Choice(list(ENGINES)), help="Who runs the system (default: the scenario's, else harness).")
-@click.option("--ssp", type=click.Path(path_type=Path, exists=True, dir_okay=False), help="Run the system of an SSP file.")
+@click.option("--ssp", type=click.Path(path_type=Path, exists=True, dir_okay=False),
+              help="Run the system of an SSP file (its start values, grid and coupling; no scenario flags).")
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/run"), show_default=True)
-def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, engine, ssp, fmu_dir, no_plots, out) -> None:
+@output_options
+def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, engine, ssp, fmu_dir,
+            no_plots, out, log_level, log_file, quiet, progress) -> None:
     """Run one scenario: OUT/results.csv, OUT/summary.json, OUT/*.png."""
     from ..engines import run_scenario
     from ..run import run_ssp, write_run
 
-    cb, close = progress_bar("run")
-    try:
-        sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, engine)
+    flags = dict(scenario=scenario, example=example, path_kind=path_kind, path_csv=path_csv, coefficients=coefficients,
+                 mass=mass, length_unit=length_unit, coupling=coupling)
+    with Output(log_level, log_file, quiet, progress) as output:
         if ssp is not None:
-            result, loop, described = run_ssp(ssp, sc, cb)
-            label = f"{ssp.name}, m = {loop.plant.arm.m1:g} kg"
-        else:
-            result = run_scenario(sc, fmu_dir=fmu_dir, progress=cb)
-            loop, described = sc.closed_loop(), sc.model_dump(exclude={"base_dir"})
-            label = f"{sc.path_label}, {sc.shoulder.set}/{sc.elbow.set}, m = {loop.plant.arm.m1:g} kg"
-    finally:
-        close()
-    summary = write_run(result, loop, described, f"{label}, {result.engine}", out, plots=not no_plots)
-    e = summary["max_error_after_transient_rad"]
-    click.echo(
-        f"{out}: late error shoulder {e[0]:.4f} rad, elbow {e[1]:.4f} rad "
-        f"(bound {summary['error_bound_rad'][0]:g}), pressures {summary['pressure_min_kPa']:.1f}–"
-        f"{summary['pressure_max_kPa']:.1f} kPa, within bound: {summary['within_bound']}"
-    )
+            _refuse_with_ssp({**flags, "fmu_dir": fmu_dir})
+        cb, close = output.progress_bar("run")
+        try:
+            if ssp is not None:
+                result, loop, described = run_ssp(ssp, engine or "harness", cb)
+                label = f"{ssp.name}, m = {loop.plant.arm.m1:g} kg"
+            else:
+                sc = scenario_from_options(**flags, engine=engine)
+                result = run_scenario(sc, fmu_dir=fmu_dir, progress=cb)
+                loop, described = sc.closed_loop(), sc.model_dump(exclude={"base_dir"})
+                label = f"{sc.path_label}, {sc.shoulder.set}/{sc.elbow.set}, m = {loop.plant.arm.m1:g} kg"
+        finally:
+            close()
+        summary = write_run(result, loop, described, f"{label}, {result.engine}", out, plots=not no_plots)
+        e = summary["max_error_after_transient_rad"]
+        output.echo(
+            f"{out}: late error shoulder {e[0]:.4f} rad, elbow {e[1]:.4f} rad "
+            f"(bound {summary['error_bound_rad'][0]:g}), pressures {summary['pressure_min_kPa']:.1f}–"
+            f"{summary['pressure_max_kPa']:.1f} kPa, within bound: {summary['within_bound']}"
+        )
+
+
+def _refuse_with_ssp(given: dict) -> None:
+    """An SSP carries its own system: scenario flags (and --fmu-dir) with --ssp are a user error."""
+    from ..errors import ScenarioError
+
+    names = [SCENARIO_FLAGS.get(k, "--fmu-dir") for k, v in given.items() if v is not None]
+    if names:
+        raise ScenarioError(
+            f"--ssp runs the SSP's own system: {', '.join(names)} cannot be combined with it "
+            "(export the scenario with pmarm export-ssp, which also writes --coupling into the SSP)"
+        )

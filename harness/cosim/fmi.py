@@ -6,9 +6,17 @@ preallocated value-reference and value arrays (no per-step allocation), and ever
 status is checked in one place (:meth:`FMUSlave._check`), raised as
 :class:`harness.errors.SlaveError` with the instance, the function, the status and
 the unit's last log message.
+
+The units' log messages go to Python :mod:`logging`, one logger per instance
+(``pmarm.fmu.<instance>``), at the level of their FMI status (ok → INFO, warning and
+discard → WARNING, error → ERROR, fatal → CRITICAL), with the simulation time of the
+call in the record (``sim_time`` [s], None before the experiment is set up) and the
+instance (``instance``). This module never prints: who shows them is the application's
+choice (the CLI's ``--log-level``); without one, a NullHandler on ``pmarm`` keeps them quiet.
 """
 from __future__ import annotations
 
+import logging
 import shutil
 import tempfile
 from collections import deque
@@ -31,10 +39,13 @@ from fmpy.fmi2 import (
 from ..errors import STATUS_LABELS, SlaveError
 from .slave import VariableInfo, variable_infos
 
-__all__ = ["FMUSlave", "model_variables", "read_model_description"]
+__all__ = ["FMUSlave", "LOGGER", "model_variables", "read_model_description"]
 
 _OK_OR_WARNING = 1
 _FATAL = 4
+LOGGER = "pmarm.fmu"  # the units' messages: LOGGER + "." + instance
+_LEVELS = {0: logging.INFO, 1: logging.WARNING, 2: logging.WARNING, 3: logging.ERROR, 4: logging.CRITICAL, 5: logging.INFO}
+logging.getLogger("pmarm").addHandler(logging.NullHandler())
 
 
 def model_variables(fmu: Path, model_description=None) -> dict[str, VariableInfo]:
@@ -56,6 +67,9 @@ class FMUSlave:
         self._dir = Path(tempfile.mkdtemp(prefix=f"pmarm-{name}-")) if unpack_dir is None else Path(unpack_dir)
         extract(str(self.fmu), str(self._dir))
         self.log: deque[str] = deque(maxlen=log_lines)
+        self.logger = logging.getLogger(f"{LOGGER}.{name}")
+        self.time: float | None = None  # simulation time of the current call, for the log
+        self._own_prefix = f"{self.md.modelName} {name!r}: "  # how our units start a message
         self._fmu = FMU2Slave(
             guid=self.md.guid,
             unzipDirectory=str(self._dir),
@@ -84,6 +98,13 @@ class FMUSlave:
         text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
         label = STATUS_LABELS.get(status, str(status))
         self.log.append(f"[{label}] {text}")
+        level = _LEVELS.get(status, logging.ERROR)
+        if self.logger.isEnabledFor(level):
+            shown = text[len(self._own_prefix):] if text.startswith(self._own_prefix) else text
+            self.logger.log(level, "%s", shown, extra={
+                "instance": self.name, "sim_time": self.time, "fmi_status": label,
+                "category": category.decode("utf-8", "replace") if category else "",
+            })
 
     @property
     def last_log(self) -> str:
@@ -109,6 +130,7 @@ class FMUSlave:
         self._c = self._fmu.component
 
     def setup_experiment(self, start_time: float, stop_time: float | None) -> None:
+        self.time = start_time
         f = self._fmu._functions["fmi2SetupExperiment"]
         self._check(
             "fmi2SetupExperiment",
@@ -122,9 +144,11 @@ class FMUSlave:
         self._check("fmi2ExitInitializationMode", self._fmu._functions["fmi2ExitInitializationMode"](self._c))
 
     def do_step(self, t: float, h: float) -> None:
+        self.time = t
         status = self._do_step(self._c, t, h, 1)
         if status > _OK_OR_WARNING:
             self._check("fmi2DoStep", status, time=t)
+        self.time = t + h
 
     def terminate(self) -> None:
         if self._c is not None and not self._fatal:

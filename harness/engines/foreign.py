@@ -14,12 +14,17 @@ harness.engines.<engine> REQUEST RESPONSE``), because in-process runs are not sa
   and Ecos can segfault when an FMU fails fatally.
 
 A crash of the child becomes an :class:`EngineError`.  ``in_process=True`` runs in
-this process (what the child does).
+this process (what the child does). What the engine printed in the child (libcosim
+prints the units' messages, ``[warning] [FMI status=warning, ...] PMArmPlant 'plant': ...``)
+is passed on to :mod:`logging` afterwards (:func:`forward_log`, logger
+``pmarm.engine.<engine>``, the instance parsed from our units' message prefix).
 """
 from __future__ import annotations
 
+import logging
 import os
 import pickle
+import re
 import signal
 import subprocess
 import sys
@@ -32,7 +37,29 @@ from ..cosim.system import ExperimentSetup
 from ..errors import EngineError, SspError
 
 __all__ = ["EngineError", "Prepared", "prepare", "resolve_variables", "run_isolated", "unit_of", "finish", "child_main",
-           "run_paper_system"]
+           "run_paper_system", "forward_log"]
+
+_LEVEL = re.compile(r"\[(trace|debug|info|warn|warning|error|err|critical|fatal)\]\s*(.*)$", re.IGNORECASE)
+_FMI_TAG = re.compile(r"^\[FMI status=[^\]]*\]\s*")
+_UNIT = re.compile(r"^\w+ '([^']+)': (.*)$")  # how our units start a message: "<Model> '<instance>': "
+_LEVELS = {"trace": logging.DEBUG, "debug": logging.DEBUG, "info": logging.INFO, "warn": logging.WARNING,
+           "warning": logging.WARNING, "err": logging.ERROR, "error": logging.ERROR, "critical": logging.CRITICAL,
+           "fatal": logging.CRITICAL}
+
+
+def forward_log(engine: str, text: str) -> None:
+    """Pass an engine's printed log lines on to ``logging`` (other lines at DEBUG)."""
+    logger = logging.getLogger(f"pmarm.engine.{engine}")
+    for line in (text or "").splitlines():
+        m = _LEVEL.search(line)
+        if m is None:
+            if line.strip():
+                logger.debug("%s", line.strip())
+            continue
+        message = _FMI_TAG.sub("", m.group(2))
+        unit = _UNIT.match(message)
+        extra = {"instance": unit.group(1), "sim_time": None} if unit else {}
+        logger.log(_LEVELS[m.group(1).lower()], "%s", unit.group(2) if unit else message, extra=extra)
 
 
 def resolve_variables(ssp_path, variables: list[str]) -> list[tuple[str, str, str, object]]:
@@ -92,6 +119,7 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
             tail = "\n".join((proc.stderr or proc.stdout or "").strip().splitlines()[-15:])
             raise EngineError(engine, f"engine process {_describe_returncode(proc.returncode)}: {tail}")
         answer = pickle.loads(response.read_bytes())
+    forward_log(engine, (proc.stdout or "") + (proc.stderr or ""))
     if "result" in answer:
         return answer["result"]
     kind, message, result = answer["error"]

@@ -1,6 +1,7 @@
 """Our engine: the master of :mod:`harness.cosim` over the three FMUs (fmpy)."""
 from __future__ import annotations
 
+import logging
 from typing import Callable
 
 from ..cosim.checks import plan_system
@@ -12,6 +13,7 @@ from ..results import Result
 __all__ = ["NAME", "available", "run", "run_system", "record_list"]
 
 NAME = "harness"
+_log = logging.getLogger("pmarm.harness")
 
 
 def available() -> str | None:
@@ -44,8 +46,11 @@ def run_system(
     try:
         for c in system.components:
             slaves[c.name] = FMUSlave(c.name, c.fmu)
+            _log.debug("%s: %s, %d start values", c.name, c.fmu, len(c.start_values))
         variables = {n: s.variables for n, s in slaves.items()}
         order = plan_system(system, variables)
+        e = system.experiment
+        _log.debug("%s master, %d steps of %g s from t = %g s", algorithm, e.n_steps, e.step, e.start_time)
         master = Master(system, slaves, order, record or record_list(variables), algorithm, record_every)
     except BaseException:
         for s in slaves.values():

@@ -11,7 +11,10 @@ An SSP package written by :func:`write_ssp` is a zip holding
     (the FMUs' unit definitions); and ``ssd:DefaultExperiment`` with
     ``startTime``/``stopTime`` and the step size as the OSP annotation
     ``<ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>
-    <osp:FixedStepAlgorithm baseStepSize="..."/></osp:Algorithm></ssc:Annotation>``.
+    <osp:FixedStepAlgorithm baseStepSize="..."/></osp:Algorithm></ssc:Annotation>``,
+    and (when given) our own ``<ssc:Annotation type="pmarm.experiment"><pmarm:Experiment
+    coupling="..." transient="..."/></ssc:Annotation>``, read back by
+    :func:`read_pmarm_experiment` (the harness's master algorithm and the summary's window).
 ``parameters/<instance>.ssv``
     the instance's start values as an SSP 1.0 ``ssv:ParameterSet`` named
     :data:`PARAMETER_SET_NAME`, referenced from the component through
@@ -38,18 +41,22 @@ Why this layout (checked in the engines' sources and by running them):
   ``init()``; it never reads the step size from the SSP (it is an argument of
   ``ecos_simulation_create_from_ssp``).  Hence one set name for all components.
 * Both match XML prefixes literally (boost property_tree / pugixml), so the
-  files use exactly the prefixes ``ssd``, ``ssc``, ``ssv`` and ``osp``.
+  files use exactly the prefixes ``ssd``, ``ssc``, ``ssv`` and ``osp`` (and ``pmarm``
+  for our annotation, which both skip: they look only for the OSP type).
 
 :func:`read_ssp` parses namespace-aware (any prefixes) and is the inverse of
 :func:`write_ssp`.
 """
 from __future__ import annotations
 
-from .common import NS_OSP, NS_SSC, NS_SSD, NS_SSV, OSP_ANNOTATION_TYPE, PARAMETER_SET_NAME, SSD_NAME
-from .read import open_ssd, parameter_set_names, read_experiment, read_model_descriptions, read_ssp
+from .common import (
+    NS_OSP, NS_PMARM, NS_SSC, NS_SSD, NS_SSV, OSP_ANNOTATION_TYPE, PARAMETER_SET_NAME, PMARM_ANNOTATION_TYPE, SSD_NAME,
+)
+from .read import open_ssd, parameter_set_names, read_experiment, read_model_descriptions, read_pmarm_experiment, read_ssp
 from .write import write_ssp
 
 __all__ = [
-    "NS_OSP", "NS_SSC", "NS_SSD", "NS_SSV", "OSP_ANNOTATION_TYPE", "PARAMETER_SET_NAME", "SSD_NAME",
-    "open_ssd", "read_ssp", "read_experiment", "parameter_set_names", "read_model_descriptions", "write_ssp",
+    "NS_OSP", "NS_PMARM", "NS_SSC", "NS_SSD", "NS_SSV", "OSP_ANNOTATION_TYPE", "PARAMETER_SET_NAME",
+    "PMARM_ANNOTATION_TYPE", "SSD_NAME", "open_ssd", "read_ssp", "read_experiment", "read_pmarm_experiment",
+    "parameter_set_names", "read_model_descriptions", "write_ssp",
 ]

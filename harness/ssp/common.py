@@ -10,7 +10,7 @@ from lxml import etree
 from ..errors import SspError
 
 __all__ = [
-    "NS_SSD", "NS_SSC", "NS_SSV", "NS_OSP", "OSP_ANNOTATION_TYPE", "FMU_TYPE", "SSV_TYPE", "SSD_NAME",
+    "NS_SSD", "NS_SSC", "NS_SSV", "NS_OSP", "OSP_ANNOTATION_TYPE", "NS_PMARM", "PMARM_ANNOTATION_TYPE", "FMU_TYPE", "SSV_TYPE", "SSD_NAME",
     "PARAMETER_SET_NAME", "q", "format_value", "parse_value", "read_md", "to_bytes",
 ]
 
@@ -19,6 +19,10 @@ NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 NS_SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 NS_OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
+# our own annotation on ssd:DefaultExperiment: what the harness needs beyond the SSP
+# (<pmarm:Experiment coupling="jacobi" transient="1.0"/>); other tools skip unknown types
+NS_PMARM = "urn:pmarm:ssp:experiment:1"
+PMARM_ANNOTATION_TYPE = "pmarm.experiment"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSV_TYPE = "application/x-ssp-parameter-set"
 

@@ -9,9 +9,13 @@ from lxml import etree
 
 from ..cosim.system import Component, Connection, ExperimentSetup, System
 from ..errors import SspError
-from .common import FMU_TYPE, NS_OSP, NS_SSC, NS_SSD, NS_SSV, OSP_ANNOTATION_TYPE, SSD_NAME, parse_value, q
+from .common import (
+    FMU_TYPE, NS_OSP, NS_PMARM, NS_SSC, NS_SSD, NS_SSV, OSP_ANNOTATION_TYPE, PMARM_ANNOTATION_TYPE, SSD_NAME,
+    parse_value, q,
+)
 
-__all__ = ["open_ssd", "read_experiment", "parameter_set_names", "read_model_descriptions", "read_ssp"]
+__all__ = ["open_ssd", "read_experiment", "read_pmarm_experiment", "parameter_set_names", "read_model_descriptions",
+           "read_ssp"]
 
 
 
@@ -56,6 +60,27 @@ def _experiment(root) -> ExperimentSetup:
         if fs is not None and fs.get("baseStepSize") is not None:
             step = float(fs.get("baseStepSize"))
     return ExperimentSetup(start_time=start, stop_time=stop, step=step)
+
+
+def read_pmarm_experiment(path: Path) -> dict[str, str | float]:
+    """What our annotation on ``ssd:DefaultExperiment`` says (write_ssp's ``experiment``):
+    ``coupling`` (str) and ``transient`` [s] where given; {} for an SSP without it."""
+    root = open_ssd(path)
+    _check_version(root)
+    out: dict[str, str | float] = {}
+    de = root.find(q(NS_SSD, "DefaultExperiment"))
+    for ann in (de.iterfind(f"{q(NS_SSD, 'Annotations')}/{q(NS_SSC, 'Annotation')}") if de is not None else ()):
+        el = ann.find(q(NS_PMARM, "Experiment")) if ann.get("type") == PMARM_ANNOTATION_TYPE else None
+        if el is None:
+            continue
+        if el.get("coupling") is not None:
+            out["coupling"] = el.get("coupling")
+        if el.get("transient") is not None:
+            try:
+                out["transient"] = float(el.get("transient"))
+            except ValueError:
+                raise SspError(f"{path}: pmarm annotation: transient {el.get('transient')!r} is not a number") from None
+    return out
 
 
 def parameter_set_names(path: Path) -> list[str]:

@@ -14,13 +14,15 @@ from ..cosim.system import System
 from ..errors import SspError
 from ..results import write_atomic
 from .common import (
-    FMU_TYPE, NS_OSP, NS_SSC, NS_SSD, NS_SSV, OSP_ANNOTATION_TYPE, PARAMETER_SET_NAME, SSD_NAME, SSV_TYPE,
+    FMU_TYPE, NS_OSP, NS_PMARM, NS_SSC, NS_SSD, NS_SSV, OSP_ANNOTATION_TYPE, PARAMETER_SET_NAME,
+    PMARM_ANNOTATION_TYPE, SSD_NAME, SSV_TYPE,
     format_value, q, read_md, to_bytes,
 )
 
 __all__ = ["write_ssp"]
 
-_SSD_NSMAP = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV, "osp": NS_OSP}
+_SSD_NSMAP = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV, "osp": NS_OSP, "pmarm": NS_PMARM}
+EXPERIMENT_KEYS = ("coupling", "transient")  # what the pmarm annotation may hold
 _SSV_NSMAP = {"ssv": NS_SSV, "ssc": NS_SSC}
 _SSC_TYPES = ("Real", "Integer", "Boolean", "String")
 _BASE_UNIT_ATTRS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -31,11 +33,16 @@ def write_ssp(
     system: System,
     path: Path,
     parameter_values: dict[str, dict[str, float | int | bool | str]] | None = None,
+    experiment: dict[str, str | float] | None = None,
 ) -> None:
     """Write ``system`` as a standard SSP 1.0 package at ``path`` (atomically).
 
     parameter_values: instance → {variable → value}, merged over each component's
         ``start_values`` (these win); all of them go into the instance's .ssv.
+    experiment: what the harness reads back beyond the SSP (:func:`harness.ssp.read_pmarm_experiment`):
+        ``coupling`` (the master algorithm) and ``transient`` [s], written as the
+        annotation ``<ssc:Annotation type="pmarm.experiment"><pmarm:Experiment .../>`` on
+        ``ssd:DefaultExperiment`` (other tools skip it).
 
     Raises SspError for missing or foreign FMUs and unsupported types, and
     SystemCheckError (the wiring checks of every engine) for unknown instances or
@@ -60,7 +67,12 @@ def write_ssp(
     starts = {c.name: dict(c.start_values) for c in system.components}
     arcnames = _archive_names(system)
     unit_defs = _unit_definitions(system, mds, used)
+    unknown = set(experiment or {}) - set(EXPERIMENT_KEYS)
+    if unknown:
+        raise SspError(f"experiment: unknown keys {sorted(unknown)} (expected {', '.join(EXPERIMENT_KEYS)})")
     ssd = _build_ssd(system, path.stem or "system", used, starts, arcnames, unit_defs)
+    if experiment:
+        _annotate_experiment(ssd, experiment)
     ssvs = {
         c.name: _build_ssv(c.name, starts[c.name], variables[c.name], unit_defs)
         for c in system.components
@@ -201,6 +213,14 @@ def _build_ssd(system, name, used, starts, arcnames, unit_defs):
     alg = etree.SubElement(ann, q(NS_OSP, "Algorithm"))
     etree.SubElement(alg, q(NS_OSP, "FixedStepAlgorithm"), baseStepSize=repr(float(exp.step)))
     return root
+
+
+def _annotate_experiment(ssd, experiment: dict) -> None:
+    """The pmarm annotation, after the OSP one on ssd:DefaultExperiment."""
+    annotations = ssd.find(f"{q(NS_SSD, 'DefaultExperiment')}/{q(NS_SSD, 'Annotations')}")
+    ann = etree.SubElement(annotations, q(NS_SSC, "Annotation"), type=PMARM_ANNOTATION_TYPE)
+    attrs = {k: (repr(float(v)) if k == "transient" else str(v)) for k, v in experiment.items()}
+    etree.SubElement(ann, q(NS_PMARM, "Experiment"), **attrs)
 
 
 def _build_ssv(instance, values, variables, unit_defs):
