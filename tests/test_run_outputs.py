@@ -236,6 +236,28 @@ def ssp_20kg(tmp_path_factory):
     return out
 
 
+def _foreign_ssp_without_annotation(ssp, tmp_path):
+    """A copy of ``ssp`` as another tool would write it: no pmarm annotation."""
+    import zipfile
+
+    from lxml import etree
+
+    from harness.ssp import NS_SSC, PMARM_ANNOTATION_TYPE, read_pmarm_experiment
+
+    out = tmp_path / "foreign.ssp"
+    with zipfile.ZipFile(ssp) as zin, zipfile.ZipFile(out, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "SystemStructure.ssd":
+                root = etree.fromstring(data)
+                for ann in root.iter(f"{{{NS_SSC}}}Annotation"):
+                    if ann.get("type") == PMARM_ANNOTATION_TYPE:
+                        ann.getparent().remove(ann)
+                data = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+            zout.writestr(item, data)
+    return out, root, read_pmarm_experiment(out)
+
+
 @pytest.mark.integration
 def test_export_ssp_writes_the_coupling_and_run_ssp_reads_it_back(ssp_20kg, tmp_path, runs_20kg):
     from fmpy.ssp.ssd import read_ssd
@@ -247,11 +269,16 @@ def test_export_ssp_writes_the_coupling_and_run_ssp_reads_it_back(ssp_20kg, tmp_
     default = tmp_path / "default.ssp"
     assert invoke(["export-ssp", "--example", "spline_set1_20kg", "--out", default]).exit_code == 0
     assert read_pmarm_experiment(default) == {"coupling": "gauss-seidel", "transient": 1.0}
+    foreign, _, settings = _foreign_ssp_without_annotation(ssp_20kg, tmp_path)
+    assert settings == {}
     r = invoke(["run", "--ssp", ssp_20kg, "--no-plots", "--out", tmp_path / "o"])
     assert r.exit_code == 0, r.output
     a, b = Result.from_csv(tmp_path / "o" / "results.csv"), runs_20kg("harness", "--coupling", "jacobi")
     assert a.names == b.names and all(np.array_equal(a[n], b[n]) for n in a.names)  # Jacobi, bit for bit
     assert not np.array_equal(a["plant.theta1"], runs_20kg("harness")["plant.theta1"])  # not Gauss–Seidel
+    r = invoke(["run", "--ssp", foreign, "--no-plots", "--out", tmp_path / "f"])  # no annotation: Gauss–Seidel
+    assert r.exit_code == 0, r.output
+    assert np.array_equal(Result.from_csv(tmp_path / "f" / "results.csv")["plant.theta1"], runs_20kg("harness")["plant.theta1"])
 
 
 @pytest.mark.integration
@@ -302,6 +329,19 @@ def test_scenario_flags_with_ssp_are_refused_with_one_line(tmp_path, flags, name
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: --ssp runs the SSP's own system: {named} cannot"), p.stderr
     assert not (tmp_path / "o").exists() and not (tmp_path / "l").exists()  # nothing written
+
+
+def test_write_ssp_refuses_unknown_experiment_keys(tmp_path):
+    from harness.errors import SspError
+    from harness.fmu_cache import ensure_fmus
+    from harness.paper import paper_system
+    from harness.ssp import write_ssp
+    from pmarm_models.reference import paper_loop
+
+    system = paper_system(paper_loop("spline", "set1"), ensure_fmus(None))
+    with pytest.raises(SspError, match=r"unknown keys \['step'\]"):
+        write_ssp(system, tmp_path / "x.ssp", experiment={"coupling": "jacobi", "step": 0.1})
+    assert not (tmp_path / "x.ssp").exists()
 
 
 def test_reference_engine_runs_no_ssp(tmp_path):
