@@ -5,13 +5,17 @@ from pathlib import Path
 
 import click
 
+from .common import Output, output_options
+
 
 @click.command("reproduce")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/reproduction"), show_default=True)
 @click.option("--engine", type=click.Choice(["harness", "reference"]), default="harness", show_default=True)
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False))
-def command(out: Path, engine: str, fmu_dir: Path | None) -> None:
+@output_options
+def command(out: Path, engine: str, fmu_dir: Path | None, log_level, log_file, quiet, progress) -> None:
     """Every experiment of Section VI: OUT/report.md, OUT/reproduction.json, figures."""
     from ..reproduce.run import reproduce
 
-    reproduce(out, engine=engine, fmu_dir=fmu_dir, echo=click.echo)
+    with Output(log_level, log_file, quiet, progress) as output:
+        reproduce(out, engine=engine, fmu_dir=fmu_dir, echo=output.echo)
