@@ -350,3 +350,24 @@ def test_reference_engine_runs_no_ssp(tmp_path):
     p = _pmarm("run", "--ssp", ssp, "--engine", "reference", "--out", tmp_path / "o")
     assert p.returncode == 2 and p.stderr.startswith("error: --ssp: the reference engine runs scenarios, not SSPs")
     assert not (tmp_path / "o").exists()
+
+
+def test_libcosim_printed_unit_messages_are_forwarded_to_logging(caplog):
+    import logging
+
+    from harness.engines.foreign import forward_log
+
+    printed = (
+        "[2026-12-15 19:57:29.075497] [0x00007fabdc9ff6c0] [warning] [FMI status=warning, category=logStatusWarning] "
+        "PMArmPlant 'plant': from t = 1.05 s the commanded pressures leave the valid band\n"
+        "[2026-12-15 19:57:29.1] [0x1] [error] Simulation error: trajectory: Step not complete\n"
+        "some other line\n"
+    )
+    with caplog.at_level(logging.DEBUG, logger="pmarm"):
+        forward_log("libcosim", printed)
+    got = [(r.name, r.levelno, getattr(r, "instance", None), r.getMessage()) for r in caplog.records]
+    assert got == [
+        ("pmarm.engine.libcosim", logging.WARNING, "plant", "from t = 1.05 s the commanded pressures leave the valid band"),
+        ("pmarm.engine.libcosim", logging.ERROR, None, "Simulation error: trajectory: Step not complete"),
+        ("pmarm.engine.libcosim", logging.DEBUG, None, "some other line"),
+    ]
