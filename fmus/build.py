@@ -246,17 +246,7 @@ def model_description(pythonfmu_xml: bytes, iface: Interface) -> bytes:
     for k, val in CO_SIMULATION.items():
         cs.set(k, val)
 
-    used_types = [t for t in DECLARED_TYPES if any(v.declared_type == t for v in iface.variables)]
-    used_units = [u for u in UNITS if any(v.unit == u for v in iface.variables if v.type == "Real")]
-    units = etree.SubElement(root, "UnitDefinitions")
-    for u in used_units:
-        base = etree.SubElement(etree.SubElement(units, "Unit", name=u), "BaseUnit")
-        for k, e in UNITS[u].items():
-            base.set(k, _num(e))
-    types = etree.SubElement(root, "TypeDefinitions")
-    for t in used_types:
-        quantity, unit = DECLARED_TYPES[t]
-        etree.SubElement(etree.SubElement(types, "SimpleType", name=t), "Real", quantity=quantity, unit=unit)
+    _unit_and_type_definitions(root, iface)
 
     categories = src.find("LogCategories")
     if categories is not None:
@@ -299,6 +289,21 @@ def model_description(pythonfmu_xml: bytes, iface: Interface) -> bytes:
             if deps is not None:  # absent: depends on every known
                 unknown.set("dependencies", " ".join(str(index[d]) for d in deps))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _unit_and_type_definitions(root, iface: Interface) -> None:
+    """UnitDefinitions (SI base-unit exponents) and TypeDefinitions of the units ``iface`` uses."""
+    used_types = [t for t in DECLARED_TYPES if any(v.declared_type == t for v in iface.variables)]
+    used_units = [u for u in UNITS if any(v.unit == u for v in iface.variables if v.type == "Real")]
+    units = etree.SubElement(root, "UnitDefinitions")
+    for u in used_units:
+        base = etree.SubElement(etree.SubElement(units, "Unit", name=u), "BaseUnit")
+        for k, e in UNITS[u].items():
+            base.set(k, _num(e))
+    types = etree.SubElement(root, "TypeDefinitions")
+    for t in used_types:
+        quantity, unit = DECLARED_TYPES[t]
+        etree.SubElement(etree.SubElement(types, "SimpleType", name=t), "Real", quantity=quantity, unit=unit)
 
 
 def variable_table(fmu_path: Path) -> str:

@@ -28,6 +28,10 @@ __all__ = [
     "paper_system",
     "loop_from_system",
     "output_names",
+    "DERIVED_OUTPUTS",
+    "recording_plan",
+    "pressure_in_band",
+    "with_all_outputs",
     "experiment_data",
     "example_toml",
     "examples",
@@ -37,7 +41,7 @@ __all__ = [
 # instance name -> model name (the FMU file is <model>.fmu), in the order the units run
 INSTANCES = {"trajectory": TRAJECTORY.model_name, "controller": CONTROLLER.model_name, "plant": PLANT.model_name}
 FMU_FILES = {inst: f"{model}.fmu" for inst, model in INSTANCES.items()}
-_OUTPUTS = {"trajectory": signals.TRAJECTORY_OUTPUTS, "controller": signals.CONTROLLER_OUTPUTS, "plant": signals.PLANT_OUTPUTS}
+_INTERFACES = {"trajectory": TRAJECTORY, "controller": CONTROLLER, "plant": PLANT}
 
 # (name, section, path, coefficient set, link mass [kg])
 PAPER_EXPERIMENTS = [
@@ -63,8 +67,63 @@ FIGURES = {
 
 
 def output_names() -> list[str]:
-    """"instance.variable" of every Real output of the three units (signals.py's tables)."""
-    return [f"{inst}.{n}" for inst, table in _OUTPUTS.items() for n in table]
+    """"instance.variable" of every output of the three units (Real and Boolean), in
+    modelDescription order: the columns of every engine's results.csv."""
+    return [f"{inst}.{v.name}" for inst, iface in _INTERFACES.items() for v in iface.of("output")]
+
+
+def _type_of(column: str) -> str:
+    inst, _, name = column.partition(".")
+    return _INTERFACES[inst].variable(name).type
+
+
+def recording_plan(types: tuple[str, ...]) -> list[str]:
+    """What an engine that records only variables of ``types`` records of the paper's
+    system: every output of those types, and the variables the others are derived from."""
+    record = [n for n in output_names() if _type_of(n) in types]
+    for column, (sources, _) in DERIVED_OUTPUTS.items():
+        if _type_of(column) not in types:
+            record += [s for s in sources if s not in record]
+    return record
+
+
+def pressure_in_band(loop: ClosedLoop, dp_s, dp_e) -> list[float]:
+    """plant.pressure_in_band (1.0 / 0.0) for the pressure differentials the plant holds
+    (``pmarm_models.plant.in_band`` of the commanded pressures (3.4)–(3.5), before any clamp)."""
+    from pmarm_models.actuation import pressures
+    from pmarm_models.plant import in_band
+
+    nominal = loop.plant.nominal
+    return [float(in_band(pressures(nominal, (a, b)))) for a, b in zip(dp_s, dp_e)]
+
+
+# outputs an engine that cannot record their type gets from variables it can record:
+# column -> (the variables it is computed from, f(loop, *their columns))
+DERIVED_OUTPUTS = {"plant.pressure_in_band": (("plant.dp_s", "plant.dp_e"), pressure_in_band)}
+
+
+def with_all_outputs(result, loop: ClosedLoop):
+    """``result`` with the columns of :func:`output_names`, in that order.
+
+    An output the engine could not record is computed from the variables of
+    :data:`DERIVED_OUTPUTS` it recorded instead (which are then dropped); one that
+    cannot be computed either is all NaN (documented per engine in docs/EXCHANGE.md).
+    """
+    import numpy as np
+
+    from .results import Result
+
+    cols, units = {}, {}
+    for name in output_names():
+        if name in result.columns:
+            cols[name], units[name] = result.columns[name], result.units.get(name, "")
+        elif name in DERIVED_OUTPUTS and all(s in result.columns for s in DERIVED_OUTPUTS[name][0]):
+            sources, derive = DERIVED_OUTPUTS[name]
+            cols[name] = np.asarray(derive(loop, *(result.columns[s] for s in sources)), dtype=float)
+            units[name] = ""
+        else:
+            cols[name], units[name] = np.full(len(result.time), np.nan), ""
+    return Result(result.time, cols, units, result.engine, result.error)
 
 
 def paper_system(loop: ClosedLoop, fmus: dict[str, Path], sampled_path_file: str | None = None) -> System:
@@ -80,12 +139,14 @@ def paper_system(loop: ClosedLoop, fmus: dict[str, Path], sampled_path_file: str
     return System(comps, tuple(conns), ExperimentSetup(e.start_time, e.stop_time, e.step))
 
 
-def loop_from_system(system: System, workdir: Path) -> ClosedLoop:
+def loop_from_system(system: System, workdir: Path, coupling: str | None = None,
+                     transient: float | None = None) -> ClosedLoop:
     """The closed loop an (SSP) system describes, from its units' start values.
 
     Missing parameters take the FMUs' defaults; a sampled path is read from the
-    TrajectorySource's resources (unpacked into ``workdir``). ScenarioError when the
-    start values do not describe a pmarm loop.
+    TrajectorySource's resources (unpacked into ``workdir``); coupling and transient (the
+    SSP's pmarm annotation) default to the Experiment's. ScenarioError when the start
+    values do not describe a pmarm loop.
     """
     from fmus import parameters as fp
     from pmarm_models.paths import OffsetPath
@@ -103,13 +164,15 @@ def loop_from_system(system: System, workdir: Path) -> ClosedLoop:
         plant, s0, substeps = fp.plant_from(values("plant", fp.PLANT_PARAMETERS))
         law, model = fp.controller_from(values("controller", fp.CONTROLLER_PARAMETERS))
         path, _, offset = fp.trajectory_from(values("trajectory", fp.TRAJECTORY_PARAMETERS), str(resources / "resources"))
+        e = system.experiment
+        given = {k: v for k, v in (("coupling", coupling), ("transient", transient)) if v is not None}
+        experiment = Experiment(start_time=e.start_time, stop_time=e.stop_time, step=e.step, substeps=substeps, **given)
     except ModelError as exc:
         raise ScenarioError(f"the system's start values do not describe a pmarm loop: {exc}") from None
-    e = system.experiment
     return ClosedLoop(
         plant=plant, controller=law, model=model,
         path=OffsetPath(path, offset) if offset else path,
-        experiment=Experiment(start_time=e.start_time, stop_time=e.stop_time, step=e.step, substeps=substeps),
+        experiment=experiment,
         initial_state=s0,
     )
 

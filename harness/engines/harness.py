@@ -1,17 +1,20 @@
 """Our engine: the master of :mod:`harness.cosim` over the three FMUs (fmpy)."""
 from __future__ import annotations
 
+import logging
 from typing import Callable
 
 from .. import interrupts
 from ..cosim.checks import plan_system
 from ..cosim.execution import Master
+from ..cosim.observers import RECORDABLE_TYPES
 from ..cosim.system import System
 from ..results import Result
 
 __all__ = ["NAME", "available", "run", "run_system", "record_list"]
 
 NAME = "harness"
+_log = logging.getLogger("pmarm.harness")
 
 
 def available() -> str | None:
@@ -19,12 +22,14 @@ def available() -> str | None:
 
 
 def record_list(variables: dict) -> list[str]:
-    """"instance.variable" of every Real output of the units (variables: instance → VariableInfo table)."""
+    """"instance.variable" of every output of the units that is a number (Real, Integer,
+    Boolean, Enumeration; not String), in modelDescription order (variables: instance →
+    VariableInfo table)."""
     return [
         f"{inst}.{v.name}"
         for inst, vs in variables.items()
         for v in vs.values()
-        if v.causality == "output" and v.type == "Real"
+        if v.causality == "output" and v.type in RECORDABLE_TYPES
     ]
 
 
@@ -47,8 +52,11 @@ def _run(system, algorithm, record, progress, record_every) -> Result:
     try:
         for c in system.components:
             slaves[c.name] = FMUSlave(c.name, c.fmu)
+            _log.debug("%s: %s, %d start values", c.name, c.fmu, len(c.start_values))
         variables = {n: s.variables for n, s in slaves.items()}
         order = plan_system(system, variables)
+        e = system.experiment
+        _log.debug("%s master, %d steps of %g s from t = %g s", algorithm, e.n_steps, e.step, e.start_time)
         master = Master(system, slaves, order, record or record_list(variables), algorithm, record_every)
     except BaseException:
         for s in slaves.values():
