@@ -1,0 +1,280 @@
+"""The closed loop of :func:`pmarm_models.reference.simulate` for a batch of plants.
+
+Semantics are the reference's, sample by sample: at t_k = t0 + k h the path gives the
+reference (computed once, with the scalar code, for the whole batch), the controller
+computes Δp_k from the state with the inflation status of its own earlier commands,
+the plant integrates [t_k, t_{k+1}] by RK4 under Δp_k held (Gauss–Seidel; Jacobi: the
+plant receives the previous command as the reference's "jacobi" coupling does).
+Only the plant differs between samples: its 16 muscle coefficients and its link mass
+m1 = m2; the controller keeps its own (usually ideal) model.
+
+Failures are per sample. The reference raises at the first of: a non-finite or
+singular command at t_k, a non-finite state in the step from t_k, a path point out of
+reach at t_k (the same for every sample). Here the sample is marked failed at that
+point with the reference's message (re-computed by the scalar code for that one sample
+and step, so the text matches), and the others go on unaffected: every operation is
+elementwise. A failed sample's state is reset to its last finite value so that it keeps
+computing harmless numbers until the end of the chunk; its metrics are discarded.
+
+Metrics are those of :func:`pmarm_models.reference.metrics` over the recorded rows
+(every ``record_every``-th communication point and the last, as the engines record).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pmarm_models.actuation import INITIAL_DIRECTION, ActuatorParameters
+from pmarm_models.arm import ArmParameters
+from pmarm_models.errors import ModelError, NonFiniteStateError
+from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA, MuscleCoefficients
+from pmarm_models.paths import joint_reference
+from pmarm_models.plant import PlantModel
+from pmarm_models.reference import ClosedLoop
+from pmarm_models.sliding_mode import control_law as scalar_control_law
+
+from .control import Model, control_law
+from .kernels import COEFFICIENT_NAMES, Actuator, Arm, Muscles, contractions, trig, update_direction
+from .plant import Plant
+
+__all__ = ["BatchLoop", "BatchResult", "simulate_batch", "RUN_ERROR"]
+
+RUN_ERROR = "RunError"  # how the reference engine's sweep rows name a failed simulation
+
+
+@dataclass(frozen=True)
+class BatchLoop:
+    """``base`` with n plants: (n, 16) muscle coefficients (shoulder F0 … B1d, then the
+    elbow's, MuscleCoefficients order, in the base plant's length unit) and (n,) masses
+    m1 = m2 [kg]. Everything else (links, pulleys, nominal pressures, valve clamp,
+    controller, path, experiment, initial state) is the base loop's."""
+
+    base: ClosedLoop
+    coefficients: np.ndarray
+    masses: np.ndarray
+    record_every: int = 1
+
+    def __post_init__(self) -> None:
+        c = np.ascontiguousarray(self.coefficients, dtype=float)
+        m = np.ascontiguousarray(self.masses, dtype=float).reshape(-1)
+        k = len(COEFFICIENT_NAMES)
+        if c.ndim != 2 or c.shape[1] != 2 * k or c.shape[0] != m.shape[0]:
+            raise ValueError(f"coefficients must be (n, {2 * k}) and masses (n,), got {c.shape} and {m.shape}")
+        if not (np.isfinite(c).all() and np.isfinite(m).all() and (m > 0).all()):
+            raise ValueError("coefficients must be finite and masses positive and finite")
+        if not (isinstance(self.record_every, int) and self.record_every >= 1):
+            raise ValueError(f"record_every must be a whole number >= 1, got {self.record_every!r}")
+        object.__setattr__(self, "coefficients", c)
+        object.__setattr__(self, "masses", m)
+
+    @property
+    def n(self) -> int:
+        return self.masses.shape[0]
+
+    def plant(self) -> Plant:
+        """The n plants as one batch plant."""
+        p, k = self.base.plant, len(COEFFICIENT_NAMES)
+        scale = p.act.shoulder.scale
+        act = Actuator.of(
+            p.act,
+            Muscles.from_columns(self.coefficients[:, :k], scale),
+            Muscles.from_columns(self.coefficients[:, k:], scale),
+        )
+        return Plant(Arm.of(p.arm, self.masses, self.masses), act, p.nominal, p.clamp)
+
+    def scalar_plant(self, i: int) -> PlantModel:
+        """Sample i's plant as the reference builds it (pmarm_models)."""
+        p, k = self.base.plant, len(COEFFICIENT_NAMES)
+        unit = p.act.shoulder.length_unit
+        row = [float(v) for v in self.coefficients[i]]
+        s = MuscleCoefficients(**dict(zip(COEFFICIENT_NAMES, row[:k])), length_unit=unit)
+        e = MuscleCoefficients(**dict(zip(COEFFICIENT_NAMES, row[k:])), length_unit=unit)
+        a = p.arm
+        arm = ArmParameters(a.l1, a.l2, a.lc1, a.lc2, float(self.masses[i]), float(self.masses[i]), a.g)
+        act = ActuatorParameters(p.act.n_s, p.act.n_e, p.act.r_s, p.act.r_e, s, e)
+        return PlantModel(arm, act, p.nominal, p.clamp)
+
+    def scalar_loop(self, i: int) -> ClosedLoop:
+        """Sample i's closed loop, for :func:`pmarm_models.reference.simulate`."""
+        b = self.base
+        return ClosedLoop(self.scalar_plant(i), b.controller, b.model, b.path, b.experiment, b.initial_state)
+
+
+@dataclass
+class BatchResult:
+    """Per sample: ok, the error (the reference engine's sweep-row text), the time of the
+    failure [s] (nan if ok) and the metrics of reference.metrics (nan / False if failed)."""
+
+    ok: np.ndarray
+    error: list
+    failed_at_s: np.ndarray
+    late_error: np.ndarray  # (n, 2) [rad], shoulder, elbow
+    max_error: np.ndarray  # (n, 2) [rad]
+    pressure_min: np.ndarray  # (n,) [kPa]
+    pressure_max: np.ndarray
+    flags: dict = field(default_factory=dict)  # within_bound, elbow_error_exceeds_shoulder, pressures_in_band
+
+
+def _references(loop: ClosedLoop):
+    """[(t_k, JointReference)] for k = 0..N, up to the first point out of reach; and
+    (k, message) of that point, or None."""
+    exp, arm = loop.experiment, loop.plant.arm
+    refs = []
+    for k in range(exp.n_steps + 1):
+        t = exp.time(k)
+        try:
+            refs.append((t, joint_reference(loop.path, t, arm)[1]))
+        except ModelError as exc:
+            return refs, (k, t, str(exc))
+    return refs, None
+
+
+class _Run:
+    """The mutable state of one batch simulation."""
+
+    def __init__(self, loop: BatchLoop, ref0):
+        b, n = loop.base, loop.n
+        self.loop, self.n = loop, n
+        self.exp, self.ctrl = b.experiment, b.controller
+        self.plant, self.model = loop.plant(), Model.of(b.model)
+        s0 = b.initial_state or ((ref0.theta[0], ref0.theta[1], 0.0, 0.0) if ref0 else (0.0, 0.0, 0.0, 0.0))
+        self.s = tuple(np.full(n, float(v)) for v in s0)
+        self.c_dir = tuple(np.full(n, d, dtype=np.int8) for d in INITIAL_DIRECTION)
+        self.p_dir = self.c_dir
+        self.c_prev = self.p_prev = (np.zeros(n), np.zeros(n))
+        self.delivered = None
+        self.jacobi = self.exp.coupling == "jacobi"
+        pa, ma = b.plant.act, b.model.act
+        self.share_cx = (pa.r_s, pa.r_e) == (ma.r_s, ma.r_e)
+        self.alive = np.ones(n, dtype=bool)
+        self.error: list = [None] * n
+        self.failed_at = np.full(n, np.nan)
+        self.late = np.zeros((2, n))
+        self.peak = np.zeros((2, n))
+        self.pmin, self.pmax = np.full(n, np.inf), np.full(n, -np.inf)
+        self.any_late = False
+        self.last_recorded_t = None
+
+    # -- failures ------------------------------------------------------------------
+    def fail(self, bad: np.ndarray, t: float, message) -> np.ndarray:
+        """Mark the alive samples in ``bad`` failed at t; message(i) → text."""
+        new = np.flatnonzero(bad & self.alive)
+        for i in new:
+            self.error[i] = f"{RUN_ERROR}: {message(int(i))}"
+        self.failed_at[new] = t
+        self.alive[new] = False
+        return new
+
+    def _controller_message(self, i, t, ref, direction, dp) -> str:
+        theta, dtheta = (float(self.s[0][i]), float(self.s[1][i])), (float(self.s[2][i]), float(self.s[3][i]))
+        try:
+            dp = scalar_control_law(theta, dtheta, ref, self.ctrl, self.loop.base.model, direction).dp
+        except ModelError as exc:
+            return str(exc)
+        return f"the controller command became non-finite at t = {t:.6g} s: {dp}"
+
+    def _plant_message(self, i, t, applied, new_state) -> str:
+        s = tuple(float(v[i]) for v in self.s)
+        dp = (float(applied[0][i]), float(applied[1][i]))
+        d = (int(self.p_dir[0][i]), int(self.p_dir[1][i]))
+        try:
+            self.loop.scalar_plant(i).step(s, dp, d, self.exp.step, self.exp.substeps)
+            msg = f"the plant state became non-finite: {tuple(float(v[i]) for v in new_state)}"
+        except NonFiniteStateError as exc:
+            msg = str(exc)
+        return f"{msg} during the step from t = {t:.6g} s"
+
+    def _check_command(self, u, t, ref, direction) -> None:
+        bad = (u.det == 0) | ~np.isfinite(u.dp[0] + u.dp[1])
+        if bad.any():
+            dirs = lambda i: (int(direction[0][i]), int(direction[1][i]))  # noqa: E731
+            self.fail(bad, t, lambda i: self._controller_message(i, t, ref, dirs(i), u.dp))
+
+    # -- one communication step ------------------------------------------------------
+    def advance(self, k: int, t: float, ref) -> None:
+        """Row k (controller, metrics) and, unless k = N, the plant's step from t_k."""
+        s = self.s
+        theta, dtheta = (s[0], s[1]), (s[2], s[3])
+        tr = trig(theta)
+        cx = contractions(theta, dtheta, self.plant.act) if self.share_cx else None
+        u = control_law(theta, dtheta, ref, self.ctrl, self.model, self.c_dir, tr, cx)
+        self._check_command(u, t, ref, self.c_dir)
+        applied = u.dp if not self.jacobi or self.delivered is None else self.delivered
+        self.c_dir = update_direction(self.c_prev, u.dp, self.c_dir)
+        self.c_prev = u.dp
+        if self.jacobi:
+            d = control_law(theta, dtheta, ref, self.ctrl, self.model, self.c_dir, tr, cx)
+            self._check_singular(d, t, ref)
+            self.delivered = d.dp
+        self.p_dir = update_direction(self.p_prev, applied, self.p_dir)
+        self.p_prev = applied
+        P = self.plant.applied_pressures(applied)
+        last = k == self.exp.n_steps
+        if last or k % self.loop.record_every == 0:
+            self._record(t, u.error, P)
+        if last:
+            return
+        new = self.plant.step(s, self.plant.held(applied, self.p_dir), self.exp.step, self.exp.substeps, tr)
+        bad = ~np.isfinite(new[0] + new[1] + new[2] + new[3])
+        if bad.any():
+            self.fail(bad, t, lambda i: self._plant_message(i, t, applied, new))
+            new = tuple(np.where(bad, a, b) for a, b in zip(s, new))  # keep the failed samples finite
+        self.s = new
+
+    def _check_singular(self, d, t, ref) -> None:
+        bad = d.det == 0
+        if bad.any():
+            dirs = lambda i: (int(self.c_dir[0][i]), int(self.c_dir[1][i]))  # noqa: E731
+            self.fail(bad, t, lambda i: self._controller_message(i, t, ref, dirs(i), d.dp))
+
+    def _record(self, t: float, e, P) -> None:
+        a1, a2 = np.abs(e[0]), np.abs(e[1])
+        np.maximum(self.peak[0], a1, out=self.peak[0])
+        np.maximum(self.peak[1], a2, out=self.peak[1])
+        if t >= self.exp.transient - 1e-9:
+            self.any_late = True
+            np.maximum(self.late[0], a1, out=self.late[0])
+            np.maximum(self.late[1], a2, out=self.late[1])
+        for p in P:
+            np.minimum(self.pmin, p, out=self.pmin)
+            np.maximum(self.pmax, p, out=self.pmax)
+        self.last_recorded_t = t
+
+    # -- the result ----------------------------------------------------------------
+    def result(self) -> BatchResult:
+        if not self.any_late and self.alive.any() and self.last_recorded_t is not None:
+            msg = f"transient {self.exp.transient} s leaves no samples (run ends at {self.last_recorded_t} s)"
+            for i in np.flatnonzero(self.alive):
+                self.error[i] = f"ParameterError: {msg}"
+            self.alive[:] = False
+        ok = self.alive.copy()
+        bound = self.ctrl.error_bound
+        late, peak = self.late.T.copy(), self.peak.T.copy()
+        pmin, pmax = self.pmin.copy(), self.pmax.copy()
+        flags = {
+            "within_bound": (late[:, 0] <= bound[0]) & (late[:, 1] <= bound[1]),
+            "elbow_error_exceeds_shoulder": late[:, 1] > late[:, 0],
+            "pressures_in_band": (pmin >= P_MIN_KPA) & (pmax <= P_MAX_KPA),
+        }
+        for a in (late, peak, pmin, pmax):
+            a[~ok] = np.nan
+        for v in flags.values():
+            v[~ok] = False
+        return BatchResult(ok, self.error, self.failed_at, late, peak, pmin, pmax, flags)
+
+
+def simulate_batch(loop: BatchLoop) -> BatchResult:
+    """Run the n closed loops of ``loop`` together; see the module docstring."""
+    refs, unreachable = _references(loop.base)
+    run = _Run(loop, refs[0][1] if refs else None)  # no refs: the first point is out of reach
+    with np.errstate(all="ignore"):
+        for k, (t, ref) in enumerate(refs):
+            if not run.alive.any():
+                break
+            run.advance(k, t, ref)
+    if unreachable is not None:
+        _, t, msg = unreachable
+        run.fail(run.alive.copy(), t, lambda i: msg)
+    return run.result()
