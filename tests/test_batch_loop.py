@@ -1,0 +1,214 @@
+"""The batch closed loop (harness.batch) against the reference, row by row.
+
+The rows of a reference-engine sweep (each sample a full pmarm_models.reference run,
+through harness.run.summarize) and the batch engine's rows of the same plants agree in
+status, error text and every metric to 1e-12 (relative above 1, absolute below); the
+flags are equal. Failed samples are masked without touching the others.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.batch import BatchLoop, outcome_rows, run_chunk, simulate_batch
+from harness.batch import chunk as batch_chunk
+from harness.scenario import scenario_from_dict
+from harness.sweep import draw_plant, plan_sweep, run_sweep
+from harness.sweep_store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
+from pmarm_models.errors import ModelError
+from pmarm_models.paths import SampledPath
+from pmarm_models.reference import Experiment, metrics, paper_loop, simulate
+
+from conftest import SAMPLED_PATH_T, SAMPLED_PATH_X, SAMPLED_PATH_Y
+
+TOL = 1e-12
+
+
+def close(a: float, b: float) -> bool:
+    return abs(a - b) <= TOL * max(1.0, abs(b))
+
+
+def draws(seed: int, n: int, spread: float) -> np.ndarray:
+    return np.array([[draw_plant(seed, i, spread)[c] for c in COEFFICIENT_COLUMNS] for i in range(n)])
+
+
+def reference_row(loop, record_every: int = 1) -> dict:
+    """What the reference engine's sweep row holds: metrics, or the error text."""
+    try:
+        out = simulate(loop)
+    except ModelError as exc:
+        return {"status": "failed", "error": f"RunError: {exc}"}
+    idx = list(range(0, len(out["time"]), record_every))
+    if idx[-1] != len(out["time"]) - 1:
+        idx.append(len(out["time"]) - 1)
+    sub = {k: [v[i] for i in idx] for k, v in out.items()}
+    m = metrics(sub["time"], sub["e1"], sub["e2"], [sub[k] for k in ("P_bs", "P_ts", "P_be", "P_te")],
+                loop.experiment.transient, loop.controller.error_bound)
+    late, peak = m["max_error_after_transient_rad"], m["max_error_rad"]
+    return {
+        "status": "ok", "error": None,
+        **dict(zip(METRIC_COLUMNS, (*late, *peak, m["pressure_min_kPa"], m["pressure_max_kPa"]))),
+        **{k: int(m[k]) for k in FLAG_COLUMNS},
+    }
+
+
+def assert_rows_equal(batch: dict, ref: dict, label) -> None:
+    assert batch["status"] == ref["status"], (label, batch.get("error"), ref.get("error"))
+    assert batch["error"] == ref["error"], label
+    for k in METRIC_COLUMNS:
+        if ref["status"] == "ok":
+            assert close(batch[k], ref[k]), (label, k, batch[k], ref[k])
+        else:
+            assert batch.get(k) is None, (label, k)
+    for k in FLAG_COLUMNS:
+        assert batch.get(k) == ref.get(k), (label, k)
+
+
+def test_column_names_are_the_sweep_stores():
+    assert batch_chunk.COEFFICIENT_COLUMNS == COEFFICIENT_COLUMNS
+    assert batch_chunk.METRIC_COLUMNS == METRIC_COLUMNS and batch_chunk.FLAG_COLUMNS == FLAG_COLUMNS
+
+
+@pytest.mark.slow
+def test_batch_rows_equal_the_reference_sweep_rows(tmp_path):
+    """60 rows (30 plants of spread 0.9 at 10 and 20 kg, sample 4 made unstable), stored
+    by the reference-engine sweep; the batch engine recomputes them from the stored
+    coefficients and masses in one chunk."""
+    plan = plan_sweep(scenario_from_dict({}), 30, 0.9, seed=5, masses="10,20", engine="reference")
+    run_sweep(plan, tmp_path, workers=0, faults={4: "unstable"}, plots=False)
+    with SweepStore(tmp_path / STORE_NAME) as store:
+        stored = store.rows()
+    assert len(stored) == 60 and {r["mass"] for r in stored} == {10.0, 20.0}
+    C = np.array([[r[c] for c in COEFFICIENT_COLUMNS] for r in stored])
+    M = np.array([r["mass"] for r in stored])
+    rows = outcome_rows(run_chunk(plan.scenario, C, M))
+    failed = [r for r in stored if r["status"] == "failed"]
+    assert {r["sample_id"] for r in failed} >= {4} and len(failed) < 60
+    assert sum(r["within_bound"] == 0 for r in stored if r["status"] == "ok") > 0  # the claim fails for some
+    for b, r in zip(rows, stored):
+        ref = {k: r[k] for k in ("status", "error", *METRIC_COLUMNS, *FLAG_COLUMNS)}
+        if ref["status"] == "failed":
+            ref = {k: v for k, v in ref.items() if v is not None}
+        assert_rows_equal(b, ref, (r["sample_id"], r["mass"]))
+        assert set(b) == {"status", "error", "elapsed_s", *([] if b["status"] == "failed" else [*METRIC_COLUMNS, *FLAG_COLUMNS])}
+
+
+def _faulty(C: np.ndarray) -> np.ndarray:
+    """Three diverging plants: a command that becomes non-finite early, a state that does
+    after the transient (shoulder K1 · −1000), one other (elbow K0 · −1000)."""
+    C = C.copy()
+    C[1, COEFFICIENT_COLUMNS.index("shoulder_F1")] *= 1e3
+    C[4, COEFFICIENT_COLUMNS.index("shoulder_K1")] *= -1e3
+    C[6, COEFFICIENT_COLUMNS.index("elbow_K0")] *= -1e3
+    return C
+
+
+@pytest.mark.slow
+def test_diverging_samples_are_masked_and_the_others_are_their_single_runs():
+    sc = scenario_from_dict({})
+    C = draws(3, 8, 0.5)
+    M = np.linspace(8.0, 22.0, 8)
+    clean = run_chunk(sc, C, M)
+    faulty = run_chunk(sc, _faulty(C), M)
+    assert list(faulty["status"]) == ["ok", "failed", "ok", "ok", "failed", "ok", "failed", "ok"]
+    assert all(clean["status"] == "ok")
+    loop = BatchLoop(sc.closed_loop(), _faulty(C), M)
+    res = simulate_batch(loop)
+    for i in range(8):
+        alone = run_chunk(sc, _faulty(C)[i: i + 1], M[i: i + 1])
+        for k in (*METRIC_COLUMNS, *FLAG_COLUMNS):
+            if faulty["status"][i] == "ok":  # bit for bit: nothing crosses between samples
+                assert faulty[k][i] == clean[k][i] == alone[k][0], (i, k)
+        assert faulty["error"][i] == alone["error"][0]
+        ref = reference_row(loop.scalar_loop(i))
+        assert faulty["error"][i] == ref["error"]
+        if ref["status"] == "failed":
+            t = float(ref["error"].rsplit("t = ", 1)[1].split(" s")[0].split(" ")[0].rstrip(":"))
+            assert res.failed_at_s[i] == pytest.approx(t, abs=1e-9)
+            assert math.isnan(faulty["late_error_shoulder_rad"][i]) and faulty["within_bound"][i] == 0
+        else:
+            assert math.isnan(res.failed_at_s[i])
+    assert res.failed_at_s[4] > 1.0 and res.failed_at_s[1] < 0.1  # one after the transient, one at once
+    kinds = {"the plant state became non-finite", "the controller command became non-finite"}
+    assert {k for k in kinds for i in (1, 4, 6) if k in faulty["error"][i]} == kinds  # both kinds of failure
+
+
+def test_a_path_out_of_reach_fails_every_sample_with_the_references_message():
+    """The sampled path leaves the workspace at t ≈ 1.6 s: every sample still running
+    fails there; one that diverged before keeps its own failure."""
+    base = paper_loop(SampledPath(SAMPLED_PATH_T, SAMPLED_PATH_X, SAMPLED_PATH_Y), "ideal",
+                      experiment=Experiment(stop_time=3.0))
+    C = _faulty(draws(8, 8, 0.3))
+    loop = BatchLoop(base, C, np.full(8, 10.0))
+    res = simulate_batch(loop)
+    assert not res.ok.any()
+    for i in range(8):
+        assert res.error[i] == reference_row(loop.scalar_loop(i))["error"]
+    assert "out of reach" in res.error[0] and "out of reach" not in res.error[1]
+    assert 1.5 < res.failed_at_s[0] < 1.7 and res.failed_at_s[1] < 0.1
+
+
+VARIANTS = {
+    "jacobi": dict(experiment=Experiment(coupling="jacobi")),
+    "substeps-3": dict(experiment=Experiment(substeps=3, stop_time=3.0)),
+    "bound-gains-circle": dict(path="circle", controller="bound"),
+    "line-cm": dict(path="line", length_unit="cm"),
+    "controller-20kg": dict(controller_mass=20.0),
+}
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_variants_equal_the_reference(name):
+    from pmarm_models.sliding_mode import SlidingModeParameters
+
+    kw = dict(VARIANTS[name])
+    if kw.get("controller") == "bound":
+        kw["controller"] = SlidingModeParameters(gain_mode="bound")
+    base = paper_loop(kw.pop("path", "spline"), "ideal", **kw)
+    C, M = draws(11, 5, 0.6), np.array([10.0, 12.0, 15.0, 18.0, 20.0])
+    if base.plant.act.shoulder.length_unit == "cm":
+        C = C.copy()
+    rows = outcome_rows(run_chunk(base, C, M))
+    loop = BatchLoop(base, C, M)
+    for i, b in enumerate(rows):
+        assert_rows_equal(b, reference_row(loop.scalar_loop(i)), (name, i))
+
+
+def test_clamped_valve_initial_offset_and_record_interval_equal_the_reference():
+    """A scenario with the valve clamp, a start off the path and rows every 5th step."""
+    from dataclasses import replace
+
+    sc = scenario_from_dict({"nominal": {"clamp_pressures": True}, "experiment": {"record_interval": 0.05}})
+    assert sc.record_every == 5
+    base = replace(sc.closed_loop(), initial_state=(-0.2, 1.3, 0.0, 0.5))
+    C, M = draws(2, 6, 0.8), np.full(6, 14.0)
+    rows = outcome_rows(run_chunk(base, C, M, record_every=5))
+    loop = BatchLoop(base, C, M, 5)
+    for i, b in enumerate(rows):
+        ref = reference_row(loop.scalar_loop(i), 5)
+        assert_rows_equal(b, ref, i)
+    assert min(r["pressure_min_kPa"] for r in rows) >= 206.844 - 1e-9  # the clamp acts
+    # without the record interval the rows differ (more samples count)
+    dense = outcome_rows(run_chunk(base, C, M, record_every=1))
+    assert any(d["max_error_elbow_rad"] != r["max_error_elbow_rad"] for d, r in zip(dense, rows))
+
+
+@pytest.mark.parametrize(
+    "C, M, match",
+    [
+        (np.ones((3, 15)), np.ones(3), "coefficients must be"),
+        (np.ones((3, 16)), np.ones(2), "coefficients must be"),
+        (np.ones((2, 16)), np.array([1.0, -1.0]), "positive"),
+        (np.full((2, 16), np.nan), np.ones(2), "finite"),
+    ],
+)
+def test_bad_chunks_are_refused(C, M, match):
+    with pytest.raises(ValueError, match=match):
+        run_chunk(scenario_from_dict({}), C, M)
+
+
+def test_run_chunk_refuses_what_is_not_a_loop():
+    with pytest.raises(TypeError, match="Scenario or a ClosedLoop"):
+        run_chunk({"path": "spline"}, np.ones((1, 16)), np.ones(1))
