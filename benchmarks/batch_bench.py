@@ -1,0 +1,236 @@
+"""Batch engine throughput: samples per second against the reference and harness engines.
+
+Three ways to compute the same sweep rows (spline path, 10 kg, coefficients of spread
+0.5 drawn as the sweep draws them), in one process, interleaved round by round so that
+the machine's load hits all three alike:
+
+* ``batch``: :func:`harness.batch.run_chunk` on one chunk (default 2,000 samples);
+* ``reference``: pmarm_models.reference.simulate + metrics, one sample after another;
+* ``harness``: harness.run.run_scenario on the three FMUs + summarize, one after another.
+
+Rates are samples per second of compute (the best round counts); the batch rows of the
+measured samples are checked against the reference rows (largest relative difference).
+Then the study of the issue: ``--study`` samples (default 10⁵) in chunks on a process
+pool of 1 and of W (default 2) workers, drawing included, with the wall time and each
+worker's peak resident memory (ru_maxrss).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import resource
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+GOAL_RATIO = 300.0  # batch / harness samples per second
+GOAL_STUDY_S = 120.0  # 10⁵ samples on 2 cores
+GOAL_RSS_MB = 1536.0  # per worker at the default chunk
+SPREAD, SEED, MASS = 0.5, 17, 10.0
+
+
+def _coefficients(ids, spread: float = SPREAD, seed: int = SEED) -> np.ndarray:
+    from harness.sweep import draw_plant
+    from harness.sweep_store import COEFFICIENT_COLUMNS
+
+    return np.array([[draw_plant(seed, int(i), spread)[c] for c in COEFFICIENT_COLUMNS] for i in ids])
+
+
+def _scenario():
+    from harness.scenario import scenario_from_dict
+
+    return scenario_from_dict({"path": {"kind": "spline"}, "arm": {"m1": MASS, "m2": MASS}})
+
+
+def _batch(sc, C) -> tuple[float, dict]:
+    from harness.batch import run_chunk
+
+    t0 = time.perf_counter()
+    out = run_chunk(sc, C, np.full(len(C), MASS))
+    return time.perf_counter() - t0, out
+
+
+def _reference(loops) -> tuple[float, list]:
+    from pmarm_models.reference import metrics, simulate
+
+    rows = []
+    t0 = time.perf_counter()
+    for lp in loops:
+        o = simulate(lp)
+        m = metrics(o["time"], o["e1"], o["e2"], [o[k] for k in ("P_bs", "P_ts", "P_be", "P_te")],
+                    lp.experiment.transient, lp.controller.error_bound)
+        rows.append([*m["max_error_after_transient_rad"], *m["max_error_rad"], m["pressure_min_kPa"], m["pressure_max_kPa"]])
+    return time.perf_counter() - t0, rows
+
+
+def _harness(scenarios) -> float:
+    from harness.run import run_scenario, summarize
+
+    t0 = time.perf_counter()
+    for sc in scenarios:
+        r = run_scenario(sc, engine="harness")
+        if r.error is not None:
+            raise RuntimeError(f"harness run failed: {r.error}")
+        summarize(r, sc)
+    return time.perf_counter() - t0
+
+
+def _sample_scenario(sc, row) -> object:
+    from harness.scenario import scenario_from_dict
+    from harness.sweep_store import COEFFICIENTS
+
+    d = sc.model_dump(exclude_none=True, exclude={"base_dir"})
+    for j, joint in enumerate(("shoulder", "elbow")):
+        d[joint] = {"set": "custom", **{k: float(row[8 * j + n]) for n, k in enumerate(COEFFICIENTS)}}
+    return scenario_from_dict(d)
+
+
+def side_by_side(chunk: int, scalar_samples: int, harness_samples: int, rounds: int) -> dict:
+    """Rates of the three engines, interleaved over ``rounds``."""
+    from harness.batch import BatchLoop
+    from harness.batch.chunk import METRIC_COLUMNS
+    from harness.run import ensure_fmus
+
+    ensure_fmus()  # a build into the cache is not part of any measurement
+    sc = _scenario()
+    C = _coefficients(range(chunk))
+    base = BatchLoop(sc.closed_loop(), C, np.full(chunk, MASS))
+    loops = [base.scalar_loop(i) for i in range(scalar_samples)]
+    scenarios = [_sample_scenario(sc, C[i]) for i in range(harness_samples)]
+    best = {"batch": math.inf, "reference": math.inf, "harness": math.inf}
+    worst_diff = 0.0
+    for _ in range(rounds):
+        tb, out = _batch(sc, C)
+        tr, ref_rows = _reference(loops)
+        th = _harness(scenarios)
+        best["batch"] = min(best["batch"], tb / chunk)
+        best["reference"] = min(best["reference"], tr / scalar_samples)
+        best["harness"] = min(best["harness"], th / harness_samples)
+        got = np.array([[out[k][i] for k in METRIC_COLUMNS] for i in range(scalar_samples)])
+        worst_diff = max(worst_diff, float(np.max(np.abs(got - ref_rows) / np.maximum(1, np.abs(ref_rows)))))
+    rates = {k: 1.0 / v for k, v in best.items()}
+    return {
+        "chunk": chunk,
+        "scalar_samples": scalar_samples,
+        "harness_samples": harness_samples,
+        "rounds": rounds,
+        "rate_per_s": rates,
+        "batch_over_reference": rates["batch"] / rates["reference"],
+        "batch_over_harness": rates["batch"] / rates["harness"],
+        "goal_batch_over_harness": GOAL_RATIO,
+        "max_relative_difference_batch_vs_reference": worst_diff,
+    }
+
+
+def _study_task(start: int, n: int) -> tuple[int, float, float]:
+    """A worker's chunk: draw, simulate; (ok rows, seconds, peak RSS [MB])."""
+    t0 = time.perf_counter()
+    C = _coefficients(range(start, start + n))
+    _, out = _batch(_scenario(), C)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
+    return int(np.sum(out["status"] == "ok")), time.perf_counter() - t0, rss
+
+
+def study(samples: int, chunk: int, workers: int) -> dict:
+    """``samples`` rows in chunks on ``workers`` processes: wall time, rate, peak RSS."""
+    starts = list(range(0, samples, chunk))
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        results = list(pool.map(_study_task, starts, [min(chunk, samples - s) for s in starts]))
+    wall = time.perf_counter() - t0
+    return {
+        "samples": samples,
+        "chunk": chunk,
+        "workers": workers,
+        "wall_s": wall,
+        "rate_per_s": samples / wall,
+        "ok": sum(r[0] for r in results),
+        "peak_rss_mb_per_worker": max(r[2] for r in results),
+    }
+
+
+def run(chunk: int = 2000, scalar_samples: int = 40, harness_samples: int = 6, rounds: int = 2,
+        study_samples: int = 100_000, workers: int = 2) -> dict:
+    load = os.getloadavg()
+    res = {"benchmark": "batch", "side_by_side": side_by_side(chunk, scalar_samples, harness_samples, rounds)}
+    if study_samples:
+        one = study(max(chunk, study_samples // 10), chunk, 1)  # scaling: a tenth on one worker
+        full = study(study_samples, chunk, workers)
+        res["study"] = {
+            "one_worker": one,
+            "workers": full,
+            "scaling_rate_ratio": full["rate_per_s"] / one["rate_per_s"],
+            "goal_wall_s": GOAL_STUDY_S,
+            "goal_peak_rss_mb": GOAL_RSS_MB,
+        }
+    res["machine"] = {"cores": os.cpu_count(), "loadavg_start": list(load), "loadavg_end": list(os.getloadavg()),
+                      "python": platform.python_version(), "numpy": np.__version__}
+    return res
+
+
+def table(res: dict) -> str:
+    s = res["side_by_side"]
+    r = s["rate_per_s"]
+    lines = [
+        f"batch benchmark: spline, {MASS:g} kg, spread {SPREAD}, chunk {s['chunk']}, {res['machine']['cores']} cores "
+        f"(load {res['machine']['loadavg_start'][0]:.2f} at start); one process, interleaved, best of {s['rounds']}",
+        "",
+        f"{'engine':<12}{'samples/s':>12}{'ms/sample':>12}",
+        *(f"{k:<12}{r[k]:>12.1f}{1e3 / r[k]:>12.3f}" for k in ("batch", "reference", "harness")),
+        "",
+        f"batch / reference: {s['batch_over_reference']:.0f} x; batch / harness: {s['batch_over_harness']:.0f} x "
+        f"(goal {s['goal_batch_over_harness']:.0f} x: {'met' if s['batch_over_harness'] >= GOAL_RATIO else 'NOT met'})",
+        f"largest relative difference of the batch rows from the reference rows: {s['max_relative_difference_batch_vs_reference']:.2e}",
+    ]
+    if "study" in res:
+        st = res["study"]
+        for key in ("one_worker", "workers"):
+            x = st[key]
+            lines.append(
+                f"study: {x['samples']} samples on {x['workers']} worker(s): {x['wall_s']:.1f} s wall, "
+                f"{x['rate_per_s']:.0f} samples/s, {x['ok']} ok, peak RSS per worker {x['peak_rss_mb_per_worker']:.0f} MB"
+            )
+        w = st["workers"]
+        lines.append(
+            f"scaling 1 -> {w['workers']} workers: {st['scaling_rate_ratio']:.2f} x; "
+            f"wall goal {GOAL_STUDY_S:.0f} s: {'met' if w['wall_s'] <= GOAL_STUDY_S else 'NOT met'}; "
+            f"memory goal {GOAL_RSS_MB:.0f} MB: {'met' if w['peak_rss_mb_per_worker'] <= GOAL_RSS_MB else 'NOT met'}"
+        )
+    return "\n".join(lines)
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--chunk", type=int, default=2000, help="samples per batch chunk")
+    ap.add_argument("--scalar-samples", type=int, default=40, help="reference-engine samples per round")
+    ap.add_argument("--harness-samples", type=int, default=6, help="harness-engine samples per round")
+    ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds; the best counts")
+    ap.add_argument("--study", type=int, default=100_000, help="samples of the pool study (0: skip it)")
+    ap.add_argument("--workers", type=int, default=2, help="processes of the pool study")
+
+
+def run_from_args(args: argparse.Namespace) -> dict:
+    return run(args.chunk, args.scalar_samples, args.harness_samples, max(1, args.rounds), args.study, args.workers)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.batch_bench``: this benchmark alone (table to stdout)."""
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.batch_bench", description=__doc__.split("\n\n")[0])
+    add_arguments(ap)
+    ap.add_argument("--json", help="also write the results to this file")
+    args = ap.parse_args(argv)
+    res = run_from_args(args)
+    print(table(res))
+    if args.json:
+        import json
+
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":  # the guard matters: the pool's processes re-import __main__
+    sys.exit(main())
