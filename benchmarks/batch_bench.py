@@ -37,7 +37,8 @@ def _coefficients(ids, spread: float = SPREAD, seed: int = SEED) -> np.ndarray:
     from harness.sweep import draw_plant
     from harness.sweep_store import COEFFICIENT_COLUMNS
 
-    return np.array([[draw_plant(seed, int(i), spread)[c] for c in COEFFICIENT_COLUMNS] for i in ids])
+    draws = (draw_plant(seed, int(i), spread) for i in ids)
+    return np.array([[d[c] for c in COEFFICIENT_COLUMNS] for d in draws])
 
 
 def _scenario():

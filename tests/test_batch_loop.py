@@ -31,7 +31,8 @@ def close(a: float, b: float) -> bool:
 
 
 def draws(seed: int, n: int, spread: float) -> np.ndarray:
-    return np.array([[draw_plant(seed, i, spread)[c] for c in COEFFICIENT_COLUMNS] for i in range(n)])
+    plants = [draw_plant(seed, i, spread) for i in range(n)]
+    return np.array([[d[c] for c in COEFFICIENT_COLUMNS] for d in plants])
 
 
 def reference_row(loop, record_every: int = 1) -> dict:
