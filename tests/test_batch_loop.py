@@ -213,3 +213,19 @@ def test_bad_chunks_are_refused(C, M, match):
 def test_run_chunk_refuses_what_is_not_a_loop():
     with pytest.raises(TypeError, match="Scenario or a ClosedLoop"):
         run_chunk({"path": "spline"}, np.ones((1, 16)), np.ones(1))
+
+
+def test_a_scenario_with_a_sampled_path_csv_equals_the_reference(tmp_path):
+    """The joint reference is the scalar code's, so a CSV path costs nothing extra."""
+    from fmus.parameters import write_path_csv
+
+    t = [k / 10 for k in range(21)]
+    write_path_csv(SampledPath(t, [0.3 + 0.1 * v for v in t], [0.3 + 0.05 * v * v for v in t]), tmp_path / "p.csv")
+    sc = scenario_from_dict({"path": {"csv": "p.csv", "time_offset": 0.1},
+                             "experiment": {"stop_time": 1.8, "transient": 0.5}}, "csv", tmp_path)
+    C, M = draws(6, 5, 0.7), np.array([9.0, 10.0, 11.0, 12.0, 13.0])
+    rows = outcome_rows(run_chunk(sc, C, M))
+    loop = BatchLoop(sc.closed_loop(), C, M)
+    assert any(r["status"] == "ok" for r in rows)
+    for i, b in enumerate(rows):
+        assert_rows_equal(b, reference_row(loop.scalar_loop(i)), i)

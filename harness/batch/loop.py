@@ -76,21 +76,19 @@ class BatchLoop:
     def plant(self) -> Plant:
         """The n plants as one batch plant."""
         p, k = self.base.plant, len(COEFFICIENT_NAMES)
-        scale = p.act.shoulder.scale
         act = Actuator.of(
             p.act,
-            Muscles.from_columns(self.coefficients[:, :k], scale),
-            Muscles.from_columns(self.coefficients[:, k:], scale),
+            Muscles.from_columns(self.coefficients[:, :k], p.act.shoulder.scale),
+            Muscles.from_columns(self.coefficients[:, k:], p.act.elbow.scale),
         )
         return Plant(Arm.of(p.arm, self.masses, self.masses), act, p.nominal, p.clamp)
 
     def scalar_plant(self, i: int) -> PlantModel:
         """Sample i's plant as the reference builds it (pmarm_models)."""
         p, k = self.base.plant, len(COEFFICIENT_NAMES)
-        unit = p.act.shoulder.length_unit
         row = [float(v) for v in self.coefficients[i]]
-        s = MuscleCoefficients(**dict(zip(COEFFICIENT_NAMES, row[:k])), length_unit=unit)
-        e = MuscleCoefficients(**dict(zip(COEFFICIENT_NAMES, row[k:])), length_unit=unit)
+        s = MuscleCoefficients(**dict(zip(COEFFICIENT_NAMES, row[:k])), length_unit=p.act.shoulder.length_unit)
+        e = MuscleCoefficients(**dict(zip(COEFFICIENT_NAMES, row[k:])), length_unit=p.act.elbow.length_unit)
         a = p.arm
         arm = ArmParameters(a.l1, a.l2, a.lc1, a.lc2, float(self.masses[i]), float(self.masses[i]), a.g)
         act = ActuatorParameters(p.act.n_s, p.act.n_e, p.act.r_s, p.act.r_e, s, e)
