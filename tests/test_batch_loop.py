@@ -229,3 +229,16 @@ def test_a_scenario_with_a_sampled_path_csv_equals_the_reference(tmp_path):
     assert any(r["status"] == "ok" for r in rows)
     for i, b in enumerate(rows):
         assert_rows_equal(b, reference_row(loop.scalar_loop(i)), i)
+
+
+def test_a_transient_beyond_the_run_fails_like_the_reference_engine(tmp_path):
+    sc = scenario_from_dict({"experiment": {"transient": 6.0}})
+    plan = plan_sweep(sc, 2, 0.3, seed=1, engine="reference")
+    run_sweep(plan, tmp_path, workers=0, plots=False)
+    with SweepStore(tmp_path / STORE_NAME) as store:
+        stored = store.rows()
+    C = np.array([[r[c] for c in COEFFICIENT_COLUMNS] for r in stored])
+    out = run_chunk(sc, C, np.full(2, 10.0))
+    assert [r["status"] for r in stored] == list(out["status"]) == ["failed", "failed"]
+    assert [r["error"] for r in stored] == list(out["error"])
+    assert "leaves no samples" in out["error"][0]
