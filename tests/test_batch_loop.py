@@ -21,9 +21,11 @@ from pmarm_models.errors import ModelError
 from pmarm_models.paths import SampledPath
 from pmarm_models.reference import Experiment, metrics, paper_loop, simulate
 
-from conftest import SAMPLED_PATH_T, SAMPLED_PATH_X, SAMPLED_PATH_Y
-
 TOL = 1e-12
+# a sampled path (t = 0 … 3 s) in reach until x ≈ 0.87 m (t ≈ 1.6 s), then on to x = 2 m
+SAMPLED_PATH_T = [k / 10 for k in range(31)]
+SAMPLED_PATH_X = [0.3 + 0.1 * t if t <= 1 else 0.4 + 0.8 * (t - 1) for t in SAMPLED_PATH_T]
+SAMPLED_PATH_Y = [0.3 for _ in SAMPLED_PATH_T]
 
 
 def close(a: float, b: float) -> bool:
