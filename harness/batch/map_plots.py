@@ -73,7 +73,7 @@ def plot_heat_map(cells: Sequence[Mapping], path: str, out: Path, level: float =
     ax.set_ylabel("link mass m1 = m2 [kg]")
     n = min(c["n"] for c in cells if c["path"] == path)
     ax.set_title(f"{path}: P(max late |θ̃| ≤ Γ/μ for both joints), ≥ {n} plants per cell")
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8, markerscale=0.5, frameon=False)
     return _save(fig, out)
 
 
