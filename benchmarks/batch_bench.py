@@ -8,8 +8,9 @@ the machine's load hits all three alike:
 * ``reference``: pmarm_models.reference.simulate + metrics, one sample after another;
 * ``harness``: harness.run.run_scenario on the three FMUs + summarize, one after another.
 
-Rates are samples per second of compute (the best round counts); the batch rows of the
-measured samples are checked against the reference rows (largest relative difference).
+Rates are samples per second of wall time and of this process's CPU time (the best
+round counts for each engine; on a loaded machine the CPU ratio is the steadier one);
+the batch rows of the measured samples are checked against the reference rows.
 Then the study of the issue: ``--study`` samples (default 10⁵) in chunks on a process
 pool of 1 and of W (default 2) workers, drawing included, with the wall time and each
 worker's peak resident memory (ru_maxrss).
@@ -47,37 +48,33 @@ def _scenario():
     return scenario_from_dict({"path": {"kind": "spline"}, "arm": {"m1": MASS, "m2": MASS}})
 
 
-def _batch(sc, C) -> tuple[float, dict]:
-    from harness.batch import run_chunk
+def _timed(f, *args):
+    """(wall [s], CPU of this process [s], f(*args))."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = f(*args)
+    return time.perf_counter() - t0, time.process_time() - c0, out
 
-    t0 = time.perf_counter()
-    out = run_chunk(sc, C, np.full(len(C), MASS))
-    return time.perf_counter() - t0, out
 
-
-def _reference(loops) -> tuple[float, list]:
+def _reference(loops) -> list:
     from pmarm_models.reference import metrics, simulate
 
     rows = []
-    t0 = time.perf_counter()
     for lp in loops:
         o = simulate(lp)
         m = metrics(o["time"], o["e1"], o["e2"], [o[k] for k in ("P_bs", "P_ts", "P_be", "P_te")],
                     lp.experiment.transient, lp.controller.error_bound)
         rows.append([*m["max_error_after_transient_rad"], *m["max_error_rad"], m["pressure_min_kPa"], m["pressure_max_kPa"]])
-    return time.perf_counter() - t0, rows
+    return rows
 
 
-def _harness(scenarios) -> float:
+def _harness(scenarios) -> None:
     from harness.run import run_scenario, summarize
 
-    t0 = time.perf_counter()
     for sc in scenarios:
         r = run_scenario(sc, engine="harness")
         if r.error is not None:
             raise RuntimeError(f"harness run failed: {r.error}")
         summarize(r, sc)
-    return time.perf_counter() - t0
 
 
 def _sample_scenario(sc, row) -> object:
@@ -102,19 +99,30 @@ def side_by_side(chunk: int, scalar_samples: int, harness_samples: int, rounds: 
     base = BatchLoop(sc.closed_loop(), C, np.full(chunk, MASS))
     loops = [base.scalar_loop(i) for i in range(scalar_samples)]
     scenarios = [_sample_scenario(sc, C[i]) for i in range(harness_samples)]
-    best = {"batch": math.inf, "reference": math.inf, "harness": math.inf}
+    from harness.batch import run_chunk
+
+    names = ("batch", "reference", "harness")
+    best = {k: math.inf for k in names}  # wall seconds per sample
+    best_cpu = {k: math.inf for k in names}
+    counts = {"batch": chunk, "reference": scalar_samples, "harness": harness_samples}
     worst_diff = 0.0
     for _ in range(rounds):
-        tb, out = _batch(sc, C)
-        tr, ref_rows = _reference(loops)
-        th = _harness(scenarios)
-        best["batch"] = min(best["batch"], tb / chunk)
-        best["reference"] = min(best["reference"], tr / scalar_samples)
-        best["harness"] = min(best["harness"], th / harness_samples)
+        measured = {
+            "batch": _timed(run_chunk, sc, C, np.full(chunk, MASS)),
+            "reference": _timed(_reference, loops),
+            "harness": _timed(_harness, scenarios),
+        }
+        for k, (wall, cpu, _) in measured.items():
+            best[k] = min(best[k], wall / counts[k])
+            best_cpu[k] = min(best_cpu[k], cpu / counts[k])
+        out, ref_rows = measured["batch"][2], measured["reference"][2]
         got = np.array([[out[k][i] for k in METRIC_COLUMNS] for i in range(scalar_samples)])
         worst_diff = max(worst_diff, float(np.max(np.abs(got - ref_rows) / np.maximum(1, np.abs(ref_rows)))))
     rates = {k: 1.0 / v for k, v in best.items()}
+    cpu_rates = {k: 1.0 / v for k, v in best_cpu.items()}
     return {
+        "cpu_rate_per_s": cpu_rates,
+        "cpu_batch_over_harness": cpu_rates["batch"] / cpu_rates["harness"],
         "chunk": chunk,
         "scalar_samples": scalar_samples,
         "harness_samples": harness_samples,
@@ -129,9 +137,11 @@ def side_by_side(chunk: int, scalar_samples: int, harness_samples: int, rounds: 
 
 def _study_task(start: int, n: int) -> tuple[int, float, float]:
     """A worker's chunk: draw, simulate; (ok rows, seconds, peak RSS [MB])."""
+    from harness.batch import run_chunk
+
     t0 = time.perf_counter()
     C = _coefficients(range(start, start + n))
-    _, out = _batch(_scenario(), C)
+    out = run_chunk(_scenario(), C, np.full(n, MASS))
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
     return int(np.sum(out["status"] == "ok")), time.perf_counter() - t0, rss
 
@@ -154,7 +164,7 @@ def study(samples: int, chunk: int, workers: int) -> dict:
     }
 
 
-def run(chunk: int = 2000, scalar_samples: int = 40, harness_samples: int = 6, rounds: int = 2,
+def run(chunk: int = 2000, scalar_samples: int = 40, harness_samples: int = 6, rounds: int = 3,
         study_samples: int = 100_000, workers: int = 2) -> dict:
     load = os.getloadavg()
     res = {"benchmark": "batch", "side_by_side": side_by_side(chunk, scalar_samples, harness_samples, rounds)}
@@ -180,11 +190,12 @@ def table(res: dict) -> str:
         f"batch benchmark: spline, {MASS:g} kg, spread {SPREAD}, chunk {s['chunk']}, {res['machine']['cores']} cores "
         f"(load {res['machine']['loadavg_start'][0]:.2f} at start); one process, interleaved, best of {s['rounds']}",
         "",
-        f"{'engine':<12}{'samples/s':>12}{'ms/sample':>12}",
-        *(f"{k:<12}{r[k]:>12.1f}{1e3 / r[k]:>12.3f}" for k in ("batch", "reference", "harness")),
+        f"{'engine':<12}{'samples/s':>12}{'ms/sample':>12}{'CPU samples/s':>15}",
+        *(f"{k:<12}{r[k]:>12.1f}{1e3 / r[k]:>12.3f}{s['cpu_rate_per_s'][k]:>15.1f}" for k in ("batch", "reference", "harness")),
         "",
         f"batch / reference: {s['batch_over_reference']:.0f} x; batch / harness: {s['batch_over_harness']:.0f} x "
-        f"(goal {s['goal_batch_over_harness']:.0f} x: {'met' if s['batch_over_harness'] >= GOAL_RATIO else 'NOT met'})",
+        f"(goal {s['goal_batch_over_harness']:.0f} x: {'met' if s['batch_over_harness'] >= GOAL_RATIO else 'NOT met'}); "
+        f"in CPU time of this process: {s['cpu_batch_over_harness']:.0f} x",
         f"largest relative difference of the batch rows from the reference rows: {s['max_relative_difference_batch_vs_reference']:.2e}",
     ]
     if "study" in res:
@@ -208,7 +219,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--chunk", type=int, default=2000, help="samples per batch chunk")
     ap.add_argument("--scalar-samples", type=int, default=40, help="reference-engine samples per round")
     ap.add_argument("--harness-samples", type=int, default=6, help="harness-engine samples per round")
-    ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds; the best counts")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds; the best counts")
     ap.add_argument("--study", type=int, default=100_000, help="samples of the pool study (0: skip it)")
     ap.add_argument("--workers", type=int, default=2, help="processes of the pool study")
 
