@@ -1,0 +1,21 @@
+"""benchmarks/batch_bench.py runs and checks what it measures (no timing asserted)."""
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_batch_bench_small_run_agrees_with_the_reference():
+    from benchmarks import batch_bench
+
+    res = batch_bench.run(chunk=6, scalar_samples=3, harness_samples=1, rounds=1, study_samples=10, workers=2)
+    s = res["side_by_side"]
+    assert s["max_relative_difference_batch_vs_reference"] <= 1e-12
+    assert set(s["rate_per_s"]) == set(s["cpu_rate_per_s"]) == {"batch", "reference", "harness"}
+    assert all(v > 0 for v in s["rate_per_s"].values())
+    st = res["study"]
+    assert st["workers"]["samples"] == st["workers"]["ok"] == 10 and st["one_worker"]["ok"] == 6
+    assert st["workers"]["peak_rss_mb_per_worker"] > 10
+    text = batch_bench.table(res)
+    assert "batch / harness" in text and "study: 10 samples on 2 worker(s)" in text
