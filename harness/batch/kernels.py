@@ -165,10 +165,13 @@ def trig(theta) -> Trig:
 
 
 def update_direction(previous_dp, dp, direction):
-    """actuation.update_direction per sample: +1 where Δp rose, −1 where it fell, else kept."""
+    """actuation.update_direction per sample: +1 where Δp rose, −1 where it fell, else
+    kept (also where a comparison with nan is false both ways, as in the scalar code)."""
 
     def one(prev, new, d):
-        return np.where(new > prev, 1, np.where(new < prev, -1, d))
+        out = (new > prev).view(np.int8) - (new < prev).view(np.int8)  # +1, −1 or 0 (int8)
+        np.copyto(out, d, where=out == 0)
+        return out
 
     return (one(previous_dp[0], dp[0], direction[0]), one(previous_dp[1], dp[1], direction[1]))
 
