@@ -60,9 +60,12 @@ def _rows(seed: int = 1) -> list[dict]:
 
 
 def test_map_cells_count_and_quantiles_as_a_direct_computation():
+    import json
+
     rows = _rows()
     cells = map_cells(rows)
     assert len(cells) == 12
+    assert json.loads(json.dumps(cells)) == cells  # summary.json's "map" as it is
     assert [(c["path"], c["mass_kg"], c["spread"]) for c in cells] == sorted((c["path"], c["mass_kg"], c["spread"]) for c in cells)
     for c in cells:
         mine = [r for r in rows if (r["path"], r["mass"], r["spread"]) == (c["path"], c["mass_kg"], c["spread"])]
