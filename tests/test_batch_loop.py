@@ -244,3 +244,20 @@ def test_a_transient_beyond_the_run_fails_like_the_reference_engine(tmp_path):
     assert [r["status"] for r in stored] == list(out["status"]) == ["failed", "failed"]
     assert [r["error"] for r in stored] == list(out["error"])
     assert "leaves no samples" in out["error"][0]
+
+
+def test_a_grid_chunk_over_several_paths_is_each_paths_chunk():
+    from harness.batch import run_grid_chunk
+
+    bases = {p: scenario_from_dict({"path": {"kind": p}}) for p in ("spline", "circle", "line")}
+    C = draws(9, 4, 0.4)
+    rows_C = np.repeat(C, 3, axis=0)  # sample → path, as a sweep grid orders its rows
+    paths = ["spline", "circle", "line"] * 4
+    M = np.array([10.0, 15.0, 20.0] * 4)
+    grid = run_grid_chunk(bases, paths, rows_C, M)
+    for p in bases:
+        idx = [i for i, q in enumerate(paths) if q == p]
+        alone = run_chunk(bases[p], rows_C[idx], M[idx])
+        for k in (*METRIC_COLUMNS, *FLAG_COLUMNS, "status", "error"):
+            assert list(grid[k][idx]) == list(alone[k]), (p, k)
+    assert len(set(grid["late_error_elbow_rad"])) == 12  # the paths differ

@@ -13,7 +13,7 @@ only); this package is harness code and never goes into an FMU.
 """
 from __future__ import annotations
 
-from .chunk import COEFFICIENT_COLUMNS, OUTCOME_FIELDS, outcome_rows, run_chunk
+from .chunk import COEFFICIENT_COLUMNS, OUTCOME_FIELDS, outcome_rows, run_chunk, run_grid_chunk
 from .loop import BatchLoop, BatchResult, simulate_batch
 
-__all__ = ["COEFFICIENT_COLUMNS", "OUTCOME_FIELDS", "BatchLoop", "BatchResult", "simulate_batch", "run_chunk", "outcome_rows"]
+__all__ = ["COEFFICIENT_COLUMNS", "OUTCOME_FIELDS", "BatchLoop", "BatchResult", "simulate_batch", "run_chunk", "run_grid_chunk", "outcome_rows"]

@@ -10,6 +10,7 @@ per-row dicts the store takes, with the metrics of a failed row left out (NULL).
 from __future__ import annotations
 
 import time
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -18,7 +19,15 @@ from pmarm_models.reference import ClosedLoop
 from .kernels import COEFFICIENT_NAMES
 from .loop import BatchLoop, simulate_batch
 
-__all__ = ["COEFFICIENT_COLUMNS", "METRIC_COLUMNS", "FLAG_COLUMNS", "OUTCOME_FIELDS", "run_chunk", "outcome_rows"]
+__all__ = [
+    "COEFFICIENT_COLUMNS",
+    "METRIC_COLUMNS",
+    "FLAG_COLUMNS",
+    "OUTCOME_FIELDS",
+    "run_chunk",
+    "run_grid_chunk",
+    "outcome_rows",
+]
 
 JOINTS = ("shoulder", "elbow")
 # the sweep store's columns (harness.sweep_store; a test keeps them equal)
@@ -71,6 +80,28 @@ def run_chunk(base, coefficients, masses, record_every: int | None = None) -> di
     out.update(zip(METRIC_COLUMNS, columns))
     out.update((k, res.flags[k].astype(np.int8)) for k in FLAG_COLUMNS)
     out["elapsed_s"] = np.full(n, (time.perf_counter() - t0) / max(n, 1))
+    return out
+
+
+def run_grid_chunk(bases: Mapping[str, object], paths: Sequence[str], coefficients, masses) -> dict[str, np.ndarray]:
+    """run_chunk for a chunk whose rows lie on several paths (a sweep grid's rows go
+    sample → path → mass): one batch per distinct path, results back in row order.
+
+    bases: path label → its Scenario or ClosedLoop; paths: (n,) the row's path label.
+    """
+    paths = np.asarray(paths, dtype=object)
+    C, M = np.asarray(coefficients, dtype=float), np.asarray(masses, dtype=float)
+    n = paths.shape[0]
+    out: dict[str, np.ndarray] | None = None
+    for label in dict.fromkeys(paths.tolist()):
+        idx = np.flatnonzero(paths == label)
+        part = run_chunk(bases[label], C[idx], M[idx])
+        if out is None:
+            out = {k: np.empty(n, dtype=v.dtype) for k, v in part.items()}
+        for k, v in part.items():
+            out[k][idx] = v
+    if out is None:
+        raise ValueError("an empty chunk")
     return out
 
 
