@@ -4,7 +4,8 @@ Samples lie along the arrays' first (only) axis; the time loop runs over the
 communication steps. Layers: :mod:`.kernels` (muscles, pulleys, arm), :mod:`.control`
 (the sliding-mode law), :mod:`.plant` (RK4 under a held command), :mod:`.loop` (the
 closed loop with per-sample failures and the metrics), :mod:`.chunk` (one sweep chunk:
-the outcome columns of its rows). Each kernel repeats the scalar pmarm_models function
+the outcome columns of its rows), :mod:`.maps` and :mod:`.map_plots` (robustness maps
+over (path, mass, spread) and their figures; imported on use, not here). Each kernel repeats the scalar pmarm_models function
 operation by operation; tests/test_batch_kernels.py proves them equal on random inputs
 and tests/test_batch_loop.py the closed loop row by row against the reference.
 
