@@ -6,7 +6,7 @@ the machine's load hits all three alike:
 
 * ``batch``: :func:`harness.batch.run_chunk` on one chunk (default 2,000 samples);
 * ``reference``: pmarm_models.reference.simulate + metrics, one sample after another;
-* ``harness``: harness.run.run_scenario on the three FMUs + summarize, one after another.
+* ``harness``: harness.engines.run_scenario on the three FMUs + summarize, one after another.
 
 Rates are samples per second of wall time and of this process's CPU time (the best
 round counts for each engine; on a loaded machine the CPU ratio is the steadier one);
@@ -35,8 +35,8 @@ SPREAD, SEED, MASS = 0.5, 17, 10.0
 
 
 def _coefficients(ids, spread: float = SPREAD, seed: int = SEED) -> np.ndarray:
-    from harness.sweep import draw_plant
-    from harness.sweep_store import COEFFICIENT_COLUMNS
+    from harness.sweep.plan import draw_plant
+    from harness.sweep.store import COEFFICIENT_COLUMNS
 
     draws = (draw_plant(seed, int(i), spread) for i in ids)
     return np.array([[d[c] for c in COEFFICIENT_COLUMNS] for d in draws])
@@ -68,18 +68,19 @@ def _reference(loops) -> list:
 
 
 def _harness(scenarios) -> None:
-    from harness.run import run_scenario, summarize
+    from harness.engines import run_scenario
+    from harness.results import summarize
 
     for sc in scenarios:
         r = run_scenario(sc, engine="harness")
         if r.error is not None:
             raise RuntimeError(f"harness run failed: {r.error}")
-        summarize(r, sc)
+        summarize(r, sc.closed_loop(), {})
 
 
 def _sample_scenario(sc, row) -> object:
     from harness.scenario import scenario_from_dict
-    from harness.sweep_store import COEFFICIENTS
+    from harness.sweep.store import COEFFICIENTS
 
     d = sc.model_dump(exclude_none=True, exclude={"base_dir"})
     for j, joint in enumerate(("shoulder", "elbow")):
@@ -91,7 +92,7 @@ def side_by_side(chunk: int, scalar_samples: int, harness_samples: int, rounds: 
     """Rates of the three engines, interleaved over ``rounds``."""
     from harness.batch import BatchLoop
     from harness.batch.chunk import METRIC_COLUMNS
-    from harness.run import ensure_fmus
+    from harness.fmu_cache import ensure_fmus
 
     ensure_fmus()  # a build into the cache is not part of any measurement
     sc = _scenario()

@@ -25,7 +25,7 @@ from math import isfinite
 from .actuation import INITIAL_DIRECTION, ActuatorParameters, update_direction
 from .arm import ArmParameters
 from .equilibrium import THETA_EQ, nominal_pressures
-from .errors import NonFiniteStateError, ParameterError
+from .errors import ModelError, NonFiniteStateError, ParameterError
 from .muscle import P_MAX_KPA, P_MIN_KPA, coefficient_set
 from .paths import DesiredPath, joint_reference, make_path
 from .plant import PlantModel, State, rk4_substeps
@@ -116,13 +116,28 @@ COLUMNS = tuple(
 
 def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
     """Run the closed loop; columns: time, the signals of ``pmarm_models.signals``,
-    and e1, e2 (θ − θ*). Raises WorkspaceError / NonFiniteStateError with the time."""
+    and e1, e2 (θ − θ*). Raises WorkspaceError / NonFiniteStateError with the time; the
+    error's ``partial`` holds the columns of the rows computed before it."""
+    rows: list[tuple[float, ...]] = []  # one per t_k, in the order of COLUMNS
+    try:
+        _simulate(loop, rows.append)
+    except ModelError as exc:
+        exc.partial = _columns(rows)
+        raise
+    return _columns(rows)
+
+
+def _columns(rows: list[tuple[float, ...]]) -> dict[str, list[float]]:
+    if not rows:
+        return {name: [] for name in COLUMNS}
+    return {name: list(column) for name, column in zip(COLUMNS, zip(*rows))}
+
+
+def _simulate(loop: ClosedLoop, record) -> None:
     exp, plant, ctrl, model = loop.experiment, loop.plant, loop.controller, loop.model
     arm_ref = plant.arm  # the reference uses the true link lengths (known exactly)
     n, h = exp.n_steps, exp.step
     substeps = rk4_substeps(h, exp.substeps)
-    rows: list[tuple[float, ...]] = []  # one per t_k, in the order of COLUMNS
-    record = rows.append
 
     t0 = exp.time(0)
     p0, ref0 = joint_reference(loop.path, t0, arm_ref)
@@ -166,7 +181,6 @@ def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
             s = plant.step(s, applied, p_dir, h, substeps, held)
         except NonFiniteStateError as exc:
             raise NonFiniteStateError(f"{exc} during the step from t = {t:.6g} s") from None
-    return {name: list(column) for name, column in zip(COLUMNS, zip(*rows))}
 
 
 def metrics(

@@ -1,7 +1,7 @@
 """The batch closed loop (harness.batch) against the reference, row by row.
 
 The rows of a reference-engine sweep (each sample a full pmarm_models.reference run,
-through harness.run.summarize) and the batch engine's rows of the same plants agree in
+through harness.results.summarize) and the batch engine's rows of the same plants agree in
 status, error text and every metric to 1e-12 (relative above 1, absolute below); the
 flags are equal. Failed samples are masked without touching the others.
 """
@@ -15,8 +15,10 @@ import pytest
 from harness.batch import BatchLoop, outcome_rows, run_chunk, simulate_batch
 from harness.batch import chunk as batch_chunk
 from harness.scenario import scenario_from_dict
-from harness.sweep import draw_plant, plan_sweep, run_sweep
-from harness.sweep_store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
+from harness.sweep.execute import run_sweep
+from harness.sweep.plan import draw_plant, plan_sweep
+from sweep_faults import Unstable
+from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
 from pmarm_models.errors import ModelError
 from pmarm_models.paths import SampledPath
 from pmarm_models.reference import Experiment, metrics, paper_loop, simulate
@@ -42,7 +44,7 @@ def reference_row(loop, record_every: int = 1) -> dict:
     try:
         out = simulate(loop)
     except ModelError as exc:
-        return {"status": "failed", "error": f"RunError: {exc}"}
+        return {"status": "failed", "error": str(exc)}
     idx = list(range(0, len(out["time"]), record_every))
     if idx[-1] != len(out["time"]) - 1:
         idx.append(len(out["time"]) - 1)
@@ -80,11 +82,13 @@ def test_batch_rows_equal_the_reference_sweep_rows(tmp_path):
     by the reference-engine sweep; the batch engine recomputes them from the stored
     coefficients and masses in one chunk."""
     plan = plan_sweep(scenario_from_dict({}), 30, 0.9, seed=5, masses="10,20", engine="reference")
-    run_sweep(plan, tmp_path, workers=0, faults={4: "unstable"}, plots=False)
+    run_sweep(plan, tmp_path, workers=0, fault=Unstable(4), plots=False)
     with SweepStore(tmp_path / STORE_NAME) as store:
         stored = store.rows()
     assert len(stored) == 60 and {r["mass"] for r in stored} == {10.0, 20.0}
-    C = np.array([[r[c] for c in COEFFICIENT_COLUMNS] for r in stored])
+    # the store keeps each sample's drawn plant; the fault perturbed sample 4 on the worker
+    C = np.array([[r[c] * (1e3 if (r["sample_id"], c) == (4, "shoulder_F1") else 1.0) for c in COEFFICIENT_COLUMNS]
+                  for r in stored])
     M = np.array([r["mass"] for r in stored])
     rows = outcome_rows(run_chunk(plan.scenario, C, M))
     failed = [r for r in stored if r["status"] == "failed"]
@@ -219,7 +223,7 @@ def test_run_chunk_refuses_what_is_not_a_loop():
 
 def test_a_scenario_with_a_sampled_path_csv_equals_the_reference(tmp_path):
     """The joint reference is the scalar code's, so a CSV path costs nothing extra."""
-    from fmus.parameters import write_path_csv
+    from fmus.path_csv import write_path_csv
 
     t = [k / 10 for k in range(21)]
     write_path_csv(SampledPath(t, [0.3 + 0.1 * v for v in t], [0.3 + 0.05 * v * v for v in t]), tmp_path / "p.csv")
@@ -233,17 +237,15 @@ def test_a_scenario_with_a_sampled_path_csv_equals_the_reference(tmp_path):
         assert_rows_equal(b, reference_row(loop.scalar_loop(i)), i)
 
 
-def test_a_transient_beyond_the_run_fails_like_the_reference_engine(tmp_path):
+def test_a_transient_beyond_the_run_fails_every_sample_and_a_sweep_refuses_it():
+    from harness.errors import SweepError
+
     sc = scenario_from_dict({"experiment": {"transient": 6.0}})
-    plan = plan_sweep(sc, 2, 0.3, seed=1, engine="reference")
-    run_sweep(plan, tmp_path, workers=0, plots=False)
-    with SweepStore(tmp_path / STORE_NAME) as store:
-        stored = store.rows()
-    C = np.array([[r[c] for c in COEFFICIENT_COLUMNS] for r in stored])
-    out = run_chunk(sc, C, np.full(2, 10.0))
-    assert [r["status"] for r in stored] == list(out["status"]) == ["failed", "failed"]
-    assert [r["error"] for r in stored] == list(out["error"])
-    assert "leaves no samples" in out["error"][0]
+    with pytest.raises(SweepError, match="ends within the transient"):
+        plan_sweep(sc, 2, 0.3, seed=1, engine="reference")
+    out = run_chunk(sc, draws(1, 2, 0.3), np.full(2, 10.0))
+    assert list(out["status"]) == ["failed", "failed"]
+    assert all("leaves no samples" in e for e in out["error"])
 
 
 def test_a_grid_chunk_over_several_paths_is_each_paths_chunk():

@@ -139,8 +139,8 @@ def test_a_map_of_batch_rows():
     keeps the bound, not every plant of ±90 %."""
     from harness.batch import outcome_rows, run_chunk
     from harness.scenario import scenario_from_dict
-    from harness.sweep import draw_plant
-    from harness.sweep_store import COEFFICIENT_COLUMNS
+    from harness.sweep.plan import draw_plant
+    from harness.sweep.store import COEFFICIENT_COLUMNS
 
     sc = scenario_from_dict({})
     rows = []

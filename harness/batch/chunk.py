@@ -4,7 +4,7 @@
 base scenario (or closed loop), the (n, 16) drawn coefficients in the sweep store's
 column order (shoulder F0 … B1d, then elbow; :data:`COEFFICIENT_COLUMNS`) and the (n,)
 link masses. It returns the outcome columns of a sweep row (those of
-``harness.sweep._simulate_row``) as arrays; :func:`outcome_rows` turns them into the
+``harness.sweep.worker.simulate_row``) as arrays; :func:`outcome_rows` turns them into the
 per-row dicts the store takes, with the metrics of a failed row left out (NULL).
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 
 from pmarm_models.reference import ClosedLoop
 
-from .kernels import COEFFICIENT_NAMES
+from ..sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS  # the store's columns
 from .loop import BatchLoop, simulate_batch
 
 __all__ = [
@@ -29,18 +29,6 @@ __all__ = [
     "outcome_rows",
 ]
 
-JOINTS = ("shoulder", "elbow")
-# the sweep store's columns (harness.sweep_store; a test keeps them equal)
-COEFFICIENT_COLUMNS = tuple(f"{j}_{c}" for j in JOINTS for c in COEFFICIENT_NAMES)
-METRIC_COLUMNS = (
-    "late_error_shoulder_rad",
-    "late_error_elbow_rad",
-    "max_error_shoulder_rad",
-    "max_error_elbow_rad",
-    "pressure_min_kPa",
-    "pressure_max_kPa",
-)
-FLAG_COLUMNS = ("within_bound", "elbow_error_exceeds_shoulder", "pressures_in_band")
 OUTCOME_FIELDS = ("status", "error", *METRIC_COLUMNS, *FLAG_COLUMNS, "elapsed_s")
 
 
@@ -106,7 +94,7 @@ def run_grid_chunk(bases: Mapping[str, object], paths: Sequence[str], coefficien
 
 
 def outcome_rows(chunk: dict[str, np.ndarray]) -> list[dict]:
-    """The chunk as one outcome dict per row, as harness.sweep._simulate_row returns it:
+    """The chunk as one outcome dict per row, as harness.sweep.worker.simulate_row returns it:
     status, error, elapsed_s, and for an ok row the metrics (float) and flags (int)."""
     rows = []
     for i in range(len(chunk["status"])):

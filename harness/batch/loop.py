@@ -21,7 +21,6 @@ Metrics are those of :func:`pmarm_models.reference.metrics` over the recorded ro
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,9 +38,7 @@ from .control import Model, control_law
 from .kernels import COEFFICIENT_NAMES, Actuator, Arm, Muscles, contractions, trig, update_direction
 from .plant import Plant
 
-__all__ = ["BatchLoop", "BatchResult", "simulate_batch", "RUN_ERROR"]
-
-RUN_ERROR = "RunError"  # how the reference engine's sweep rows name a failed simulation
+__all__ = ["BatchLoop", "BatchResult", "simulate_batch"]
 
 
 @dataclass(frozen=True)
@@ -160,7 +157,7 @@ class _Run:
         """Mark the alive samples in ``bad`` failed at t; message(i) → text."""
         new = np.flatnonzero(bad & self.alive)
         for i in new:
-            self.error[i] = f"{RUN_ERROR}: {message(int(i))}"
+            self.error[i] = message(int(i))  # the reference engine's result.error, word for word
         self.failed_at[new] = t
         self.alive[new] = False
         return new

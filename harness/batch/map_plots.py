@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..result import write_atomic  # noqa: E402
+from ..results import write_atomic  # noqa: E402
 from .maps import QUANTILES  # noqa: E402
 
 __all__ = ["PAPER_POINT", "grid", "plot_heat_map", "plot_quantiles", "save_map_figures"]

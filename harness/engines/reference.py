@@ -30,11 +30,15 @@ def run(request) -> Result:
 
     plant.pressure_in_band is ``pmarm_models.plant.in_band`` of the commanded pressures
     for the Δp the plant applies (the reference's dp_s, dp_e), as the plant FMU reports it.
+    A run that fails (out of reach, non-finite) returns its rows until then, ``error`` set.
     """
+    error = None
     try:
         out = simulate(request.loop)
     except ModelError as exc:
-        raise ScenarioError(str(exc)) from None
+        out, error = getattr(exc, "partial", None), str(exc)
+        if out is None:
+            raise ScenarioError(error) from None
     columns, units = {}, {}
     for inst, table in _TABLES:
         for name, (unit, _) in table.items():
@@ -42,4 +46,5 @@ def run(request) -> Result:
             units[f"{inst}.{name}"] = unit
     columns["plant.pressure_in_band"] = np.asarray(pressure_in_band(request.loop, out["dp_s"], out["dp_e"]))
     order = output_names()
-    return Result(np.asarray(out["time"]), {n: columns[n] for n in order}, {n: units.get(n, "") for n in order}, engine=NAME)
+    return Result(np.asarray(out["time"], dtype=float), {n: columns[n] for n in order},
+                  {n: units.get(n, "") for n in order}, engine=NAME, error=error)
