@@ -11,7 +11,7 @@ TrajectorySource, SlidingModeController and PMArmPlant, wires them as
 * the controller's Δp (``controller.dp_s``, ``controller.dp_e``).
 
 **Start values.** The container's description carries a START entry for every parameter
-of every unit (:func:`fmus.parameters.start_values` of the scenario's loop); the
+of every unit (:func:`fmus.start_values.start_values` of the scenario's loop); the
 container binary sets them with ``fmi2Set*`` on the embedded units after instantiating
 them, before their initialization — the importer's job in FMI 2.0. The embedded units
 are unmodified copies: rewriting only their modelDescription start attributes would not
@@ -116,7 +116,7 @@ def description(loop, sampled_path_file: str | None = None, sequential: bool = F
     Every link is explicit and nothing is exposed automatically; START entries carry
     every parameter of every unit; ``step_size`` is the loop's communication step.
     """
-    from fmus.parameters import start_values
+    from fmus.start_values import start_values
 
     starts = start_values(loop, sampled_path_file=sampled_path_file)
     f = _FILES

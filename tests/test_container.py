@@ -163,7 +163,7 @@ def _sequential_by_hand(loop) -> np.ndarray:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from fmus.parameters import start_values
+    from fmus.start_values import start_values
     from harness.fmu_cache import ensure_fmus
 
     fmus, starts, units = ensure_fmus(), start_values(loop), {}
