@@ -1,21 +1,37 @@
 """Build PMArmPlant.fmu, SlidingModeController.fmu and TrajectorySource.fmu.
 
-Each unit is packed by pythonfmu 0.7 (``FmuBuilder.build_FMU``) with the bundled
-sources of ``pmarm_models`` and the runtime modules of ``fmus`` in its resources
-folder, so it needs nothing on the host but a Python interpreter. pythonfmu writes no
-units, ranges, declared types or InitialUnknowns, so the build then rewrites
-modelDescription.xml from :mod:`fmus.interface` (the same tables the adapters register
-their variables from): UnitDefinitions with SI base-unit exponents, TypeDefinitions,
-a description and a unit on every Real variable, min/max, exact start values, the
-ModelStructure (Outputs and InitialUnknowns with their dependencies) and the
-DefaultExperiment, and sets the capability flags (``needsExecutionTool="false"``,
-``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` true). Every zip is rewritten
-atomically; the files appear in ``out_dir`` only when all three are complete.
+Each unit is an FMI 2.0 co-simulation FMU run by pythonfmu 0.7's binary, packed here
+(not by pythonfmu's builder) so that it travels: its resources hold its own copy of
+``pmarm_models``, of the runtime modules of ``fmus``, of its adapter script and of the
+pure-Python part of ``pythonfmu``, all under names private to the build's sources
+(:mod:`fmus.bundle`), so whatever a host process has imported, each unit runs the code
+it carries and needs nothing on the host but a CPython 3.9+ standard library. The
+adapter is instantiated once at build time to have pythonfmu write the variables;
+pythonfmu writes no units, ranges, declared types or InitialUnknowns, so the build then
+rewrites modelDescription.xml from :mod:`fmus.interface` (the same tables the adapters
+register their variables from): UnitDefinitions with SI base-unit exponents,
+TypeDefinitions, a description and a unit on every Real variable, min/max, exact start
+values, the ModelStructure (Outputs and InitialUnknowns with their dependencies) and
+the DefaultExperiment, and sets the capability flags (``needsExecutionTool="false"``,
+``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` true).
+
+Binaries: pythonfmu's ``linux64`` library behind the native shim (``fmus.native``,
+which finds a libpython for non-Python hosts; ``pmarm_shim.txt`` records the build
+interpreter's libpython, the only build-machine path in the archive) and pythonfmu's
+stock ``win64`` DLL (never run here, no shim); pythonfmu ships nothing else.
+
+Reproducible: the same sources built with the same interpreter give the same bytes (no
+date, the GUID a hash of the content, fixed zip order and timestamps);
+:func:`sha256_of` gives an FMU's hash, :func:`build_key` the cache key of a build
+(sources and interpreter) and :func:`fmu_binding_ok` whether a built FMU's recorded
+libpython still exists. The files appear in ``out_dir`` only when all three are complete.
 
 :func:`variable_table` renders a built FMU's variables as a Markdown table (README).
 """
 from __future__ import annotations
 
+import hashlib
+import importlib
 import math
 import os
 import shutil
@@ -23,27 +39,31 @@ import sys
 import tempfile
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 from lxml import etree
 
 from pmarm_models.errors import ModelError
 from pmarm_models.reference import Experiment
 
-from . import parameters
+from . import bundle, parameters
+from .bundle import BuildError
 from .interface import DECLARED_TYPES, INTERFACES, UNITS, Interface, Variable
 
-__all__ = ["MODELS", "BuildError", "build_fmus", "model_description", "variable_table"]
+__all__ = ["MODELS", "BuildError", "build_fmus", "build_key", "fmu_binding_ok", "model_description",
+           "sha256_of", "variable_table"]
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-# model name -> adapter script (its stem is the module name inside the FMU)
+# model name -> adapter script (its stem, made private, is the slave module inside the FMU)
 MODELS = {
     "PMArmPlant": "pmarm_plant.py",
     "SlidingModeController": "sliding_mode_controller.py",
     "TrajectorySource": "trajectory_source.py",
 }
-RUNTIME_MODULES = ("__init__.py", "_slave.py", "interface.py", "parameters.py")  # of fmus, bundled
+RUNTIME_MODULES = bundle.RUNTIME_MODULES  # of fmus, bundled
 GENERATION_TOOL_SUFFIX = " + pmarm fmus.build"
+BINARIES = {"linux64": ".so", "win64": ".dll"}  # pythonfmu's platforms and library suffixes
 CO_SIMULATION = {  # capability flags, in the order of the FMI 2.0 schema
     "needsExecutionTool": "false",
     "canHandleVariableCommunicationStepSize": "true",
@@ -58,47 +78,33 @@ CO_SIMULATION = {  # capability flags, in the order of the FMI 2.0 schema
 }
 
 
-class BuildError(RuntimeError):
-    """An FMU could not be built; the message says which and why."""
-
-
 def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None = None) -> dict[str, Path]:
     """Build the three FMUs into ``out_dir``; returns {model name: path of the .fmu}.
 
-    native_shim: also install ``fmus.native.shim`` (non-Python hosts); BuildError when
-        that module is not available.
+    native_shim: put ``fmus.native``'s shim in front of pythonfmu's linux64 library
+        (non-Python hosts); BuildError when it cannot be built (no C compiler, no
+        shared libpython for this interpreter).
     path_csv: a ``t,x,y`` CSV copied into TrajectorySource's resources as
         :data:`fmus.parameters.SAMPLED_PATH_FILE` (``path = "sampled"`` reads it).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    csv = None
     if path_csv is not None:
         try:
             parameters.read_path_csv(path_csv)  # refuse a bad CSV now, not in the FMU
         except ModelError as exc:
             raise BuildError(f"path_csv: {exc}") from None
-    install_shim = None
-    if native_shim:
-        try:
-            from .native.shim import install_shim
-        except ImportError as exc:
-            raise BuildError(f"native_shim requested but fmus.native.shim cannot be imported: {exc}") from None
-
+        csv = Path(path_csv).read_bytes()
+    files = bundle.source_files(tuple(MODELS.values()))
+    digest = bundle.sources_digest(files)
+    shim = _shim_parts() if native_shim else None
     work = Path(tempfile.mkdtemp(prefix=".pmarm-build-", dir=out_dir))
     try:
-        bundle = _stage_bundle(work / "bundle")
-        built: dict[str, Path] = {}
+        built = {}
         for model, script in MODELS.items():
-            extra: list[Path] = []
-            if model == "TrajectorySource" and path_csv is not None:
-                csv_dir = work / "csv"
-                csv_dir.mkdir()
-                extra.append(Path(shutil.copyfile(path_csv, csv_dir / parameters.SAMPLED_PATH_FILE)))
-            fmu = _pythonfmu_build(HERE / script, work / model, [bundle / "pmarm_models", bundle / "fmus", *extra])
-            _rewrite_model_description(fmu, INTERFACES[model])
-            if install_shim is not None:
-                install_shim(fmu)
-            built[model] = fmu
+            extra = {f"resources/{parameters.SAMPLED_PATH_FILE}": csv} if model == "TrajectorySource" and csv else {}
+            built[model] = _build_one(model, script, files, digest, extra, shim, work)
         result = {}
         for model, fmu in built.items():
             dest = out_dir / f"{model}.fmu"
@@ -109,66 +115,129 @@ def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _stage_bundle(dest: Path) -> Path:
-    """dest/pmarm_models (all sources) and dest/fmus (the runtime modules only)."""
-    pm = dest / "pmarm_models"
-    pm.mkdir(parents=True)
-    for f in sorted((ROOT / "pmarm_models").glob("*.py")):
-        shutil.copy2(f, pm / f.name)
-    fm = dest / "fmus"
-    fm.mkdir()
-    for name in RUNTIME_MODULES:
-        shutil.copy2(HERE / name, fm / name)
-    return dest
-
-
-def _pythonfmu_build(script: Path, dest: Path, project_files: list[Path]) -> Path:
-    """pythonfmu's builder on a private copy of ``script``, leaving sys.path and
-    sys.modules as they were (the builder inserts the script's folder and imports it)."""
-    from pythonfmu import FmuBuilder
-
-    src = dest / "src"
-    src.mkdir(parents=True)
-    shutil.copy2(script, src / script.name)
-    saved_path = list(sys.path)
-    stem = script.stem
+def _shim_parts() -> tuple[bytes, str]:
+    """(the compiled shim, the marker text recording this interpreter's libpython)."""
     try:
-        fmu = FmuBuilder.build_FMU(
-            src / script.name,
-            dest=dest,
-            project_files=project_files,
-            needsExecutionTool=False,
-            canGetAndSetFMUstate=True,
-            canSerializeFMUstate=True,
-        )
-    except Exception as exc:  # the builder raises bare Exceptions and AssertionErrors
-        raise BuildError(f"pythonfmu could not build {script.name}: {type(exc).__name__}: {exc}") from exc
+        from .native import shim
+    except ImportError as exc:
+        raise BuildError(f"native_shim requested but fmus.native.shim cannot be imported: {exc}") from None
+    with tempfile.TemporaryDirectory(prefix="pmarm-shim-") as tmp:
+        try:
+            so = shim.build_shim(Path(tmp) / "shim.so").read_bytes()
+            marker = shim.marker_text(shim.python_config(sys.executable))
+        except shim.ShimBuildError as exc:
+            raise BuildError(f"native shim: {exc}") from None
+    return so, marker
+
+
+def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, extra: dict[str, bytes],
+               shim: tuple[bytes, str] | None, work: Path) -> Path:
+    """One .fmu in ``work``: bundle, modelDescription.xml, binaries, content GUID."""
+    entries = {**bundle.bundle_entries(files, digest, script), **extra}
+    pythonfmu_xml = _pythonfmu_description(entries, digest, script, work / model)
+    xml = model_description(pythonfmu_xml, INTERFACES[model], guid=bundle.GUID_PLACEHOLDER)
+    model_id = etree.fromstring(xml).find("CoSimulation").get("modelIdentifier")
+    entries.update(_binaries(model_id, shim))
+    entries["modelDescription.xml"] = xml
+    guid = bundle.content_guid(entries)
+    entries["modelDescription.xml"] = xml.replace(f'guid="{bundle.GUID_PLACEHOLDER}"'.encode(), f'guid="{guid}"'.encode(), 1)
+    libraries = frozenset(n for n in entries if n.startswith("binaries/") and n.endswith((".so", ".dll")))
+    return bundle.write_fmu(work / f"{model}.fmu", entries, executables=libraries)
+
+
+def _binaries(model_id: str, shim: tuple[bytes, str] | None) -> dict[str, bytes]:
+    """binaries/<platform>/<model_id><suffix> of pythonfmu, linux64 behind the shim."""
+    src = bundle.pythonfmu_dir() / "resources" / "binaries"
+    out = {}
+    for platform, suffix in BINARIES.items():
+        libs = sorted((src / platform).glob(f"*{suffix}"))
+        if len(libs) != 1:
+            raise BuildError(f"pythonfmu ships {len(libs)} {platform} libraries in {src / platform}, expected 1")
+        out[f"binaries/{platform}/{model_id}{suffix}"] = libs[0].read_bytes()
+    if shim is not None:
+        from .native.shim import shim_entries
+
+        so, marker = shim
+        out.update(shim_entries(model_id, out[f"binaries/linux64/{model_id}.so"], so, marker))
+    return out
+
+
+def _pythonfmu_description(entries: dict[str, bytes], digest: str, script: str, dest: Path) -> bytes:
+    """pythonfmu's modelDescription.xml of the slave in ``entries``, imported from a copy
+    of its resources as the binary does; sys.path and sys.modules are left as they were."""
+    resources = dest / "resources"
+    for name, data in entries.items():
+        if name.startswith("resources/"):
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            (dest / name).write_bytes(data)
+    module = bundle.slave_module_name(digest, script)
+    module_prefix = f"_pmarm_{digest[:12]}_"
+    saved_path, before = list(sys.path), set(sys.modules)
+    sys.path.insert(0, str(resources))
+    try:
+        slave = importlib.import_module(module)
+        base = importlib.import_module(bundle.module_names(digest)["pythonfmu"]).Fmi2Slave
+        classes = [c for c in vars(slave).values()
+                   if isinstance(c, type) and issubclass(c, base) and c.__module__ == module]
+        if len(classes) != 1:
+            raise BuildError(f"{script} defines {len(classes)} Fmi2Slave classes, expected 1")
+        instance = classes[0](instance_name="dummyInstance", resources=str(resources))
+        return ElementTree.tostring(instance.to_xml(), "UTF-8")
+    except BuildError:
+        raise
+    except Exception as exc:  # the model's or pythonfmu's errors, whatever they are
+        raise BuildError(f"{script}: the bundled slave cannot be instantiated: {type(exc).__name__}: {exc}") from exc
     finally:
         sys.path[:] = saved_path
-        sys.modules.pop(stem, None)
-    return Path(fmu)
+        for name in set(sys.modules) - before:
+            if name.startswith(module_prefix):
+                del sys.modules[name]
 
 
-def _rewrite_model_description(fmu: Path, iface: Interface) -> None:
-    """Replace modelDescription.xml inside ``fmu`` (atomically: temporary zip, then rename)."""
-    with zipfile.ZipFile(fmu) as z:
-        entries = [(info, z.read(info)) for info in z.infolist()]
-    names = [info.filename for info, _ in entries]
-    if "modelDescription.xml" not in names:
-        raise BuildError(f"{fmu.name}: pythonfmu wrote no modelDescription.xml")
-    xml = model_description(dict(zip(names, (d for _, d in entries)))["modelDescription.xml"], iface)
-    tmp = fmu.with_name(f".{fmu.name}.tmp")
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            for info, data in entries:
-                out = zipfile.ZipInfo(info.filename, date_time=info.date_time)
-                out.external_attr = info.external_attr
-                out.compress_type = zipfile.ZIP_DEFLATED
-                z.writestr(out, xml if info.filename == "modelDescription.xml" else data)
-        os.replace(tmp, fmu)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+def build_key(path_csv: Path | None = None, native_shim: bool = True) -> str:
+    """The cache key of a build (16 hex digits): a hash of everything that goes into the
+    FMUs (the bundled sources, pythonfmu's binaries, the build and shim code, the path
+    CSV, the shim flag) and of the interpreter that builds them: its version, the real
+    path of sys.executable and of the libpython the shim records."""
+    files = bundle.source_files(tuple(MODELS.values()))
+    for path in sorted([HERE / "build.py", HERE / "bundle.py", *(HERE / "native").rglob("*.[ch]"),
+                        HERE / "native" / "shim.py"]):
+        files[f"build/{path.relative_to(HERE).as_posix()}"] = path.read_bytes()
+    src = bundle.pythonfmu_dir() / "resources" / "binaries"
+    for platform, suffix in BINARIES.items():
+        for lib in sorted((src / platform).glob(f"*{suffix}")):
+            files[f"binaries/{platform}/{lib.name}"] = lib.read_bytes()
+    libpython = ""
+    if native_shim:
+        from .native.shim import ShimBuildError, python_config
+
+        try:
+            libpython = python_config(sys.executable)["libpython"]
+        except ShimBuildError:
+            libpython = "(none)"  # the build itself will say why
+    interpreter = "\0".join((sys.version, os.path.realpath(sys.executable), os.path.realpath(libpython)
+                              if libpython.startswith("/") else libpython))
+    csv = Path(path_csv).read_bytes() if path_csv is not None else b""
+    extra = b"\0".join((interpreter.encode(), b"shim" if native_shim else b"no shim", csv))
+    return bundle.sources_digest(files, extra)[:16]
+
+
+def fmu_binding_ok(fmu_path: Path) -> bool:
+    """False when the FMU's shim records a libpython that no longer exists (an FMU
+    without the shim is bound to no interpreter: True)."""
+    from .native.shim import recorded_libpython
+
+    recorded = recorded_libpython(Path(fmu_path))
+    return recorded is None or os.path.exists(recorded)
+
+
+def sha256_of(path: Path) -> str:
+    """The sha256 (hex) of a file, e.g. a built FMU."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _num(v: float | int) -> str:
@@ -209,9 +278,10 @@ def _check_against_pythonfmu(sv: etree._Element, v: Variable, model: str) -> Non
         raise BuildError(f"{model}: variable {v.name}: the FMU starts at {got!r}, the interface says {v.start!r}")
 
 
-def model_description(pythonfmu_xml: bytes, iface: Interface) -> bytes:
-    """The complete modelDescription.xml for ``iface`` from the one pythonfmu wrote
-    (its guid, date, log categories and value references are kept)."""
+def model_description(pythonfmu_xml: bytes, iface: Interface, guid: str | None = None) -> bytes:
+    """The complete modelDescription.xml for ``iface`` from the one pythonfmu wrote (its
+    log categories and value references are kept; its guid unless ``guid`` is given;
+    its generationDateAndTime is dropped, so that a build is reproducible)."""
     src = etree.fromstring(pythonfmu_xml, etree.XMLParser(remove_blank_text=True))
     model = iface.model_name
     svs = src.find("ModelVariables").findall("ScalarVariable")
@@ -223,14 +293,14 @@ def model_description(pythonfmu_xml: bytes, iface: Interface) -> bytes:
             raise BuildError(f"{model}: variable {v.name} has value reference {sv.get('valueReference')}, expected {i}")
 
     root = etree.Element("fmiModelDescription")
-    for attr in ("fmiVersion", "modelName", "guid"):
+    for attr in ("fmiVersion", "modelName"):
         root.set(attr, src.get(attr))
+    root.set("guid", guid if guid is not None else src.get("guid"))
     root.set("description", iface.description)
     for attr in ("author", "version", "license"):
         if src.get(attr) is not None:
             root.set(attr, src.get(attr))
     root.set("generationTool", (src.get("generationTool") or "PythonFMU") + GENERATION_TOOL_SUFFIX)
-    root.set("generationDateAndTime", src.get("generationDateAndTime"))
     root.set("variableNamingConvention", "structured")
     root.set("numberOfEventIndicators", "0")
 

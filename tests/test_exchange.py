@@ -489,7 +489,7 @@ def test_validate_built_fmus(fmus):
 
 
 def _truncate(xml: bytes) -> bytes:
-    return xml[: len(xml) // 2]
+    return xml[: xml.rindex(b">", 0, len(xml) // 2) + 1]  # cut after a tag, not inside a value
 
 
 def _bad_causality(xml: bytes) -> bytes:

@@ -747,12 +747,13 @@ def test_closed_loop_equals_the_reference(unit, case, coupling):
 
 @pytest.mark.integration
 def test_the_bundle_runs_in_a_clean_interpreter_and_imports_only_the_stdlib(built_fmus, tmp_path):
-    allowed = set(sys.stdlib_module_names) | {"pmarm_models", "fmus", "pythonfmu"}
     for model, fmu in built_fmus.items():
         with zipfile.ZipFile(fmu) as z:
-            sources = [n for n in z.namelist() if n.startswith("resources/") and n.endswith(".py")
-                       and not n.startswith("resources/pythonfmu/")]
-            local = {Path(n).stem for n in sources if n.count("/") == 1}
+            sources = [n for n in z.namelist() if n.startswith("resources/") and n.endswith(".py")]
+            # the FMU's own top-level modules and packages: all private (fmus.bundle)
+            local = {Path(n).stem if n.count("/") == 1 else n.split("/")[1] for n in sources}
+            assert all(name.startswith("_pmarm_") for name in local), local
+            allowed = set(sys.stdlib_module_names)
             for name in sources:
                 for node in ast.walk(ast.parse(z.read(name))):
                     mods = []
@@ -782,9 +783,10 @@ for fmu in sys.argv[1:]:
     out[md.modelName] = f.getReal(vrs)
     f.terminate()
     f.freeInstance()
-files = {m: sys.modules[m].__file__ for m in ("pmarm_models", "fmus")}
-out["bundled"] = all(any(p.startswith(d) for d in dirs) for p in files.values())
+files = {m: mod.__file__ for m, mod in sys.modules.items() if m.startswith("_pmarm_")}
+out["bundled"] = bool(files) and all(any(p.startswith(d) for d in dirs) for p in files.values())
 out["files"] = files
+out["public"] = [m for m in ("pmarm_models", "fmus", "pythonfmu") if m in sys.modules]
 print(json.dumps(out))
 """
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
@@ -793,6 +795,7 @@ print(json.dumps(out))
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["bundled"], out["files"]
+    assert out["public"] == [], "the FMUs imported modules under public names"
     for model in MODELS:
         assert all(math.isfinite(v) for v in out[model])
 

@@ -10,13 +10,23 @@
  * fmi2Instantiate it
  *   1. checks whether Python is already in the process
  *      (dlsym(RTLD_DEFAULT, "Py_IsInitialized")); if so it does nothing else,
- *   2. otherwise dlopens libpython RTLD_NOW|RTLD_GLOBAL (path recorded at
- *      build time, overridable with $PMARM_LIBPYTHON) and, if the interpreter
- *      is not initialized yet, points the embedded interpreter at the build
- *      interpreter: PYTHONHOME (unless the user set it) and the recorded
- *      site-packages appended to PYTHONPATH,
+ *   2. otherwise looks for a CPython 3.9+ shared library, in this order:
+ *      $PMARM_LIBPYTHON (if set, nothing else is tried); the libpython recorded
+ *      at build time (the libpython= line of PMARM_MARKER_NAME beside the shim)
+ *      if it exists; the one of the python3 on PATH (asked for its sysconfig
+ *      LIBDIR/INSTSONAME); the standard names libpython3.13.so.1.0 ...
+ *      libpython3.9.so.1.0 (the dynamic loader's search path).  A candidate is
+ *      taken only if it is Python 3.9 or later and, unless the user set
+ *      PYTHONHOME, its standard library is found under the prefix of the file
+ *      actually loaded (prefix/lib[64][/<multiarch>]/libpython... ->
+ *      prefix/lib[64]/python3.X/os.py); then it is made global (RTLD_GLOBAL)
+ *      and PYTHONHOME is set to that prefix (never when the user set it).  The
+ *      recorded site-packages (site_packages= line, install_shim's option) are
+ *      appended to PYTHONPATH only when the recorded libpython is the one loaded,
  *   3. dlopens pythonfmu's original library, kept beside the shim under
  *      PMARM_ORIGINAL_NAME, and forwards every FMI 2.0 co-simulation call.
+ * When no candidate is usable, fmi2Instantiate returns NULL after logging one
+ * line that says what was tried and how to fix it.
  * Nothing is ever unloaded (see release_python_state for the exit path).
  *
  * Statuses. pythonfmu 0.7 turns any Python exception of one instance into
@@ -28,35 +38,32 @@
  * instance without entering pythonfmu, and makes its fmi2FreeInstance safe
  * (the broken instance is left to the process, a small leak).
  *
- * Build (see shim.py):
- *   cc -shared -fPIC -O2 -fvisibility=hidden -Ifmi2 \
- *      -DPMARM_LIBPYTHON='"..."' -DPMARM_PYTHONHOME='"..."' \
- *      -DPMARM_SITE_PACKAGES='"..."' pmarm_shim.c -o shim.so \
+ * Build (see shim.py; the library is the same for every interpreter):
+ *   cc -shared -fPIC -O2 -fvisibility=hidden -Ifmi2 pmarm_shim.c -o shim.so \
  *      -Wl,-z,nodelete -ldl -pthread
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
 #include <pthread.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 
-#ifndef PMARM_LIBPYTHON
-#define PMARM_LIBPYTHON "libpython3.so"
-#endif
-#ifndef PMARM_PYTHONHOME
-#define PMARM_PYTHONHOME ""
-#endif
-#ifndef PMARM_SITE_PACKAGES
-#define PMARM_SITE_PACKAGES ""
+#ifndef PMARM_MARKER_NAME
+#define PMARM_MARKER_NAME "pmarm_shim.txt"
 #endif
 #ifndef PMARM_ORIGINAL_NAME
 #define PMARM_ORIGINAL_NAME "pythonfmu-export.so"
 #endif
 
 #define PMARM_OVERRIDE_VAR "PMARM_LIBPYTHON"
+#define PMARM_MIN_MINOR 9  /* oldest CPython 3.x taken */
+#define PMARM_MAX_MINOR 13 /* newest standard soname tried */
+#define PMARM_PATH_MAX 4096
 
 /* Co-simulation functions returning fmi2Status: X(name, params, args). */
 #define PMARM_STATUS_FUNCTIONS(X)                                                              \
@@ -160,7 +167,9 @@ static void forget_broken(fmi2Component c)
 static int loaded;            /* 1 once the original library is usable */
 static int embedded;          /* 1 if this shim set up the embedded interpreter */
 static void* original;        /* dlopen handle of the original library (kept) */
-static char load_error[2048]; /* reason when loaded == 0 */
+static char load_error[8192]; /* reason when loaded == 0 */
+static char loaded_lib[PMARM_PATH_MAX]; /* real path of the libpython this shim loaded */
+static char recorded_lib[PMARM_PATH_MAX]; /* the libpython= hint, "" if none */
 
 /* Directory containing this shim (with trailing '/'), found via dladdr. */
 static int shim_dir(char* buf, size_t size)
@@ -191,44 +200,184 @@ static void append_path_env(const char* name, const char* dir)
     free(value);
 }
 
-/* Make libpython's symbols global and prepare the interpreter's home. */
+/* Append printf-formatted text to load_error (truncated when full). */
+static void note(const char* fmt, ...) __attribute__((format(printf, 1, 2)));
+static void note(const char* fmt, ...)
+{
+    size_t used = strlen(load_error);
+    if (used + 1 >= sizeof load_error) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(load_error + used, sizeof load_error - used, fmt, ap);
+    va_end(ap);
+}
+
+/* The value of the line `key=value` of PMARM_MARKER_NAME beside the shim; 0 if found. */
+static int read_marker(const char* key, char* buf, size_t size)
+{
+    char path[PMARM_PATH_MAX], line[PMARM_PATH_MAX];
+    if (shim_dir(path, sizeof path - strlen(PMARM_MARKER_NAME)) != 0) return -1;
+    strcat(path, PMARM_MARKER_NAME);
+    FILE* f = fopen(path, "r");
+    if (!f) return -1;
+    size_t n = strlen(key);
+    int found = -1;
+    while (found != 0 && fgets(line, sizeof line, f)) {
+        if (strncmp(line, key, n) == 0 && line[n] == '=') {
+            line[strcspn(line, "\r\n")] = '\0';
+            snprintf(buf, size, "%s", line + n + 1);
+            found = 0;
+        }
+    }
+    fclose(f);
+    return found;
+}
+
+/* The prefix (sys.prefix) of a CPython 3.minor whose library is the real path `lib`:
+ * lib is prefix/lib[64]/libpython... or prefix/lib[64]/<multiarch>/libpython..., and
+ * prefix/lib[64]/python3.minor/os.py must exist.  0 if found. */
+static int derive_home(const char* lib, int minor, char* home, size_t size)
+{
+    char dir[PMARM_PATH_MAX], probe[PMARM_PATH_MAX + 64];
+    snprintf(dir, sizeof dir, "%s", lib);
+    char* cut = strrchr(dir, '/');
+    if (!cut) return -1;
+    *cut = '\0'; /* the library's folder */
+    for (int up = 0; up < 2; ++up) {
+        cut = strrchr(dir, '/');
+        if (!cut) return -1;
+        int is_lib = strcmp(cut + 1, "lib") == 0 || strcmp(cut + 1, "lib64") == 0;
+        *cut = '\0'; /* one level up */
+        if (!is_lib) continue;
+        static const char* const libdirs[] = {"lib", "lib64"};
+        for (size_t i = 0; i < sizeof libdirs / sizeof *libdirs; ++i) {
+            snprintf(probe, sizeof probe, "%s/%s/python3.%d/os.py", dir, libdirs[i], minor);
+            if (access(probe, R_OK) == 0) {
+                snprintf(home, size, "%s", *dir ? dir : "/");
+                return 0;
+            }
+        }
+        return -1;
+    }
+    return -1;
+}
+
+/* Load candidate `lib` (found by `origin`) if it is usable: 0 when it is loaded
+ * RTLD_GLOBAL and the interpreter's home is set, else -1 with the reason noted. */
+static int try_libpython(const char* lib, const char* origin)
+{
+    void* handle = dlopen(lib, RTLD_NOW | RTLD_LOCAL);
+    if (!handle) {
+        const char* why = dlerror();
+        note(" %s '%s': %s;", origin, lib, why ? why : "cannot be loaded");
+        return -1;
+    }
+    const char* (*get_version)(void) = NULL;
+    int (*is_initialized)(void) = NULL;
+    *(void**)&get_version = dlsym(handle, "Py_GetVersion"); /* POSIX cast idiom */
+    *(void**)&is_initialized = dlsym(handle, "Py_IsInitialized");
+    int major = 0, minor = 0;
+    if (!get_version || !is_initialized || sscanf(get_version(), "%d.%d", &major, &minor) != 2) {
+        note(" %s '%s': not a Python library;", origin, lib);
+        dlclose(handle);
+        return -1;
+    }
+    if (major != 3 || minor < PMARM_MIN_MINOR) {
+        note(" %s '%s': Python %d.%d, 3.%d or later is needed;", origin, lib, major, minor, PMARM_MIN_MINOR);
+        dlclose(handle);
+        return -1;
+    }
+    char real[PMARM_PATH_MAX], home[PMARM_PATH_MAX] = "";
+    Dl_info info;
+    if (!dladdr(*(void**)&is_initialized, &info) || !info.dli_fname || !realpath(info.dli_fname, real))
+        snprintf(real, sizeof real, "%s", lib);
+    const char* user_home = getenv("PYTHONHOME");
+    int set_home = !is_initialized() && !(user_home && *user_home);
+    if (set_home && derive_home(real, minor, home, sizeof home) != 0) {
+        note(" %s '%s' (Python 3.%d): no standard library lib/python3.%d/os.py under its prefix "
+             "(set PYTHONHOME to its prefix if it lives elsewhere);", origin, real, minor, minor);
+        dlclose(handle);
+        return -1;
+    }
+    if (!dlopen(lib, RTLD_NOW | RTLD_NOLOAD | RTLD_GLOBAL)) { /* make its symbols global */
+        const char* why = dlerror();
+        note(" %s '%s': cannot be made global: %s;", origin, lib, why ? why : "unknown error");
+        dlclose(handle);
+        return -1;
+    }
+    snprintf(loaded_lib, sizeof loaded_lib, "%s", real);
+    if (!is_initialized()) {
+        /* pythonfmu calls Py_Initialize itself; it reads these variables. */
+        char rec[PMARM_PATH_MAX], site[PMARM_PATH_MAX];
+        if (set_home) setenv("PYTHONHOME", home, 1);
+        if (*recorded_lib && realpath(recorded_lib, rec) && strcmp(rec, real) == 0
+            && read_marker("site_packages", site, sizeof site) == 0 && *site)
+            append_path_env("PYTHONPATH", site);
+        embedded = 1;
+    }
+    return 0; /* both handles are kept for the life of the process */
+}
+
+/* The libpython of the python3 on PATH, asked for its sysconfig. */
+static int try_path_python(void)
+{
+    FILE* p = popen("python3 -I -c 'import os, sysconfig as s; v = s.get_config_var; "
+                    "c = [os.path.join(d, n) for d in (v(\"LIBDIR\"), v(\"LIBPL\")) "
+                    "for n in (v(\"INSTSONAME\"), v(\"LDLIBRARY\")) if d and n and \".so\" in n]; "
+                    "print(\"\\n\".join(x for x in c if os.path.isfile(x)))' 2>/dev/null",
+                    "r");
+    if (!p) {
+        note(" python3 on PATH: cannot be run;");
+        return -1;
+    }
+    char line[PMARM_PATH_MAX];
+    int any = 0, ok = -1;
+    while (fgets(line, sizeof line, p)) {
+        line[strcspn(line, "\r\n")] = '\0';
+        if (!*line || ok == 0) continue; /* read to the end, then pclose */
+        any = 1;
+        ok = try_libpython(line, "python3 on PATH");
+    }
+    pclose(p);
+    if (!any) note(" python3 on PATH: none, or it has no shared libpython;");
+    return ok;
+}
+
+/* Make a libpython's symbols global and prepare the interpreter's home. */
 static int load_python(void)
 {
     if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) return 0; /* Python host: nothing to do */
 
+    snprintf(load_error, sizeof load_error,
+             "pmarm shim: no usable Python library (CPython 3.%d or later, shared libpython) found. Tried:",
+             PMARM_MIN_MINOR);
+    if (read_marker("libpython", recorded_lib, sizeof recorded_lib) != 0) recorded_lib[0] = '\0';
     const char* lib = getenv(PMARM_OVERRIDE_VAR);
-    const char* origin = "recorded at build time";
     if (lib && *lib) {
-        origin = "from $" PMARM_OVERRIDE_VAR;
-    } else {
-        lib = PMARM_LIBPYTHON;
-    }
-    void* handle = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
-    if (!handle) {
-        const char* why = dlerror();
-        snprintf(load_error, sizeof load_error,
-                 "pmarm shim: cannot load the Python library '%s' (%s): %s. "
-                 "Set %s to the path of a shared libpython3 to override.",
-                 lib, origin, why ? why : "unknown error", PMARM_OVERRIDE_VAR);
+        if (try_libpython(lib, "from $" PMARM_OVERRIDE_VAR) == 0) return 0;
+        note(" (nothing else is tried while $%s is set). Fix: set %s to the path of a shared "
+             "libpython3.X.so.1.0 of CPython 3.%d or later, or unset it.",
+             PMARM_OVERRIDE_VAR, PMARM_OVERRIDE_VAR, PMARM_MIN_MINOR);
         return -1;
     }
-
-    int (*is_initialized)(void) = NULL;
-    *(void**)&is_initialized = dlsym(handle, "Py_IsInitialized"); /* POSIX cast idiom */
-    if (!is_initialized) {
-        snprintf(load_error, sizeof load_error,
-                 "pmarm shim: '%s' (%s) is not a Python library (no Py_IsInitialized). "
-                 "Set %s to the path of a shared libpython3 to override.",
-                 lib, origin, PMARM_OVERRIDE_VAR);
-        return -1;
+    note(" $%s: not set;", PMARM_OVERRIDE_VAR);
+    if (!*recorded_lib) {
+        note(" recorded at build time: no libpython line in %s;", PMARM_MARKER_NAME);
+    } else if (access(recorded_lib, F_OK) != 0) {
+        note(" recorded at build time '%s': no such file;", recorded_lib);
+    } else if (try_libpython(recorded_lib, "recorded at build time") == 0) {
+        return 0;
     }
-    if (!is_initialized()) {
-        /* pythonfmu calls Py_Initialize itself; it reads these variables. */
-        if (*PMARM_PYTHONHOME && !getenv("PYTHONHOME")) setenv("PYTHONHOME", PMARM_PYTHONHOME, 1);
-        if (*PMARM_SITE_PACKAGES) append_path_env("PYTHONPATH", PMARM_SITE_PACKAGES);
-        embedded = 1;
+    if (try_path_python() == 0) return 0;
+    for (int minor = PMARM_MAX_MINOR; minor >= PMARM_MIN_MINOR; --minor) {
+        char soname[32];
+        snprintf(soname, sizeof soname, "libpython3.%d.so.1.0", minor);
+        if (try_libpython(soname, "standard name") == 0) return 0;
     }
-    return 0; /* the handle is kept for the life of the process */
+    note(" Fix: install CPython 3.%d or later with its shared library (Debian/Ubuntu: apt-get install "
+         "libpython3.11), or set %s to the path of a libpython3.X.so.1.0.",
+         PMARM_MIN_MINOR, PMARM_OVERRIDE_VAR);
+    return -1;
 }
 
 /*
@@ -328,9 +477,9 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         const char* path = getenv("PYTHONPATH");
         functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
                           "pmarm shim: pythonfmu could not instantiate the model; often a module "
-                          "it imports is missing for the embedded Python (PYTHONHOME=%s, "
+                          "it imports is missing for the embedded Python (libpython %s, PYTHONHOME=%s, "
                           "PYTHONPATH=%s; .pth files there are not read)",
-                          home ? home : "", path ? path : "");
+                          loaded_lib, home ? home : "", path ? path : "");
     }
     return c;
 }

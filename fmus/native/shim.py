@@ -3,15 +3,17 @@
 pythonfmu's FMU binary needs the Python C API to be present in the host
 process already, so non-Python hosts (ecos CLI, FMI Compliance Checker, plain
 C programs) fail with ``undefined symbol: _Py_NoneStruct``.  ``install_shim``
-compiles ``pmarm_shim.c`` for one Python interpreter and rewrites the FMU so
-that ``binaries/linux64/<modelIdentifier>.so`` is the shim, which loads that
-interpreter's libpython and then forwards to pythonfmu's original library,
-kept in the FMU as ``binaries/linux64/pythonfmu-export.so``.
+compiles ``pmarm_shim.c`` and rewrites the FMU so that
+``binaries/linux64/<modelIdentifier>.so`` is the shim, which finds and loads a
+libpython (see pmarm_shim.c for the search order) and then forwards to
+pythonfmu's original library, kept as ``binaries/linux64/pythonfmu-export.so``.
+``binaries/linux64/pmarm_shim.txt`` records the libpython of the interpreter
+the FMU was built with, the first one the shim tries after $PMARM_LIBPYTHON.
 
 Usage::
 
     from fmus.native.shim import install_shim
-    install_shim(Path("Model.fmu"))            # for sys.executable
+    install_shim(Path("Model.fmu"))            # records sys.executable's libpython
     install_shim(Path("Model.fmu"), "/usr/bin/python3")
 """
 
@@ -27,7 +29,8 @@ import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 
-__all__ = ["ShimBuildError", "install_shim", "has_shim", "python_config", "build_shim"]
+__all__ = ["ShimBuildError", "install_shim", "has_shim", "python_config", "build_shim", "marker_text",
+           "shim_entries", "recorded_libpython"]
 
 HERE = pathlib.Path(__file__).resolve().parent
 SHIM_SOURCE = HERE / "pmarm_shim.c"
@@ -114,21 +117,53 @@ def _c_string(value: str) -> str:
     return json.dumps(value, ensure_ascii=False)  # JSON escapes (\\, \") are valid in C
 
 
-def build_shim(output: pathlib.Path, config: dict) -> pathlib.Path:
-    """Compile pmarm_shim.c for ``config`` (from :func:`python_config`) into ``output``."""
+def build_shim(output: pathlib.Path, config: dict | None = None) -> pathlib.Path:
+    """Compile pmarm_shim.c into ``output``. The library is the same for every
+    interpreter (it reads the recorded one from MARKER_NAME beside it at run time);
+    ``config`` is accepted for compatibility and unused. The compiler runs in this
+    folder on relative names, so no build-machine path ends up in the binary."""
     cmd = [
         _find_compiler(), "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden",
-        f"-I{FMI2_HEADERS}",
-        f"-DPMARM_LIBPYTHON={_c_string(config['libpython'])}",
-        f"-DPMARM_PYTHONHOME={_c_string(config['pythonhome'])}",
-        f"-DPMARM_SITE_PACKAGES={_c_string(config['site_packages'])}",
-        f"-DPMARM_ORIGINAL_NAME={_c_string(ORIGINAL_NAME)}",
-        str(SHIM_SOURCE), "-o", str(output), "-Wl,-z,nodelete", "-ldl", "-pthread",
+        "-Ifmi2", f"-DPMARM_ORIGINAL_NAME={_c_string(ORIGINAL_NAME)}",
+        f"-DPMARM_MARKER_NAME={_c_string(MARKER_NAME)}",
+        SHIM_SOURCE.name, "-o", str(pathlib.Path(output).resolve()), "-Wl,-z,nodelete", "-ldl", "-pthread",
     ]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=HERE)
     if proc.returncode != 0:
         raise ShimBuildError(f"compiling the shim failed ({' '.join(cmd)}):\n{proc.stderr}")
     return output
+
+
+def marker_text(config: dict, site_packages: bool = False) -> str:
+    """The content of MARKER_NAME: ``libpython=`` (the hint the shim tries after
+    $PMARM_LIBPYTHON), ``version=`` and, with ``site_packages``, ``site_packages=``
+    (appended to PYTHONPATH when the recorded libpython is the one loaded)."""
+    keys = ("libpython", "version", "site_packages") if site_packages else ("libpython", "version")
+    return "".join(f"{k}={config[k]}\n" for k in keys)
+
+
+def shim_entries(model_id: str, original: bytes, shim_so: bytes, marker: str) -> dict[str, bytes]:
+    """The linux64 entries of a shimmed FMU: {archive name: bytes}."""
+    if b"Py_IsInitialized" not in original:
+        raise ShimBuildError(f"{model_id}: the library to wrap is not pythonfmu's (no Python symbols)")
+    return {
+        f"{PLATFORM_DIR}/{model_id}.so": shim_so,
+        f"{PLATFORM_DIR}/{ORIGINAL_NAME}": original,
+        f"{PLATFORM_DIR}/{MARKER_NAME}": marker.encode(),
+    }
+
+
+def recorded_libpython(fmu_path: pathlib.Path) -> str | None:
+    """The ``libpython=`` hint of a shimmed FMU (None when the FMU has no shim)."""
+    with zipfile.ZipFile(fmu_path) as zf:
+        try:
+            text = zf.read(f"{PLATFORM_DIR}/{MARKER_NAME}").decode()
+        except KeyError:
+            return None
+    for line in text.splitlines():
+        if line.startswith("libpython="):
+            return line[len("libpython="):]
+    return None
 
 
 def _model_identifier(zf: zipfile.ZipFile) -> str:
@@ -149,9 +184,14 @@ def has_shim(fmu_path: pathlib.Path) -> bool:
     return f"{PLATFORM_DIR}/{MARKER_NAME}" in names and f"{PLATFORM_DIR}/{ORIGINAL_NAME}" in names
 
 
-def install_shim(fmu_path: pathlib.Path, python_executable: str | None = None) -> None:
-    """Make ``fmu_path`` loadable by non-Python hosts, for ``python_executable``.
+def install_shim(fmu_path: pathlib.Path, python_executable: str | None = None, *,
+                 site_packages: bool = True) -> None:
+    """Make ``fmu_path`` loadable by non-Python hosts; ``python_executable``'s libpython
+    is recorded as the first one to try (after $PMARM_LIBPYTHON).
 
+    site_packages: also record that interpreter's site-packages, for models that import
+        packages not bundled in the FMU (the pmarm build records none: its FMUs bundle
+        everything they import).
     Rewrites the FMU atomically (temporary file in the same folder, then
     ``os.replace``).  Re-installing on a shimmed FMU replaces the shim and
     keeps the original pythonfmu library.
@@ -162,32 +202,27 @@ def install_shim(fmu_path: pathlib.Path, python_executable: str | None = None) -
         model_id = _model_identifier(zf)
         binary = f"{PLATFORM_DIR}/{model_id}.so"
         original = f"{PLATFORM_DIR}/{ORIGINAL_NAME}"
-        marker = f"{PLATFORM_DIR}/{MARKER_NAME}"
         names = zf.namelist()
         source = original if original in names else binary  # on re-install `binary` is an old shim
         if source not in names:
             raise ShimBuildError(f"{fmu_path} has no {binary}: not an FMU with a linux64 binary")
         source_info = zf.getinfo(source)
-        original_bytes = zf.read(source_info)
-        if b"Py_IsInitialized" not in original_bytes:
-            raise ShimBuildError(f"{fmu_path}: {source} is not pythonfmu's library (no Python symbols)")
-        kept = zipfile.ZipInfo(original, date_time=source_info.date_time)
-        kept.external_attr, kept.compress_type = source_info.external_attr, zipfile.ZIP_DEFLATED
-
         with tempfile.TemporaryDirectory(prefix="pmarm_shim_") as tmp:
-            shim_so = build_shim(pathlib.Path(tmp) / "shim.so", config)
-            fd, tmp_fmu = tempfile.mkstemp(prefix=f".{fmu_path.name}.", suffix=".tmp", dir=fmu_path.parent)
-            os.close(fd)
-            try:
-                with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as out:
-                    for item in zf.infolist():
-                        if item.filename not in (binary, marker, original):
-                            out.writestr(item, zf.read(item))
-                    out.writestr(kept, original_bytes)
-                    out.write(shim_so, binary)
-                    out.writestr(marker, "".join(f"{k}={v}\n" for k, v in config.items()))
-                os.chmod(tmp_fmu, os.stat(fmu_path).st_mode & 0o777)
-                os.replace(tmp_fmu, fmu_path)
-            except BaseException:
-                os.unlink(tmp_fmu)
-                raise
+            shim_so = build_shim(pathlib.Path(tmp) / "shim.so").read_bytes()
+        new = shim_entries(model_id, zf.read(source_info), shim_so, marker_text(config, site_packages))
+        fd, tmp_fmu = tempfile.mkstemp(prefix=f".{fmu_path.name}.", suffix=".tmp", dir=fmu_path.parent)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as out:
+                for item in zf.infolist():
+                    if item.filename not in new:
+                        out.writestr(item, zf.read(item))
+                for name, data in new.items():
+                    info = zipfile.ZipInfo(name, date_time=source_info.date_time)
+                    info.external_attr, info.compress_type = source_info.external_attr, zipfile.ZIP_DEFLATED
+                    out.writestr(info, data)
+            os.chmod(tmp_fmu, os.stat(fmu_path).st_mode & 0o777)
+            os.replace(tmp_fmu, fmu_path)
+        except BaseException:
+            os.unlink(tmp_fmu)
+            raise
