@@ -6,7 +6,6 @@ closed loop, in process), "libcosim" and "ecos" (the exported SSP in those engin
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import tempfile
 from pathlib import Path
@@ -48,18 +47,6 @@ class RunError(RuntimeError):
     """A run could not start or did not finish; the message says why."""
 
 
-def _source_digest(extra: bytes = b"") -> str:
-    """Hash of the sources that go into the FMUs (so a cache never serves stale units)."""
-    root = Path(__file__).resolve().parent.parent
-    h = hashlib.sha256(extra)
-    for pkg in ("pmarm_models", "fmus"):
-        for p in sorted((root / pkg).rglob("*")):
-            if p.suffix in (".py", ".c") and "__pycache__" not in p.parts:
-                h.update(p.relative_to(root).as_posix().encode())
-                h.update(p.read_bytes())
-    return h.hexdigest()[:16]
-
-
 def fmu_cache_dir() -> Path:
     base = os.environ.get("PMARM_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "pmarm"
@@ -72,7 +59,7 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
 
     With ``path_csv`` the TrajectorySource carries those samples in its resources.
     """
-    from fmus.build import build_fmus
+    from fmus.build import build_fmus, build_key, fmu_binding_ok
 
     if fmu_dir is not None:
         paths = {inst: Path(fmu_dir) / f for inst, f in FMU_FILES.items()}
@@ -80,14 +67,17 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
         if missing:
             raise RunError(f"FMU(s) not found: {', '.join(missing)} (run 'pmarm build --out {fmu_dir}')")
         return paths
-    extra = Path(path_csv).read_bytes() if path_csv else b""
-    key = _source_digest(extra + (b"shim" if native_shim else b""))
+    key = build_key(path_csv, native_shim)  # sources and interpreter
     out = fmu_cache_dir() / f"fmus-{key}"
     paths = {inst: out / f for inst, f in FMU_FILES.items()}
-    if not all(p.is_file() for p in paths.values()):
+    if not all(p.is_file() and fmu_binding_ok(p) for p in paths.values()):
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=out.parent))
         build_fmus(tmp, native_shim=native_shim, path_csv=path_csv)
+        if out.exists():  # incomplete, or bound to a libpython that is gone
+            import shutil
+
+            shutil.rmtree(out, ignore_errors=True)
         try:
             os.replace(tmp, out)  # atomic: a concurrent build of the same key wins
         except OSError:

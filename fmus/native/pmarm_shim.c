@@ -170,6 +170,7 @@ static void* original;        /* dlopen handle of the original library (kept) */
 static char load_error[8192]; /* reason when loaded == 0 */
 static char loaded_lib[PMARM_PATH_MAX]; /* real path of the libpython this shim loaded */
 static char recorded_lib[PMARM_PATH_MAX]; /* the libpython= hint, "" if none */
+static const char* found_by = ""; /* how loaded_lib was found */
 
 /* Directory containing this shim (with trailing '/'), found via dladdr. */
 static int shim_dir(char* buf, size_t size)
@@ -306,6 +307,7 @@ static int try_libpython(const char* lib, const char* origin)
         return -1;
     }
     snprintf(loaded_lib, sizeof loaded_lib, "%s", real);
+    found_by = origin;
     if (!is_initialized()) {
         /* pythonfmu calls Py_Initialize itself; it reads these variables. */
         char rec[PMARM_PATH_MAX], site[PMARM_PATH_MAX];
@@ -468,6 +470,12 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
             fprintf(stderr, "%s\n", load_error);
         }
         return NULL;
+    }
+    if (embedded && loggingOn && functions && functions->logger) {
+        const char* home = getenv("PYTHONHOME");
+        functions->logger(functions->componentEnvironment, instanceName, fmi2OK, "logAll",
+                          "pmarm shim: embedded Python from '%s' (%s), PYTHONHOME=%s", loaded_lib,
+                          found_by, home ? home : "");
     }
     fmi2Component c = orig.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
                                        functions, visible, loggingOn);
