@@ -14,6 +14,7 @@ import glob
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -229,3 +230,32 @@ def test_nothing_found_fails_with_one_clear_message(host_exe, plant, hidden, emp
                   "libpython3.13.so.1.0", "libpython3.9.so.1.0", "Fix:", "PMARM_LIBPYTHON"):
         assert tried in line, (tried, line)
     assert "fmi2Instantiate returned NULL" in proc.stderr
+
+
+def test_a_libpython_without_its_standard_library_is_refused(host_exe, plant, hidden, empty, tmp_path):
+    """A libpython copied away from its prefix: the shim does not guess a home that does
+    not exist (the embedded interpreter would die with a Fatal Python error); it says so."""
+    lib = next((p for p in LIBPYTHONS.values() if not any(p.startswith(h + "/") for h in hidden)), None)
+    if lib is None:
+        pytest.skip("no libpython besides the build's")
+    stray = tmp_path / "lib" / Path(lib).name
+    stray.parent.mkdir()
+    shutil.copy2(lib, stray)
+    proc, _ = run_hidden(host_exe, plant, hidden, {"PMARM_LIBPYTHON": str(stray)}, empty)
+    assert proc.returncode != 0
+    assert "Fatal Python error" not in proc.stderr
+    log = [line for line in proc.stderr.splitlines() if line.startswith("[LOG]")]
+    assert len(log) == 1 and "no standard library" in log[0] and str(stray) in log[0], proc.stderr[-2000:]
+
+
+def test_a_pythonhome_the_user_set_is_kept(host_exe, plant, hidden, reference, empty, tmp_path):
+    """The same stray libpython runs once the user points PYTHONHOME at its prefix."""
+    lib = next((p for p in LIBPYTHONS.values() if not any(p.startswith(h + "/") for h in hidden)), None)
+    if lib is None:
+        pytest.skip("no libpython besides the build's")
+    stray = tmp_path / "lib" / Path(lib).name
+    stray.parent.mkdir()
+    shutil.copy2(lib, stray)
+    proc, loaded = run_hidden(host_exe, plant, hidden, {"PMARM_LIBPYTHON": str(stray),
+                                                         "PYTHONHOME": _prefix_of(lib)}, empty)
+    _check(proc, loaded, reference, str(stray))
