@@ -313,3 +313,16 @@ def test_the_harness_runs_the_physics_of_the_fmus_it_is_given(original, modified
     assert r_mixed.columns["trajectory.y_ref"][k] == pytest.approx(y_spline(1.0, 0.49624), abs=1e-12)
     assert r_plain.columns["trajectory.y_ref"][k] == pytest.approx(y_spline(1.0, 0.39624), abs=1e-12)
     assert abs(r_mixed.columns["plant.P_bs"][k] - r_plain.columns["plant.P_bs"][k]) > 1e-3
+
+
+@pytest.mark.integration
+def test_the_fmus_ship_linux64_behind_the_shim_and_the_stock_win64_dll_only(original):
+    """What docs/EXCHANGE.md and fmus/native/README.md say the FMUs carry."""
+    for model, fmu in original.items():
+        with zipfile.ZipFile(fmu) as z:
+            binaries = sorted(n for n in z.namelist() if n.startswith("binaries/"))
+            win64 = z.read(f"binaries/win64/{model}.dll")
+        assert binaries == [f"binaries/linux64/{model}.so", "binaries/linux64/pmarm_shim.txt",
+                            "binaries/linux64/pythonfmu-export.so", f"binaries/win64/{model}.dll"]
+        assert win64[:2] == b"MZ"  # a Windows PE file, pythonfmu's as shipped
+        assert win64 == (bundle.pythonfmu_dir() / "resources/binaries/win64/pythonfmu-export.dll").read_bytes()
