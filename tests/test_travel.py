@@ -197,8 +197,11 @@ def test_two_builds_are_byte_identical(original, tmp_path):
     assert {i.date_time for i in infos} == {bundle.ZIP_DATE}
     assert "generationDateAndTime" not in xml
     # the only build-machine path: the recorded libpython hint
-    markers = [n for n, data in texts.items() if b"/root/" in data or REPO.as_posix().encode() in data
-               or str(tmp_path).encode() in data or sys.prefix.encode() in data]
+    from fmus.native.shim import recorded_libpython
+
+    paths = {REPO.as_posix(), str(tmp_path), sys.prefix, os.path.realpath(sys.prefix),
+             recorded_libpython(original["PMArmPlant"]), str(Path(original["PMArmPlant"]).parent)}
+    markers = [n for n, data in texts.items() if any(p.encode() in data for p in paths)]
     assert markers == ["binaries/linux64/pmarm_shim.txt"], markers
 
 

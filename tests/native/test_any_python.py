@@ -66,19 +66,33 @@ def plant(built_fmus, tmp_path_factory):
     return unpack(fmu, tmp_path_factory.mktemp("plant") / "fmu"), fmpy.read_model_description(str(fmu)), fmu
 
 
-@pytest.fixture(scope="module")
-def hidden(plant) -> list[str]:
-    """The folders bound over by an empty one: the recorded prefix and the venv."""
+def _hideable(fmu: Path) -> tuple[list[str], str]:
+    """(the folders to bind an empty one over: the recorded prefix and the venv, or [];
+    why they cannot be hidden, or "")."""
     from fmus.native.shim import recorded_libpython
 
-    recorded = os.path.realpath(recorded_libpython(plant[2]))
+    recorded = os.path.realpath(recorded_libpython(fmu))
     folders = sorted({_prefix_of(recorded), os.path.realpath(sys.prefix)})
     if set(folders) & SYSTEM_PREFIXES:
-        pytest.skip(f"the build's Python lives in a system prefix ({folders}): it cannot be hidden")
+        return [], f"the build's Python lives in a system prefix ({folders}): it cannot be hidden"
     probe = subprocess.run(["unshare", "-m", "true"], capture_output=True, text=True)
     if probe.returncode != 0:
-        pytest.skip(f"unshare -m refused here: {probe.stderr.strip()}")
+        return [], f"unshare -m refused here: {probe.stderr.strip()}"
     assert any(recorded.startswith(f + "/") for f in folders), (recorded, folders)
+    return folders, ""
+
+
+@pytest.fixture(scope="module")
+def hideable(plant) -> tuple[list[str], str]:
+    return _hideable(plant[2])
+
+
+@pytest.fixture(scope="module")
+def hidden(hideable) -> list[str]:
+    """The folders bound over by an empty one (skips the test when that cannot be done)."""
+    folders, why = hideable
+    if not folders:
+        pytest.skip(why)
     return folders
 
 
@@ -127,7 +141,8 @@ def run_isolated(args: list[str], binds: list[tuple[Path, str]], env: dict[str, 
     variables = {"PATH": "/usr/bin:/bin", **env, "LD_DEBUG": "files"}
     script = (f"{mounts}exec /usr/bin/env -i {' '.join(shlex.quote(f'{k}={v}') for k, v in variables.items())} "
               f"{' '.join(map(shlex.quote, args))}")
-    proc = subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True, text=True, timeout=180)
+    launcher = ["unshare", "-m", "sh", "-c"] if binds else ["sh", "-c"]
+    proc = subprocess.run([*launcher, script], capture_output=True, text=True, timeout=180)
     opened = re.findall(r"opening file=(\S*libpython3[^\s\[]*)", proc.stderr)
     return proc, (os.path.realpath(opened[0]) if opened else None)
 
@@ -197,12 +212,14 @@ def test_pmarm_libpython_only(host_exe, plant, hidden, reference, empty):
 
 
 @pytest.mark.parametrize("python", sorted(LIBPYTHONS))
-def test_every_python_present(python, host_exe, plant, hidden, reference, empty):
-    """Each CPython 3.9–3.13 with a shared libpython on the machine runs pythonfmu's
-    binary (stable ABI) and the bundle: the recorded one with nothing set and nothing
-    hidden, any other with PMARM_LIBPYTHON and the recorded one hidden."""
-    lib = LIBPYTHONS[python]
-    if any(lib.startswith(h + "/") for h in hidden):
+def test_every_python_present(python, host_exe, plant, hideable, reference, empty):
+    """Each CPython 3.9–3.13 with a shared libpython on the machine runs pythonfmu's one
+    binary and the bundle: the recorded one with nothing set and nothing hidden, any
+    other with PMARM_LIBPYTHON only and the recorded one hidden (where it can be)."""
+    from fmus.native.shim import recorded_libpython
+
+    lib, hidden = LIBPYTHONS[python], hideable[0]
+    if lib == os.path.realpath(recorded_libpython(plant[2])):
         proc, loaded = run_hidden(host_exe, plant, [], {}, empty)
     else:
         proc, loaded = run_hidden(host_exe, plant, hidden, {"PMARM_LIBPYTHON": lib}, empty)
