@@ -6,7 +6,8 @@ The build's interpreter is made invisible: host.c runs in a private mount namesp
 recorded prefix and the venv, with ``env -i PATH=/usr/bin:/bin`` (no Python variable).
 Then the shim must find a Python by itself (the python3 on PATH, or a standard soname),
 or take the one ``PMARM_LIBPYTHON`` names. Which library it loaded is read from the
-dynamic loader's own trace (``LD_DEBUG=files``), not from the shim.
+dynamic loader's own trace (``LD_DEBUG=files``), not from the shim. The ``ecos`` binary
+runs the paper's SSP the same way.
 """
 from __future__ import annotations
 
@@ -276,3 +277,38 @@ def test_a_pythonhome_the_user_set_is_kept(host_exe, plant, hidden, reference, e
     proc, loaded = run_hidden(host_exe, plant, hidden, {"PMARM_LIBPYTHON": str(stray),
                                                          "PYTHONHOME": _prefix_of(lib)}, empty)
     _check(proc, loaded, reference, str(stray))
+
+
+def test_ecos_command_line_runs_the_paper_ssp_with_the_build_python_hidden(built_fmus, hidden, empty, tmp_path):
+    """The `ecos` binary (C++) over the three units, 500 steps: with the recorded Python
+    hidden and nothing set, and with the oldest other Python through PMARM_LIBPYTHON, its
+    CSV is the same as with the build's Python in plain sight."""
+    from conftest import ecos_cli
+    from harness.run import paper_system
+    from harness.ssp import write_ssp
+    from pmarm_models.reference import paper_loop
+
+    ssp = tmp_path / "spline.ssp"
+    write_ssp(paper_system(paper_loop("spline", "set1"), {
+        "trajectory": built_fmus["TrajectorySource"], "controller": built_fmus["SlidingModeController"],
+        "plant": built_fmus["PMArmPlant"]}), ssp)
+    ecos = ecos_cli(tmp_path)
+    others = sorted((lib for lib in LIBPYTHONS.values() if not any(lib.startswith(h + "/") for h in hidden)),
+                    key=lambda lib: int(re.search(r"libpython3\.(\d+)", lib).group(1)))
+    runs = {"seen": ([], {}), "hidden": (hidden, {})}
+    if others:
+        runs["oldest"] = (hidden, {"PMARM_LIBPYTHON": others[0]})
+    csvs = {}
+    for name, (hide, env) in runs.items():
+        cwd = tmp_path / name
+        (cwd / "tmp").mkdir(parents=True)
+        args = [str(ecos), "simulate", "--path", str(ssp), "--stepSize", "0.01", "--stopTime", "5.005",
+                "--parameterSet", "start_values", "--logLevel", "warn"]
+        proc, loaded = run_isolated(["/bin/sh", "-c", f"cd {shlex.quote(str(cwd))} && exec \"$@\"", "sh", *args],
+                                    [(empty, d) for d in hide], {**env, "TMPDIR": str(cwd / "tmp")})
+        if env:
+            assert loaded == env["PMARM_LIBPYTHON"]
+        assert proc.returncode == 0, (name, proc.stdout[-2000:], proc.stderr[-2000:])
+        csvs[name] = (cwd / "spline.csv").read_text()
+        assert len(csvs[name].splitlines()) == 502, name  # header + t = 0 … 5 s
+    assert all(text == csvs["seen"] for text in csvs.values())
