@@ -1,13 +1,14 @@
 """The built FMUs a run uses: a folder the user gives, or the build cache.
 
 The cache (``$PMARM_CACHE``, else ``$XDG_CACHE_HOME/pmarm``, else ``~/.cache/pmarm``)
-holds one folder per build key: a digest of the sources that go into the units (and of
-an embedded path CSV), so a cache never serves stale units. Folders appear atomically:
+holds one folder per build key (:func:`fmus.build.build_key`): a digest of the sources
+that go into the units, an embedded path CSV and the interpreter (version, executable and
+libpython real paths), so a cache never serves stale units nor units bound to another
+Python; units whose recorded libpython is gone are rebuilt. Folders appear atomically:
 a build goes to a temporary folder that is renamed into place.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 import tempfile
@@ -18,18 +19,6 @@ from .errors import FmuError
 from .paper import FMU_FILES
 
 __all__ = ["fmu_cache_dir", "ensure_fmus"]
-
-
-def _source_digest(extra: bytes = b"") -> str:
-    """Hash of the sources that go into the FMUs (so a cache never serves stale units)."""
-    root = Path(__file__).resolve().parent.parent
-    h = hashlib.sha256(extra)
-    for pkg in ("pmarm_models", "fmus"):
-        for p in sorted((root / pkg).rglob("*")):
-            if p.suffix in (".py", ".c") and "__pycache__" not in p.parts:
-                h.update(p.relative_to(root).as_posix().encode())
-                h.update(p.read_bytes())
-    return h.hexdigest()[:16]
 
 
 def fmu_cache_dir() -> Path:
@@ -45,7 +34,7 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
     fmu_dir: use the FMUs of this folder (FmuError when one is missing).
     path_csv: the TrajectorySource carries those samples in its resources.
     """
-    from fmus.build import build_fmus
+    from fmus.build import build_fmus, build_key, fmu_binding_ok
 
     if fmu_dir is not None:
         paths = {inst: Path(fmu_dir) / f for inst, f in FMU_FILES.items()}
@@ -55,15 +44,16 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
         for p in paths.values():
             check_archive(p, "modelDescription.xml", error=FmuError)
         return paths
-    extra = Path(path_csv).read_bytes() if path_csv else b""
-    key = _source_digest(extra + (b"shim" if native_shim else b""))
+    key = build_key(path_csv, native_shim)  # the sources and the interpreter
     out = fmu_cache_dir() / f"fmus-{key}"
     paths = {inst: out / f for inst, f in FMU_FILES.items()}
-    if not all(p.is_file() for p in paths.values()):
+    if not all(p.is_file() and fmu_binding_ok(p) for p in paths.values()):
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=out.parent))
         try:
             build_fmus(tmp, native_shim=native_shim, path_csv=path_csv)
+            if out.exists():  # incomplete, or bound to a libpython that is gone: never reused
+                shutil.rmtree(out, ignore_errors=True)
             try:
                 os.replace(tmp, out)  # atomic
             except OSError:
