@@ -16,9 +16,7 @@ import click
 def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim: bool, closed_loop: bool,
             example: str | None) -> None:
     """Build PMArmPlant.fmu, SlidingModeController.fmu, TrajectorySource.fmu."""
-    import hashlib
-
-    from fmus.build import BuildError, build_fmus
+    from fmus.build import BuildError, build_fmus, sha256_of
     from pmarm_models.errors import ModelError
 
     from ..errors import FmuError, ScenarioError
@@ -40,8 +38,7 @@ def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim
     except (BuildError, ModelError, OSError) as exc:
         raise FmuError(f"build failed: {exc}") from None
     for p in paths.values():
-        digest = hashlib.sha256(Path(p).read_bytes()).hexdigest()
-        click.echo(f"{p}  sha256:{digest}")
+        click.echo(f"{p}  sha256:{sha256_of(p)}")
 
 
 def _closed_loop(scenario: Path | None, example: str | None, path_csv: Path | None, out: Path) -> None:
