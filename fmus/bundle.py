@@ -167,15 +167,14 @@ __import__("{fmus}._slave", fromlist=["pythonfmu_entry"]).pythonfmu_entry(global
 
 
 def bundle_entries(files: dict[str, bytes], digest: str, adapter: str, model: str) -> dict[str, bytes]:
-    """{path inside the FMU: bytes}: the private packages (with ``adapter``, a script of
-    fmus/, in the private fmus) and the private slave module that binds its class
-    ``model``, with its name in resources/slavemodule.txt."""
+    """{path inside the FMU: bytes}: the private packages and the private slave module that
+    binds ``adapter``'s (a script of fmus/) class ``model``, with its name in
+    resources/slavemodule.txt. Every unit carries the whole private fmus package (all the
+    adapters): units of the same sources share it in a process, whichever loads first."""
     names = module_names(digest)
     out: dict[str, bytes] = {}
     for path, data in files.items():
         package, name = path.split("/", 1)
-        if package == "fmus" and name not in RUNTIME_MODULES and name != adapter:
-            continue
         text = rewrite_imports(data.decode("utf-8"), names, path)
         out[f"resources/{names[package]}/{name}"] = text.encode("utf-8")
     entry = ENTRY_SOURCE.format(model=model, fmus=names["fmus"], stem=Path(adapter).stem)

@@ -45,6 +45,7 @@ from .paper import INSTANCES
 
 __all__ = [
     "FMU_NAME",
+    "crosscheck_result",
     "COUPLING",
     "INSTALL_HINT",
     "ClosedLoopFmu",
@@ -220,3 +221,24 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         shutil.rmtree(work, ignore_errors=True)
     return ClosedLoopFmu(dest, dest.stat().st_size, "sequential" if sequential else COUPLING,
                          loop.experiment.step, tuple(collect.messages))
+
+
+def crosscheck_result(trial):
+    """The crosscheck host ``container``: the closed-loop FMU of ``trial``'s Jacobi loop,
+    run by ``fmpy.simulate_fmu`` at the nominal step; (Result with the compared signals
+    under the harness's names, the coupling its parallel container implements)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from .crosscheck.compare import COMPARED
+    from .crosscheck.replay import fmpy_unit
+    from .results import Result
+
+    loop = trial.loops[COUPLING]
+    built = build_closed_loop(loop, trial.workdir / "container", fmu_dir=trial.fmu_dir, path_csv=trial.path_csv)
+    e = loop.experiment
+    unit = SimpleNamespace(fmu=built.path, name="closed_loop", start_values={})
+    rows = fmpy_unit(unit, {}, list(COMPARED), e.n_steps, e.step, e.start_time)
+    columns = {name: np.asarray(rows[:, j + 1], dtype=float) for j, name in enumerate(COMPARED)}
+    return Result(np.asarray(rows[:, 0], dtype=float), columns, engine="container"), COUPLING
