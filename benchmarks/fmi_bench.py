@@ -32,7 +32,8 @@ from pythonfmu import Fmi2Slave
 from fmus._slave import PmarmSlave
 from harness.experiments import experiment_data
 from harness.scenario import scenario_from_dict
-from harness.run import ensure_fmus, paper_system
+from harness.fmu_cache import ensure_fmus
+from harness.paper import paper_system
 from pmarm_models.reference import simulate
 
 import harness.master

@@ -19,11 +19,16 @@ __all__ = ["plot_path", "plot_effort", "plot_errors", "plot_error_comparison", "
 RUN_FIGURES = ("path.png", "effort.png", "errors.png")  # what save_run_figures writes
 
 
-def _save(fig, path: Path) -> None:
+def save_figure(fig, path: Path) -> Path:
+    """``fig`` as a PNG at ``path``, written atomically; the figure is closed."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     write_atomic(Path(path), lambda f: f.write(buf.getvalue()), mode="wb")
+    return Path(path)
+
+
+_save = save_figure
 
 
 def plot_path(r: Result, title: str, path: Path) -> None:

@@ -301,7 +301,8 @@ def test_the_harness_runs_the_physics_of_the_fmus_it_is_given(original, modified
     modified TrajectorySource and plant with the original controller."""
     import dataclasses
 
-    from harness.run import paper_system, run_system
+    from harness.engines.harness import run_system
+    from harness.paper import paper_system
     from pmarm_models.reference import Experiment, paper_loop
 
     loop = paper_loop("spline", "set1", experiment=dataclasses.replace(Experiment(), stop_time=1.2))

@@ -3,7 +3,6 @@ map of the fraction within the bound over spread × mass with its 95 % contour a
 paper's ±50 % / 10 kg point, and the late-error quantiles against the spread."""
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -13,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..results import write_atomic  # noqa: E402
+from ..plots import save_figure  # noqa: E402
 from .maps import QUANTILES  # noqa: E402
 
 __all__ = ["PAPER_POINT", "grid", "plot_heat_map", "plot_quantiles", "save_map_figures"]
@@ -22,12 +21,7 @@ PAPER_POINT = (0.5, 10.0)  # (spread, mass [kg]) of the paper's robustness claim
 JOINTS = ("shoulder", "elbow")
 
 
-def _save(fig, path: Path) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    write_atomic(Path(path), lambda f: f.write(buf.getvalue()), mode="wb")
-    return Path(path)
+_save = save_figure
 
 
 def grid(cells: Sequence[Mapping], path: str):

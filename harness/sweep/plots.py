@@ -2,7 +2,6 @@
 model's band, and the coefficients ranked by their influence on the error."""
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -10,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from ..results import write_atomic  # noqa: E402
+from ..plots import save_figure  # noqa: E402
 from .store import JOINTS  # noqa: E402
 
 __all__ = ["FIGURES", "plot_late_errors", "plot_pressure_range", "plot_sensitivity", "save_sweep_figures"]
@@ -18,12 +17,7 @@ __all__ = ["FIGURES", "plot_late_errors", "plot_pressure_range", "plot_sensitivi
 FIGURES = ("late_error_hist.png", "pressure_range.png", "sensitivity.png")
 
 
-def _save(fig, path: Path) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    write_atomic(Path(path), lambda f: f.write(buf.getvalue()), mode="wb")
-    return Path(path)
+_save = save_figure
 
 
 def _bins(n: int) -> int:
