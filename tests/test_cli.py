@@ -128,10 +128,13 @@ def test_user_errors_are_one_line_without_traceback(tmp_path, args, match):
     assert not (tmp_path / "o").exists()  # nothing half-written
 
 
-def test_out_of_reach_sampled_path_is_one_line_error_naming_time_and_point(tmp_path):
+def test_a_path_leaving_the_reach_stops_the_run_naming_time_and_point(tmp_path):
+    """As on every engine: a run that stops, exit 1, one line, the rows until then kept."""
     (tmp_path / "p.csv").write_text("t,x,y\n0,0.3,0.3\n2.5,2.0,0.3\n5,0.3,0.3\n")
-    p = _pmarm("run", "--engine", "reference", "--path-csv", "p.csv", "--out", str(tmp_path / "o"), cwd=tmp_path)
-    assert p.returncode == 2, p.stderr
-    assert "out of reach" in p.stderr and "at t = " in p.stderr
+    p = _pmarm("run", "--engine", "reference", "--path-csv", "p.csv", "--no-plots", "--out", str(tmp_path / "o"),
+               cwd=tmp_path)
+    assert p.returncode == 1, p.stderr
+    assert p.stderr.startswith("error: run stopped: ") and "out of reach" in p.stderr and "at t = " in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
-    assert not (tmp_path / "o").exists()
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["completed"] is False and 0 < s["steps_recorded"] < 501 and "out of reach" in s["error"]

@@ -225,9 +225,9 @@ FMPY_ONLY = """
 import json, sys
 from fmpy import simulate_fmu
 r = simulate_fmu(sys.argv[1], output=["plant.theta1", "plant.theta2"], logger=lambda *a: None)
-# the units' own copies of fmus and pmarm_models load from the FMU's resources; nothing else of pmarm
+# the units' own (private-named) copies of fmus and pmarm_models load from the FMU's resources; nothing else of pmarm
 ours = {m: getattr(mod, "__file__", None) for m, mod in sys.modules.items()
-        if m.split(".")[0] in ("harness", "fmus", "pmarm_models", "click", "pydantic")}
+        if m.split(".")[0] in ("harness", "fmus", "pmarm_models", "click", "pydantic") or m.startswith("_pmarm_")}
 json.dump({"theta1": r["plant.theta1"].tolist(), "theta2": r["plant.theta2"].tolist(), "ours": ours},
           open(sys.argv[2], "w"))
 """

@@ -46,8 +46,9 @@ def test_an_instance_leaves_no_class_copy_and_no_sys_path_entry(built_fmus, tmp_
     for _ in range(20):
         cycle()
     gc.collect()
-    classes = [o for o in gc.get_objects() if isinstance(o, type) and o.__name__ == model]
-    assert len(classes) == 1, classes  # the adapter class, not one copy per fmi2Instantiate
+    classes = [o for o in gc.get_objects()
+               if isinstance(o, type) and o.__name__ == model and o.__module__.startswith("_pmarm_")]
+    assert len(classes) == 1, classes  # the unit's (private) adapter class, not one copy per fmi2Instantiate
     assert len(sys.path) == path_length
 
 

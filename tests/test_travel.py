@@ -23,8 +23,8 @@ from fmus import bundle
 from fmus.build import MODELS, build_fmus, build_key, fmu_binding_ok, sha256_of
 
 REPO = Path(__file__).resolve().parents[1]
-MODIFICATIONS = {  # file: (original text, modified text)
-    "pmarm_models/muscle.py": ("return self.F0 + self.F1 * P", "return self.F0 + 2 * self.F1 * P"),
+MODIFICATIONS = {  # file: (original text, modified text); every occurrence (the muscle law and its fused form)
+    "pmarm_models/muscle.py": ("self.F0 + self.F1 * P", "self.F0 + 2 * self.F1 * P"),
     "pmarm_models/paths.py": ("return 0.39624 + A * math.sin(a)", "return 0.49624 + A * math.sin(a)"),
 }
 N_STEPS, H = 100, 0.01
@@ -99,7 +99,7 @@ def modified_sources(dest: Path) -> Path:
         shutil.copytree(REPO / package, dest / package, ignore=shutil.ignore_patterns("__pycache__"))
     for name, (old, new) in MODIFICATIONS.items():
         text = (dest / name).read_text()
-        assert text.count(old) == 1, (name, old)
+        assert text.count(old) >= 1, (name, old)
         (dest / name).write_text(text.replace(old, new))
     return dest
 
@@ -243,7 +243,7 @@ def _point_hint_at(fmu: Path, libpython: str) -> None:
 
 @pytest.mark.integration
 def test_cache_rebuilds_when_the_recorded_libpython_is_gone(monkeypatch, tmp_path):
-    from harness import run
+    from harness import fmu_cache as run
 
     monkeypatch.setenv("PMARM_CACHE", str(tmp_path / "cache"))
     first = run.ensure_fmus()
