@@ -151,6 +151,8 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         self._outputs: dict[str, Value] | _Failed | None = None  # cache of _evaluate()
         self._state_out: dict[str, Value] | _Failed | None = None  # cache of _evaluate_state()
         self._warned_time = False
+        self._discarded = False  # the last doStep failed (fmi2Discard): the master must repeat it
+        self._abandoned: str | None = None  # why the outputs are undefined (NaN) from now on
         for v in self.interface.variables:
             self.register_variable(self._fmi_variable(v))
         cls = type(self)
@@ -199,7 +201,10 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         return out[name] if out else _NAN_OF[fmi_type]
 
     def _current_outputs(self) -> dict[str, Value]:
-        """The output cache, computed if stale; {} when the evaluation failed (read as NaN)."""
+        """The output cache, computed if stale; {} when the evaluation failed or the unit
+        was abandoned (read as NaN)."""
+        if self._abandoned:
+            return {}
         out = self._outputs
         if out is None:
             out = self._outputs = self._evaluate_safely()
@@ -207,7 +212,9 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
 
     def _current_state_outputs(self) -> dict[str, Value]:
         """The outputs without direct feedthrough (``_evaluate_state``), kept when an input
-        is set; {} when the evaluation failed."""
+        is set; {} when the evaluation failed or the unit was abandoned."""
+        if self._abandoned:
+            return {}
         out = self._state_out
         if out is None:
             out = self._state_out = self._evaluate_safely(self._evaluate_state)
@@ -273,15 +280,27 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
             self._error(f"doStep from t = {current_time!r} s with step {step_size!r} s: expected a finite "
                         "time and a positive finite step")
             return False
-        if not self._warned_time and abs(current_time - self.time) > 1e-9 * max(1.0, abs(current_time)):
-            self._warning(f"doStep from t = {current_time:.9g} s but the unit is at t = {self.time:.9g} s "
-                          "(FMI: currentCommunicationPoint must be the end of the previous step)")
-            self._warned_time = True
+        if self._abandoned:
+            self._refuse(f"doStep from t = {current_time:.9g} s refused: {self._abandoned}")  # fmi2Error
+            return True
+        if abs(current_time - self.time) > 1e-9 * max(1.0, abs(current_time)):
+            if self._discarded:  # the master went on past a discarded step: what follows has no meaning
+                self._abandoned = (f"the step from t = {self.time:.9g} s was discarded and the master went on from "
+                                   f"t = {current_time:.9g} s instead of repeating it (FMI 2.0: repeat it with a "
+                                   "smaller step, restore a state, or stop); the outputs are undefined (NaN)")
+                self._refuse(f"doStep from t = {current_time:.9g} s refused: {self._abandoned}")  # fmi2Error
+                return True
+            if not self._warned_time:
+                self._warning(f"doStep from t = {current_time:.9g} s but the unit is at t = {self.time:.9g} s "
+                              "(FMI: currentCommunicationPoint must be the end of the previous step)")
+                self._warned_time = True
         try:
             self._step(current_time, step_size)
         except _MODEL_FAILURES as exc:
+            self._discarded = True
             self._error(f"doStep from t = {current_time:.6g} s to {current_time + step_size:.6g} s failed: {exc}")
             return False
+        self._discarded = False
         self.time = current_time + step_size
         self._invalidate()
         return True
@@ -322,6 +341,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         self.time = float(state["time"])
         self.initialized = bool(state["initialized"])
         self._restore_unit_state(state["unit"])
+        self._discarded, self._abandoned = False, None  # the master went back to a state it trusts
         self._invalidate()
 
     @classmethod

@@ -235,3 +235,65 @@ def test_bad_input_gives_one_line_exit_2_and_no_files(case, workdir):
     assert len(lines) == 1 and lines[0].startswith("error: "), err
     assert needle in lines[0], lines[0]
     assert _listing(workdir) == before, "files were written"
+
+
+# -- archives whose entries would escape or explode (built here, checked before extraction) --
+def _zip_with(path: Path, name: str, data: bytes = b"x", symlink: bool = False) -> Path:
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("modelDescription.xml", b"<fmiModelDescription/>")
+        info = zipfile.ZipInfo(name)
+        if symlink:
+            info.create_system = 3
+            info.external_attr = (0o120777 << 16)
+        z.writestr(info, data)
+    return path
+
+
+@pytest.mark.parametrize(
+    "entry, symlink, needle",
+    [("/etc/evil", False, "absolute path"), ("../../evil", False, "leads out of the archive"),
+     ("resources/link", True, "symbolic link")],
+    ids=["absolute", "dotdot", "symlink"],
+)
+def test_validate_refuses_escaping_entries_before_extracting(entry, symlink, needle, workdir):
+    _zip_with(workdir / "bad.fmu", entry, b"/etc/passwd" if symlink else b"x", symlink)
+    before = _listing(workdir)
+    result = CliRunner().invoke(cli, ["validate", "bad.fmu"])
+    assert result.exit_code == 2, result.stderr
+    assert result.stderr.startswith("error: ") and needle in result.stderr and "bad.fmu" in result.stderr
+    assert _listing(workdir) == before
+
+
+def test_an_archive_that_unpacks_beyond_the_limit_is_refused_unopened(tmp_path):
+    from harness.archives import MAX_UNPACKED_BYTES, archive_problems
+
+    bomb = tmp_path / "bomb.ssp"
+    with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", b"0" * 200_000)  # 200 kB unpacked, ~200 bytes packed
+    assert bomb.stat().st_size < 2_000
+    assert archive_problems(bomb, "SystemStructure.ssd") == []
+    (problem,) = archive_problems(bomb, "SystemStructure.ssd", limit=100_000)
+    assert "more than the limit of 100000 bytes" in problem
+    assert MAX_UNPACKED_BYTES == 1 << 30
+
+
+def test_a_missing_engine_names_what_to_install(workdir, monkeypatch):
+    from harness.engines import ecos
+
+    monkeypatch.setattr(ecos, "available", lambda: "the ecos engine needs ecospy: pip install 'pmarm[engines]'")
+    before = _listing(workdir)
+    result = CliRunner().invoke(cli, ["run", "good.toml", "--engine", "ecos", "--out", "out"])
+    assert result.exit_code == 2
+    assert result.stderr == "error: the ecos engine needs ecospy: pip install 'pmarm[engines]'\n"
+    assert _listing(workdir) == before
+
+
+@pytest.mark.integration
+def test_too_many_workers_are_capped_with_a_warning(workdir):
+    from harness.sweep.execute import default_workers
+
+    args = ["sweep", "--samples", "2", "--workers", str(1000), "--engine", "reference", "--no-plots", "--out", "o",
+            "--paths", "circle", "--timeout", "30"]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.stderr
+    assert f"warning: --workers 1000 is more than 4 per core: using {4 * default_workers()}" in result.stderr

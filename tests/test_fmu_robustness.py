@@ -280,3 +280,32 @@ def test_fast_value_access_equals_pythonfmu_generic_access(model):
         same()
         assert unit.do_step(k * 0.01, 0.01)
         same()
+
+
+@pytest.mark.integration
+def test_a_master_that_goes_on_past_a_discarded_step_gets_an_error_and_nan(built_fmus, tmp_path):
+    """Ecos ignores fmi2Discard and steps on; the plant then refuses (fmi2Error) and its
+    outputs read NaN, so such a result can never pass for a good one. A master that goes
+    back to a saved state may go on."""
+    from fmpy.fmi1 import FMICallException
+
+    fmu, md, log = _logged_unit(built_fmus["PMArmPlant"], tmp_path, "PMArmPlant")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.doStep(0.0, 0.01)
+    saved = fmu.getFMUstate()
+    fmu.setReal([vr["dp_s"]], [1e308])  # an input that makes the step non-finite
+    with pytest.raises(FMICallException) as discarded:
+        fmu.doStep(0.01, 0.01)
+    assert discarded.value.status == 2  # fmi2Discard: repeat it smaller, or stop
+    fmu.setReal([vr["dp_s"]], [10.0])
+    with pytest.raises(FMICallException) as refused:
+        fmu.doStep(0.02, 0.01)  # on from the end of the discarded step, as Ecos does
+    assert refused.value.status == 3
+    assert any("was discarded and the master went on" in m for _, m in log)
+    assert all(v != v for v in fmu.getReal([vr["theta1"], vr["x"]]))  # NaN
+    fmu.setFMUstate(saved)  # back to a trusted state: the unit goes on
+    fmu.doStep(0.01, 0.01)
+    assert all(v == v for v in fmu.getReal([vr["theta1"], vr["x"]]))
+    fmu.freeFMUstate(saved)
+    fmu.terminate()
+    fmu.freeInstance()
