@@ -46,10 +46,24 @@ def theta_of(result) -> np.ndarray:
     return np.column_stack([np.asarray(result[n], dtype=float) for n in THETA])
 
 
-def simulate(fmu: Path) -> np.ndarray:
-    from fmpy import simulate_fmu
+_SIMULATE = """
+import sys, numpy as np
+from fmpy import simulate_fmu
+r = simulate_fmu(sys.argv[1], output=sys.argv[3:], logger=lambda *a: None)
+np.save(sys.argv[2], np.column_stack([np.asarray(r[n], dtype=float) for n in sys.argv[3:]]))
+"""
 
-    return theta_of(simulate_fmu(str(fmu), output=THETA, logger=lambda *a: None))
+
+def simulate(fmu: Path) -> np.ndarray:
+    """fmpy.simulate_fmu on the container, in a fresh process: the container binary loads
+    the units' libraries into its host process (in this one, next to other units, it can crash)."""
+    import subprocess
+    import sys
+
+    out = Path(fmu).with_suffix(".theta.npy")
+    subprocess.run([sys.executable, "-c", _SIMULATE, str(fmu), str(out), *THETA], check=True, capture_output=True,
+                   timeout=600)
+    return np.load(out)
 
 
 @pytest.fixture(scope="module")
