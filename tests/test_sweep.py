@@ -26,24 +26,12 @@ from harness.errors import StoreMismatch, SweepError
 from harness.sweep.analysis import spearman
 from harness.sweep.execute import run_sweep
 from harness.sweep.plan import draw_plant, plan_sweep
-from harness.sweep.store import COEFFICIENT_COLUMNS, STORE_NAME, SweepStore
+from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
 from sweep_faults import ExitAlways, ExitOnce, Unstable
 from pmarm_models.muscle import IDEAL
 
 REPO = Path(__file__).resolve().parents[1]
-METRICS = (
-    "status",
-    "late_error_shoulder_rad",
-    "late_error_elbow_rad",
-    "max_error_shoulder_rad",
-    "max_error_elbow_rad",
-    "pressure_min_kPa",
-    "pressure_max_kPa",
-    "within_bound",
-    "elbow_error_exceeds_shoulder",
-    "pressures_in_band",
-    "error",
-)
+METRICS = ("status", *METRIC_COLUMNS, *FLAG_COLUMNS, "error")
 
 
 def _plan(samples=4, spread=0.5, seed=7, engine="reference", **kw):
