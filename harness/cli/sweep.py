@@ -40,6 +40,10 @@ def _echo_summary(out: Path, summary: dict) -> None:
     if late["shoulder"]:
         line += f", worst late error shoulder {late['shoulder']['max']:.4f} rad, elbow {late['elbow']['max']:.4f} rad"
     click.echo(line)
+    check = summary.get("check")
+    if check and check["rows"]:
+        worst = "n/a (an engine failed alone)" if check["worst_delta_rad"] is None else f"{check['worst_delta_rad']:.3g} rad"
+        click.echo(f"  cross-check over the FMUs: {check['rows']} row(s), worst |Δ| of the late errors {worst}")
     if summary["failures"]:
         first = summary["failures"][0]
         click.echo(f"  {summary['failed']} failed, e.g. sample {first['sample_id']} ({first['path']}, {first['mass_kg']:g} kg): {first['error']}")
@@ -77,7 +81,8 @@ class _Progress:
 @click.command("sweep")
 @click.argument("scenario", required=False, type=click.Path(path_type=Path, dir_okay=False))
 @click.option("--samples", "-n", type=int, default=100, show_default=True, help="Random plants to draw.")
-@click.option("--spread", type=float, default=0.5, show_default=True, help="Each coefficient uniform within ±spread of its ideal value, in (0, 1).")
+@click.option("--spread", type=float, help="Each coefficient uniform within ±spread of its ideal value, in (0, 1).  [default: 0.5]")
+@click.option("--spreads", help="Comma-separated spreads, a grid (e.g. 0.1,0.2,0.3): every sample at every spread.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Sample i is the plant of (seed, i).")
 @click.option("--paths", help="Comma-separated paths, of spline,line,circle (default: the scenario's).")
 @click.option("--masses", help="Comma-separated link masses m1 = m2 [kg] (default: the scenario's).")
@@ -85,29 +90,38 @@ class _Progress:
 @click.option("--scheduler", metavar="ADDRESS", help="Run on an existing Dask scheduler, e.g. tcp://HOST:8786.")
 @click.option("--timeout", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
               help="Seconds to wait for the scheduler's answer and for its first worker.")
-@click.option("--engine", type=click.Choice(SWEEP_ENGINES), help="Who runs each sample (default: the scenario's, else harness).")
+@click.option("--engine", type=click.Choice(SWEEP_ENGINES),
+              help="Who runs each sample (default: the scenario's, else harness); batch: a chunk of samples at once (numpy).")
+@click.option("--chunk", type=int, default=2000, show_default=True, help="Batch engine: rows per chunk (one task, one commit).")
+@click.option("--check-every", type=int, default=500, show_default=True,
+              help="Batch engine: every K-th row (and at least 3) also runs over the FMUs; |Δ| > 1e-9 rad fails the sweep (0: off).")
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--retry-failed", is_flag=True, help="Compute the rows stored as failed again.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/sweep"), show_default=True)
-def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, timeout, engine, fmu_dir, retry_failed, no_plots, out) -> None:
-    """Robustness sweep: random plants around the ideal muscle, each a full co-simulation.
+def command(scenario, samples, spread, spreads, seed, paths, masses, workers, scheduler, timeout, engine, chunk, check_every,
+            fmu_dir, retry_failed, no_plots, out) -> None:
+    """Robustness sweep: random plants around the ideal muscle, each a full co-simulation
+    (harness, reference) or a chunk of them at once (batch, cross-checked over the FMUs).
 
     Rows are stored in OUT/sweep.sqlite as they finish; the same command resumes an
-    interrupted sweep. Ends with OUT/summary.json and figures.
+    interrupted sweep. Ends with OUT/summary.json (with the map over path × mass ×
+    spread) and figures.
     """
-    from ..errors import RunStopped
+    from ..errors import RunStopped, SweepError
     from ..scenario import load_scenario
-    from ..sweep.analysis import SUMMARY_NAME
+    from ..sweep.analysis import SUMMARY_NAME, check_failure
     from ..sweep.execute import cap_workers, run_sweep
     from ..sweep.plan import plan_sweep
 
     progress = _Progress(enabled=True)
     try:
+        if spread is not None and spreads is not None:
+            raise SweepError("give either --spread or --spreads, not both")
         sc = load_scenario(scenario)
         if sc.shoulder.set != "ideal" or sc.elbow.set != "ideal":
             click.echo("note: the sweep draws the plant around the ideal coefficients; [shoulder]/[elbow] are ignored", err=True)
-        plan = plan_sweep(sc, samples, spread, seed, paths, masses, engine)
+        plan = plan_sweep(sc, samples, 0.5 if spread is None else spread, seed, paths, masses, engine, spreads)
         workers, note = cap_workers(workers)
         if note:
             click.echo(f"warning: {note}", err=True)
@@ -122,6 +136,8 @@ def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, 
                 plots=not no_plots,
                 retry_failed=retry_failed,
                 timeout=timeout,
+                chunk=chunk,
+                check_every=check_every,
             )
     except KeyboardInterrupt:
         click.echo(f"interrupted: finished rows are kept in {out / STORE_NAME}; run the same command to resume", err=True)
@@ -129,6 +145,9 @@ def command(scenario, samples, spread, seed, paths, masses, workers, scheduler, 
     finally:
         progress.close()
     _echo_summary(out, report.summary)
+    failed_check = check_failure(report.summary)
+    if failed_check:
+        raise RunStopped(f"{failed_check} (see check in {out / SUMMARY_NAME})")
     if report.missing:
         raise RunStopped(
             f"{report.missing} row(s) could not be computed (see lost_rows in {out / SUMMARY_NAME}); run the same command to retry them"

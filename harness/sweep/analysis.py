@@ -1,6 +1,9 @@
-"""Analysis of a sweep's rows: claims, worst samples, coefficient sensitivity, outputs."""
+"""Analysis of a sweep's rows: claims, worst samples, coefficient sensitivity, the
+robustness map over (path, mass, spread) (harness.batch.maps), the batch engine's
+cross-check, outputs."""
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -10,13 +13,14 @@ import numpy as np
 
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
 
+from ..batch.maps import map_cells
 from ..results import write_atomic
 from .store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, JOINTS
 
 if TYPE_CHECKING:
     from .plan import SweepPlan
 
-__all__ = ["analyze", "spearman", "spearman_test", "write_outputs", "SUMMARY_NAME", "SENSITIVITY_NAME"]
+__all__ = ["analyze", "check_failure", "spearman", "spearman_test", "write_outputs", "SUMMARY_NAME", "SENSITIVITY_NAME"]
 
 SUMMARY_NAME = "summary.json"
 SENSITIVITY_NAME = "sensitivity.csv"
@@ -102,6 +106,7 @@ def analyze(rows: list[dict], plan: SweepPlan) -> dict:
         "sweep": {
             "samples": plan.samples,
             "spread": plan.spread,
+            "spreads": list(plan.spreads),
             "seed": plan.seed,
             "paths": list(plan.paths),
             "masses_kg": list(plan.masses),
@@ -128,6 +133,7 @@ def analyze(rows: list[dict], plan: SweepPlan) -> dict:
                 "sample_id": r["sample_id"],
                 "path": r["path"],
                 "mass_kg": r["mass"],
+                "spread": r["spread"],
                 "late_error_rad": [r["late_error_shoulder_rad"], r["late_error_elbow_rad"]],
                 "late_error_over_bound": severity(r),
                 "pressure_kPa": [r["pressure_min_kPa"], r["pressure_max_kPa"]],
@@ -137,40 +143,91 @@ def analyze(rows: list[dict], plan: SweepPlan) -> dict:
             for r in worst
         ],
         "failures": [
-            {"sample_id": r["sample_id"], "path": r["path"], "mass_kg": r["mass"], "error": r["error"]}
+            {**_where(r), "error": r["error"]}
             for r in failed[:FAILURES_LISTED]
         ],
         "lost_rows": [
-            {"sample_id": r["sample_id"], "path": r["path"], "mass_kg": r["mass"], "error": r["error"]}
+            {**_where(r), "error": r["error"]}
             for r in lost[:FAILURES_LISTED]
         ],
         "sensitivity": _sensitivity(ok),
+        "map": map_cells(rows),
+        "check": _check(rows, plan),
     }
-    if len(plan.paths) * len(plan.masses) > 1:
+    if len(plan.paths) * len(plan.masses) * len(plan.spreads) > 1:
         summary["by_case"] = _by_case(rows, plan)
     return summary
 
 
+def _where(r: dict) -> dict:
+    return {"sample_id": r["sample_id"], "path": r["path"], "mass_kg": r["mass"], "spread": r["spread"]}
+
+
+def _check(rows: list[dict], plan: SweepPlan) -> dict | None:
+    """The batch engine's cross-check over the FMUs: rows checked, the worst |Δ|, the
+    rows beyond the tolerance (None for the other engines)."""
+    from .chunks import CHECK_TOLERANCE_RAD
+
+    if plan.engine != "batch":
+        return None
+    checked = [r for r in rows if r.get("check_delta_rad") is not None]
+    bad = [r for r in checked if not r["check_delta_rad"] <= CHECK_TOLERANCE_RAD]
+    worst = max(checked, key=lambda r: r["check_delta_rad"], default=None)
+
+    def delta(r: dict) -> float | None:  # inf (one engine failed, the other not) is no JSON number
+        return r["check_delta_rad"] if math.isfinite(r["check_delta_rad"]) else None
+
+    return {
+        "engine": "harness (the three FMUs under the harness master)",
+        "what": "max over both joints of |late error (batch) - late error (harness)|; null: one engine failed, the other not",
+        "tolerance_rad": CHECK_TOLERANCE_RAD,
+        "rows": len(checked),
+        "worst_delta_rad": None if worst is None else delta(worst),
+        "worst": None if worst is None else _where(worst),
+        "mismatched": len(bad),
+        "mismatches": [{**_where(r), "delta_rad": delta(r)} for r in bad[:FAILURES_LISTED]],
+    }
+
+
+def check_failure(summary: dict) -> str | None:
+    """The message of a failed cross-check (None if it passed or did not run)."""
+    c = summary.get("check")
+    if not c or not c["mismatched"]:
+        return None
+    named = ", ".join(
+        f"sample {m['sample_id']} ({m['path']}, {m['mass_kg']:g} kg, spread {m['spread']:g}: "
+        + ("one engine failed, the other did not" if m["delta_rad"] is None else f"|Δ| = {m['delta_rad']:.3g} rad")
+        + ")"
+        for m in c["mismatches"][:5]
+    )
+    more = f" and {c['mismatched'] - 5} more" if c["mismatched"] > 5 else ""
+    return (f"cross-check failed: the harness engine over the FMUs differs from the batch engine by more than "
+            f"{c['tolerance_rad']:g} rad on {c['mismatched']} of {c['rows']} checked row(s): {named}{more}")
+
+
 def _by_case(rows: list[dict], plan: SweepPlan) -> list[dict]:
-    """The claims and late errors of each (path, mass) of the grid."""
+    """The claims and late errors of each (path, mass, spread) of the grid."""
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        groups.setdefault((r["path"], r["mass"], r["spread"]), []).append(r)
     cases = []
-    for p in plan.paths:
-        for m in plan.masses:
-            sub = [r for r in rows if r["path"] == p and r["mass"] == m]
-            sub_ok = [r for r in sub if r["status"] == "ok"]
-            sub_fin = sum(r["status"] in ("ok", "failed") for r in sub)
-            sens = _sensitivity(sub_ok)
-            cases.append(
-                {
-                    "path": p,
-                    "mass_kg": m,
-                    "count": sub_fin,
-                    "completed": len(sub_ok),
-                    **_claims(sub_ok, sub_fin),
-                    "late_error_rad": {j: _stats([r[f"late_error_{j}_rad"] for r in sub_ok]) for j in JOINTS},
-                    "dominant": sens["dominant"] if sens else None,
-                }
-            )
+    for p, m, s in itertools.product(plan.paths, plan.masses, plan.spreads):
+        sub = groups.get((p, m, s), [])
+        sub_ok = [r for r in sub if r["status"] == "ok"]
+        sub_fin = sum(r["status"] in ("ok", "failed") for r in sub)
+        sens = _sensitivity(sub_ok)
+        cases.append(
+            {
+                "path": p,
+                "mass_kg": m,
+                "spread": s,
+                "count": sub_fin,
+                "completed": len(sub_ok),
+                **_claims(sub_ok, sub_fin),
+                "late_error_rad": {j: _stats([r[f"late_error_{j}_rad"] for r in sub_ok]) for j in JOINTS},
+                "dominant": sens["dominant"] if sens else None,
+            }
+        )
     return cases
 
 
@@ -201,6 +258,10 @@ def write_outputs(out: Path, summary: dict, rows: list[dict], plan: SweepPlan, p
         from .plots import save_sweep_figures
 
         files += [p.name for p in save_sweep_figures(ok, summary, out)]
+        if len(summary["map"]) > 1:
+            from ..batch.map_plots import save_map_figures
+
+            files += [p.name for p in save_map_figures(summary["map"], out, summary["error_bound_rad"])]
     summary["files"] = files
     write_atomic(out / SUMMARY_NAME, lambda f: (json.dump(summary, f, indent=2), f.write("\n")))
 

@@ -11,8 +11,12 @@ that fails is a result: its row is stored with the message and not retried
 (``distributed.scheduler.allowed-failures``); a task that still cannot finish is stored
 as "lost" and is computed again by the next run.
 
-Store and resume: :mod:`harness.sweep.store` (DIR/sweep.sqlite). Each finished row is
-committed at once; a run computes only the rows that the store lacks, and refuses a
+The batch engine (``engine="batch"``, :mod:`harness.sweep.chunks`) computes the rows in
+chunks, one task each, and commits each chunk's rows in one transaction; some rows are
+cross-checked by the harness engine over the FMUs in the same task.
+
+Store and resume: :mod:`harness.sweep.store` (DIR/sweep.sqlite). Each finished row (or
+batch chunk) is committed at once; a run computes only the rows that the store lacks, and refuses a
 store made with another seed, spread, engine or scenario. Outputs:
 :func:`harness.sweep.analysis.write_outputs`.
 """
@@ -32,10 +36,10 @@ from typing import Callable, Mapping
 
 from ..errors import StoreMismatch, SweepError
 from .analysis import analyze, write_outputs
+from .chunks import DEFAULT_CHECK_EVERY, DEFAULT_CHUNK, check_job, check_keys, make_chunks, run_chunk_futures, run_chunk_rows
 from .plan import PATH_CSV, Job, RowSpec, SweepPlan
-from .store import STORE_NAME, SweepStore
 from .cluster import CONNECT_TIMEOUT_S, dask_client, probe_scheduler
-from .store import remove_store
+from .store import STORE_NAME, SweepStore, remove_store
 from .worker import files_plugin, materialize, run_on_worker, simulate_row, warm_up
 
 __all__ = ["SweepReport", "run_sweep", "default_workers", "cap_workers", "CONNECT_TIMEOUT_S"]
@@ -92,12 +96,13 @@ def cap_workers(workers: int | None) -> tuple[int | None, str | None]:
     return workers, None
 
 
-def _payload_files(plan: SweepPlan, fmu_dir: Path | None) -> dict[str, bytes]:
-    """The bytes the workers need: the three FMUs (harness engine) and the path CSV."""
+def _payload_files(plan: SweepPlan, fmu_dir: Path | None, check: bool) -> dict[str, bytes]:
+    """The bytes the workers need: the three FMUs (harness engine, or the batch engine's
+    cross-check) and the path CSV."""
     files: dict[str, bytes] = {}
     if plan.csv_bytes is not None:
         files[PATH_CSV] = plan.csv_bytes
-    if plan.engine == "harness":
+    if plan.engine == "harness" or check:
         from ..fmu_cache import ensure_fmus
 
         for p in ensure_fmus(fmu_dir, path_csv=plan.scenario.path_csv_file).values():
@@ -105,18 +110,18 @@ def _payload_files(plan: SweepPlan, fmu_dir: Path | None) -> dict[str, bytes]:
     return files
 
 
-def _store_row(store: SweepStore, plan: SweepPlan, spec: RowSpec, outcome: Mapping) -> None:
-    store.put(
-        {
-            "sample_id": spec.sample_id,
-            "path": spec.path,
-            "mass": spec.mass,
-            "seed": plan.seed,
-            **spec.coefficient_map(),
-            "engine": plan.engine,
-            **outcome,
-        }
-    )
+def _row(plan: SweepPlan, spec: RowSpec, outcome: Mapping) -> dict:
+    """The store's row of ``spec`` with its outcome."""
+    return {
+        "sample_id": spec.sample_id,
+        "path": spec.path,
+        "mass": spec.mass,
+        "spread": spec.spread,
+        "seed": plan.seed,
+        **spec.coefficient_map(),
+        "engine": plan.engine,
+        **outcome,
+    }
 
 
 def run_sweep(
@@ -131,6 +136,9 @@ def run_sweep(
     fault: Callable[[RowSpec], RowSpec] | None = None,
     retry_failed: bool = False,
     timeout: float = CONNECT_TIMEOUT_S,
+    chunk: int = DEFAULT_CHUNK,
+    check_every: int = DEFAULT_CHECK_EVERY,
+    check_fault: Callable[[RowSpec], RowSpec] | None = None,
 ) -> SweepReport:
     """Compute the rows of ``plan`` that ``out``/sweep.sqlite lacks; write the summary.
 
@@ -142,6 +150,9 @@ def run_sweep(
     interrupt). fault: a test's hook, applied on the worker (see :class:`Job`).
     retry_failed: compute the rows stored as failed again (e.g. after fixing an FMU).
     timeout: seconds to wait for a scheduler's answer and for its first worker.
+    Batch engine only: chunk: rows per chunk (one task); check_every: every K-th row
+    of the plan (and at least 3 per run) is also run by the harness engine over the
+    FMUs (0: none); check_fault: a test's hook applied to those runs only.
 
     Raises SweepError before any work (bad store, no scheduler, a silent one); a store
     this call created is removed again when no row was stored. KeyboardInterrupt
@@ -156,6 +167,9 @@ def run_sweep(
         raise SweepError(f"--workers must be a whole number >= 0, got {workers!r}")
     if not (isinstance(timeout, (int, float)) and timeout > 0):
         raise SweepError(f"--timeout must be a positive number of seconds, got {timeout!r}")
+    for name, value, least in (("--chunk", chunk, 1), ("--check-every", check_every, 0)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise SweepError(f"{name} must be a whole number >= {least}, got {value!r}")
     if scheduler:
         probe_scheduler(scheduler, timeout)  # before any file: a silent or absent scheduler writes nothing
     report = SweepReport(out=out, summary={})
@@ -171,7 +185,8 @@ def run_sweep(
             todo = [s for s in plan.rows() if s.key not in finished]
             report.skipped = plan.n_rows - len(todo)
             if todo:
-                opt = _Options(workers, scheduler, fmu_dir, on_row, progress, fault, timeout)
+                check = check_every if plan.engine == "batch" else 0
+                opt = _Options(workers, scheduler, fmu_dir, on_row, progress, fault, timeout, chunk, check, check_fault)
                 _execute(plan, todo, store, report, opt)
             rows = store.rows(plan.keys())
     except BaseException:
@@ -192,11 +207,17 @@ class _Options:
     progress: Callable | None
     fault: Callable | None
     timeout: float
+    chunk: int = DEFAULT_CHUNK
+    check_every: int = 0
+    check_fault: Callable | None = None
 
 
 def _execute(plan, todo, store, report, opt: _Options) -> None:
-    """Compute ``todo``: in process (workers == 0) or on Dask; store each row as it ends."""
-    files = _payload_files(plan, opt.fmu_dir)
+    """Compute ``todo``: in process (workers == 0) or on Dask; store each row (each batch
+    chunk) as it ends."""
+    batch = plan.engine == "batch"
+    chunks = make_chunks(todo, opt.chunk, check_keys(plan, todo, opt.check_every)) if batch else []
+    files = _payload_files(plan, opt.fmu_dir, batch and any(c.checks for c in chunks))
     t0 = time.perf_counter()
 
     @contextmanager
@@ -208,22 +229,30 @@ def _execute(plan, todo, store, report, opt: _Options) -> None:
         finally:
             report.compute_s = time.perf_counter() - t1
 
+    def done_many(specs, outcomes) -> None:
+        store.put_many(_row(plan, spec, outcome) for spec, outcome in zip(specs, outcomes))
+        for spec, outcome in zip(specs, outcomes):
+            report.computed += 1
+            if opt.progress is not None:
+                opt.progress(report.skipped + report.computed, plan.n_rows, outcome["status"])
+            if opt.on_row is not None:
+                opt.on_row(spec, outcome)
+
     def done(spec: RowSpec, outcome: dict) -> None:
-        _store_row(store, plan, spec, outcome)
-        report.computed += 1
-        if opt.progress is not None:
-            opt.progress(report.skipped + report.computed, plan.n_rows, outcome["status"])
-        if opt.on_row is not None:
-            opt.on_row(spec, outcome)
+        done_many([spec], [outcome])
 
     workers, scheduler = opt.workers, opt.scheduler
     if workers == 0 and not scheduler:
         with tempfile.TemporaryDirectory(prefix="pmarm-sweep-") as tmp:
             base_dir = materialize(files, Path(tmp) / "files") if files else None
-            fmu = base_dir if plan.engine == "harness" else None
+            fmu = base_dir if plan.engine == "harness" or batch else None
             job = Job(plan.base, plan.engine, plan.csv_label, None, opt.fault)
+            check = check_job(plan, None, opt.fault, opt.check_fault)
             with computing():
-                for spec in todo:
+                for c in chunks:
+                    outcomes = run_chunk_rows(job, c, fmu, base_dir, check if c.checks else None)
+                    done_many(c.specs, [{**o, "worker": "in-process"} for o in outcomes])
+                for spec in todo if not batch else ():
                     outcome = simulate_row(job, spec, fmu, base_dir)
                     outcome["worker"] = "in-process"
                     done(spec, outcome)
@@ -241,7 +270,11 @@ def _execute(plan, todo, store, report, opt: _Options) -> None:
             report.workers = sum(client.nthreads().values())
             job = Job(plan.base, plan.engine, plan.csv_label, plugin, opt.fault)
             with computing():
-                _run_futures(client, job, todo, token, 4 * report.workers + 4, done)
+                if batch:
+                    check = check_job(plan, plugin, opt.fault, opt.check_fault) if opt.check_every else None
+                    run_chunk_futures(client, job, check, chunks, token, 2 * report.workers + 1, done_many, TASK_RETRIES)
+                else:
+                    _run_futures(client, job, todo, token, 4 * report.workers + 4, done)
         finally:
             if registered and scheduler:  # a shared cluster keeps no trace of this sweep
                 try:

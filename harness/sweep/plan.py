@@ -9,8 +9,10 @@ Reproducibility. Sample i draws 16 numbers u ~ U[−1, 1) from
 then elbow F0..B1d; coefficient = nominal · (1 + spread · u). Sample i is therefore the
 same plant whatever the number of samples, the workers or the order of completion.
 
-Rows. One row per (sample, path, mass): by default the scenario's path and its link
-mass (m1 = m2), so N samples are N rows; ``paths`` and ``masses`` multiply them.
+Rows. One row per (sample, path, mass, spread): by default the scenario's path and its
+link mass (m1 = m2) and one spread, so N samples are N rows; ``paths``, ``masses`` and
+``spreads`` multiply them. Sample i at spread s is the plant draw_plant(seed, i, s): the
+same u for every spread, scaled by s.
 """
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ from ..scenario import Scenario, scenario_from_dict
 from . import SWEEP_ENGINES
 from .store import COEFFICIENT_COLUMNS, COEFFICIENTS, FORMAT, JOINTS
 
-__all__ = ["SWEEP_ENGINES", "PATH_CSV", "RowSpec", "Job", "SweepPlan", "draw_plant", "plan_sweep", "scenario_data"]
+__all__ = ["SWEEP_ENGINES", "PATH_CSV", "RowSpec", "Job", "SweepPlan", "draw_plant", "plan_sweep", "row_engine", "scenario_data"]
 
 PATH_CSV = "path.csv"  # the scenario's path samples, as unpacked on a worker
 
@@ -53,7 +55,8 @@ def draw_plant(seed: int, sample_id: int, spread: float) -> dict[str, float]:
 
 @dataclass(frozen=True)
 class RowSpec:
-    """One row to compute: the plant of ``sample_id`` on ``path`` with link mass ``mass``.
+    """One row to compute: the plant of ``sample_id`` drawn at ``spread`` on ``path`` with
+    link mass ``mass``.
 
     coefficients: the 16 values in COEFFICIENT_COLUMNS order.
     """
@@ -62,10 +65,11 @@ class RowSpec:
     path: str
     mass: float
     coefficients: tuple[float, ...]
+    spread: float = 0.5
 
     @property
-    def key(self) -> tuple[int, str, float]:
-        return (self.sample_id, self.path, self.mass)
+    def key(self) -> tuple[int, str, float, float]:
+        return (self.sample_id, self.path, self.mass, self.spread)
 
     def coefficient_map(self) -> dict[str, float]:
         return dict(zip(COEFFICIENT_COLUMNS, self.coefficients))
@@ -111,7 +115,7 @@ class SweepPlan:
 
     scenario: Scenario
     samples: int
-    spread: float
+    spreads: tuple[float, ...]
     seed: int
     paths: tuple[str, ...]
     masses: tuple[float, ...]
@@ -120,21 +124,27 @@ class SweepPlan:
     csv_bytes: bytes | None = field(default=None, repr=False)
     csv_label: str | None = None
 
+    @property
+    def spread(self) -> float | None:
+        """The sweep's one spread (None for a grid of spreads)."""
+        return self.spreads[0] if len(self.spreads) == 1 else None
+
     def rows(self) -> Iterator[RowSpec]:
-        """Every row, sample by sample (then path, then mass)."""
-        for i in range(self.samples):
-            c = draw_plant(self.seed, i, self.spread)
-            coeffs = tuple(c[k] for k in COEFFICIENT_COLUMNS)
-            for p in self.paths:
-                for m in self.masses:
-                    yield RowSpec(i, p, m, coeffs)
+        """Every row, spread by spread, then sample by sample (then path, then mass)."""
+        for s in self.spreads:
+            for i in range(self.samples):
+                c = draw_plant(self.seed, i, s)
+                coeffs = tuple(c[k] for k in COEFFICIENT_COLUMNS)
+                for p in self.paths:
+                    for m in self.masses:
+                        yield RowSpec(i, p, m, coeffs, s)
 
     @property
     def n_rows(self) -> int:
-        return self.samples * len(self.paths) * len(self.masses)
+        return self.samples * len(self.paths) * len(self.masses) * len(self.spreads)
 
-    def keys(self) -> set[tuple[int, str, float]]:
-        return {(i, p, m) for i in range(self.samples) for p in self.paths for m in self.masses}
+    def keys(self) -> set[tuple[int, str, float, float]]:
+        return {(i, p, m, s) for s in self.spreads for i in range(self.samples) for p in self.paths for m in self.masses}
 
     def identity(self) -> dict:
         """What a store must share with this plan to be resumed by it."""
@@ -149,7 +159,7 @@ class SweepPlan:
         return {
             "format": FORMAT,
             "seed": self.seed,
-            "spread": self.spread,
+            "spreads": list(self.spreads),
             "engine": self.engine,
             "nominal": "ideal",
             "scenario": sc,
@@ -166,6 +176,43 @@ def _parse_list(text: str | Sequence | None, flag: str) -> list[str] | None:
     return out
 
 
+def row_engine(engine: str) -> str:
+    """The scenario engine of a row: the batch engine computes the reference's closed loop."""
+    return "reference" if engine == "batch" else engine
+
+
+def _parse_spreads(text: str | Sequence[float]) -> list[float]:
+    values = []
+    for item in _parse_list(text, "--spreads"):
+        try:
+            v = float(item)
+        except ValueError:
+            raise SweepError(f"--spreads: {item!r} is not a number") from None
+        if not (math.isfinite(v) and 0.0 < v < 1.0):
+            raise SweepError(f"--spreads: each spread must lie in (0, 1) (a fraction of each nominal coefficient), got {item}")
+        values.append(v)
+    return values
+
+
+def _parse_masses(masses, scenario: Scenario) -> list[float]:
+    mass_list = _parse_list(masses, "--masses")
+    if mass_list is None:
+        arm = scenario.closed_loop().plant.arm
+        if arm.m1 != arm.m2:
+            raise SweepError(f"the scenario's link masses differ (m1 = {arm.m1}, m2 = {arm.m2}): give --masses")
+        return [float(arm.m1)]
+    mass_values = []
+    for m in mass_list:
+        try:
+            v = float(m)
+        except ValueError:
+            raise SweepError(f"--masses: {m!r} is not a number") from None
+        if not (math.isfinite(v) and v > 0):
+            raise SweepError(f"--masses: link masses must be positive [kg], got {m}")
+        mass_values.append(v)
+    return mass_values
+
+
 def plan_sweep(
     scenario: Scenario,
     samples: int,
@@ -174,17 +221,22 @@ def plan_sweep(
     paths: str | Sequence[str] | None = None,
     masses: str | Sequence[float] | None = None,
     engine: str | None = None,
+    spreads: str | Sequence[float] | None = None,
 ) -> SweepPlan:
-    """Validate the sweep's parameters; raises SweepError naming the bad one."""
+    """Validate the sweep's parameters; raises SweepError naming the bad one.
+
+    spreads: a list of spreads (a grid: every sample at every spread), instead of ``spread``.
+    """
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise SweepError(f"--samples must be a whole number >= 1, got {samples!r}")
-    if not (isinstance(spread, (int, float)) and 0.0 < spread < 1.0):
+    spread_values = _parse_spreads(spreads) if spreads is not None else [spread]
+    if spreads is None and not (isinstance(spread, (int, float)) and 0.0 < spread < 1.0):
         raise SweepError(f"--spread must lie in (0, 1) (a fraction of each nominal coefficient), got {spread!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SweepError(f"--seed must be a whole number >= 0, got {seed!r}")
     engine = engine or scenario.engine
     if engine not in SWEEP_ENGINES:
-        raise SweepError(f"a sweep runs on the engine harness or reference, got {engine!r}")
+        raise SweepError(f"a sweep runs on the engine {', '.join(SWEEP_ENGINES[:-1])} or {SWEEP_ENGINES[-1]}, got {engine!r}")
 
     base = scenario.model_dump(exclude_none=True, exclude={"base_dir", "shoulder", "elbow"})
     csv_bytes = csv_label = None
@@ -203,26 +255,11 @@ def plan_sweep(
         bad = [p for p in path_list if p not in PATH_KINDS]
         if bad:
             raise SweepError(f"unknown path {bad[0]!r} in --paths: expected {', '.join(PATH_KINDS)}")
-    mass_list = _parse_list(masses, "--masses")
-    if mass_list is None:
-        arm = scenario.closed_loop().plant.arm
-        if arm.m1 != arm.m2:
-            raise SweepError(f"the scenario's link masses differ (m1 = {arm.m1}, m2 = {arm.m2}): give --masses")
-        mass_values = [float(arm.m1)]
-    else:
-        mass_values = []
-        for m in mass_list:
-            try:
-                v = float(m)
-            except ValueError:
-                raise SweepError(f"--masses: {m!r} is not a number") from None
-            if not (math.isfinite(v) and v > 0):
-                raise SweepError(f"--masses: link masses must be positive [kg], got {m}")
-            mass_values.append(v)
+    mass_values = _parse_masses(masses, scenario)
     plan = SweepPlan(
         scenario=scenario,
         samples=samples,
-        spread=float(spread),
+        spreads=tuple(dict.fromkeys(float(v) for v in spread_values)),
         seed=seed,
         paths=tuple(dict.fromkeys(path_list)),
         masses=tuple(dict.fromkeys(mass_values)),
@@ -232,7 +269,7 @@ def plan_sweep(
         csv_label=csv_label,
     )
     # validate every (path, mass) once now, with the ideal plant, not mid-sweep
-    job = Job(base, engine, csv_label, None)
+    job = Job(base, row_engine(engine), csv_label, None)
     nominal = tuple(IDEAL.numbers()[k.split("_", 1)[1]] for k in COEFFICIENT_COLUMNS)
     with tempfile.TemporaryDirectory(prefix="pmarm-sweep-check-") as tmp:
         if csv_bytes is not None:

@@ -78,7 +78,8 @@ def save_sweep_figures(rows: list[dict], summary: dict, out: Path) -> list[Path]
     """The three figures of FIGURES into ``out`` from the completed rows."""
     out = Path(out)
     s = summary["sweep"]
-    title = f"{len(rows)} plants, ±{100 * s['spread']:g} %, seed {s['seed']}, {', '.join(s['paths'])}, {s['engine']}"
+    spread = ", ".join(f"{100 * v:g}" for v in s.get("spreads") or [s["spread"]])
+    title = f"{len(rows)} plants, ±{spread} %, seed {s['seed']}, {', '.join(s['paths'])}, {s['engine']}"
     paths = [
         plot_late_errors(rows, summary["error_bound_rad"], title, out / FIGURES[0]),
         plot_pressure_range(rows, summary["pressure_band_kPa"], title, out / FIGURES[1]),

@@ -6,16 +6,21 @@ Tables
     The sweep's identity (format, seed, spread, engine, the scenario as canonical JSON)
     as JSON values. A store is only ever resumed by a sweep with the same identity.
 ``samples``
-    One row per (``sample_id``, ``path``, ``mass``), the primary key: the seed, the
-    sixteen drawn coefficients (``shoulder_F0`` … ``elbow_B1d``), the metrics of
+    One row per (``sample_id``, ``path``, ``mass``, ``spread``), the primary key: the
+    seed, the sixteen drawn coefficients (``shoulder_F0`` … ``elbow_B1d``), the metrics of
     summary.json, ``status`` (``ok``: metrics stored; ``failed``: the simulation failed,
     ``error`` says why, final; ``lost``: the infrastructure failed, e.g. a worker died
     more often than allowed, retried by the next run), ``error``, ``engine``,
     ``worker``, ``elapsed_s`` (the sample's wall time on its worker [s]) and
-    ``finished_at`` (UTC ISO 8601, when the row was committed).
+    ``finished_at`` (UTC ISO 8601, when the row was committed), and ``check_delta_rad``
+    (batch engine, the rows cross-checked by the harness engine over the FMUs: the
+    largest |Δ| of the two late errors; NULL for rows not checked).
 
-Every row is committed as soon as it is put, so an interrupted sweep keeps every
-finished sample; a single writer (the sweep's client process) owns the connection.
+Every row is committed as soon as it is put (:meth:`SweepStore.put`), or a batch
+chunk's rows together in one transaction (:meth:`SweepStore.put_many`), so an
+interrupted sweep keeps every finished sample or chunk; a single writer (the sweep's
+client process) owns the connection. Format 2 (``pmarm-sweep/2``) added the spread
+to the key and ``check_delta_rad``.
 """
 from __future__ import annotations
 
@@ -38,13 +43,14 @@ __all__ = [
     "METRIC_COLUMNS",
     "FLAG_COLUMNS",
     "STATUSES",
+    "KEY_COLUMNS",
     "StoreMismatch",
     "SweepStore",
     "remove_store",
 ]
 
 STORE_NAME = "sweep.sqlite"
-FORMAT = "pmarm-sweep/1"
+FORMAT = "pmarm-sweep/2"
 JOINTS = ("shoulder", "elbow")
 COEFFICIENTS = tuple(IDEAL.numbers())  # F0 F1 K0 K1 B0i B1i B0d B1d (MuscleCoefficients)
 COEFFICIENT_COLUMNS = tuple(f"{j}_{c}" for j in JOINTS for c in COEFFICIENTS)
@@ -65,6 +71,7 @@ _COLUMNS = (
     ("sample_id", "INTEGER NOT NULL"),
     ("path", "TEXT NOT NULL"),
     ("mass", "REAL NOT NULL"),
+    ("spread", "REAL NOT NULL"),
     ("seed", "INTEGER NOT NULL"),
     *((c, "REAL NOT NULL") for c in COEFFICIENT_COLUMNS),
     ("status", "TEXT NOT NULL CHECK (status IN ('ok', 'failed', 'lost'))"),
@@ -75,7 +82,9 @@ _COLUMNS = (
     ("worker", "TEXT"),
     ("elapsed_s", "REAL"),
     ("finished_at", "TEXT NOT NULL"),
+    ("check_delta_rad", "REAL"),
 )
+KEY_COLUMNS = ("sample_id", "path", "mass", "spread")
 COLUMN_NAMES = tuple(n for n, _ in _COLUMNS)
 
 
@@ -119,7 +128,7 @@ class SweepStore:
             cols = ", ".join(f"{n} {t}" for n, t in _COLUMNS)
             with self._db:
                 self._db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-                self._db.execute(f"CREATE TABLE IF NOT EXISTS samples ({cols}, PRIMARY KEY (sample_id, path, mass))")
+                self._db.execute(f"CREATE TABLE IF NOT EXISTS samples ({cols}, PRIMARY KEY (sample_id, path, mass, spread))")
             self.meta()
         except (sqlite3.DatabaseError, ValueError) as exc:  # not a database, or not ours
             self._db.close()
@@ -168,26 +177,40 @@ class SweepStore:
     # -- rows ----------------------------------------------------------------------
     def put(self, row: Mapping) -> None:
         """Insert or replace one row and commit it (``finished_at`` is set now)."""
-        values = dict(row)
-        values["finished_at"] = datetime.now(timezone.utc).isoformat(timespec="microseconds")
-        unknown = set(values) - set(COLUMN_NAMES)
-        if unknown:
-            raise KeyError(f"unknown sample column(s): {', '.join(sorted(unknown))}")
-        names = [n for n in COLUMN_NAMES if n in values]
+        self.put_many([row])
+
+    def put_many(self, rows: Iterable[Mapping]) -> None:
+        """Insert or replace ``rows`` in one transaction (``executemany``): all of them
+        are committed, or none; a column a row lacks is NULL. ``finished_at`` is set now."""
+        rows = [dict(r) for r in rows]
+        if not rows:
+            return
+        now = datetime.now(timezone.utc).isoformat(timespec="microseconds")
+        present = set().union(*rows) | {"finished_at"}
+        names = [n for n in COLUMN_NAMES if n in present]
+        for values in rows:
+            values["finished_at"] = now
+            unknown = set(values) - set(COLUMN_NAMES)
+            if unknown:
+                raise KeyError(f"unknown sample column(s): {', '.join(sorted(unknown))}")
         sql = f"INSERT OR REPLACE INTO samples ({', '.join(names)}) VALUES ({', '.join('?' * len(names))})"
         with self._db:
-            self._db.execute(sql, [values[n] for n in names])
+            self._db.executemany(sql, [[values.get(n) for n in names] for values in rows])
 
-    def finished_keys(self, statuses: tuple[str, ...] = FINAL_STATUSES) -> set[tuple[int, str, float]]:
-        """(sample_id, path, mass) of the rows whose status is one of ``statuses``
+    def finished_keys(self, statuses: tuple[str, ...] = FINAL_STATUSES) -> set[tuple[int, str, float, float]]:
+        """(sample_id, path, mass, spread) of the rows whose status is one of ``statuses``
         (default: ok and failed, the rows that need no computing again)."""
-        q = f"SELECT sample_id, path, mass FROM samples WHERE status IN ({', '.join('?' * len(statuses))})"
-        return {(r[0], r[1], r[2]) for r in self._db.execute(q, statuses)}
+        q = f"SELECT sample_id, path, mass, spread FROM samples WHERE status IN ({', '.join('?' * len(statuses))})"
+        return {(r[0], r[1], r[2], r[3]) for r in self._db.execute(q, statuses)}
 
-    def rows(self, keys: Iterable[tuple[int, str, float]] | None = None) -> list[dict]:
-        """Rows as dicts, ordered by (sample_id, path, mass); only ``keys`` if given."""
-        rows = [dict(r) for r in self._db.execute("SELECT * FROM samples ORDER BY sample_id, path, mass")]
+    def count(self) -> int:
+        """The number of stored rows."""
+        return int(self._db.execute("SELECT count(*) FROM samples").fetchone()[0])
+
+    def rows(self, keys: Iterable[tuple[int, str, float, float]] | None = None) -> list[dict]:
+        """Rows as dicts, ordered by (spread, sample_id, path, mass); only ``keys`` if given."""
+        rows = [dict(r) for r in self._db.execute("SELECT * FROM samples ORDER BY spread, sample_id, path, mass")]
         if keys is None:
             return rows
         wanted = set(keys)
-        return [r for r in rows if (r["sample_id"], r["path"], r["mass"]) in wanted]
+        return [r for r in rows if (r["sample_id"], r["path"], r["mass"], r["spread"]) in wanted]
