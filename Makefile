@@ -25,7 +25,7 @@ VENV_PYTHON := $(VENV)/.python
 OUT ?= out/reproduction
 PYTHONS_OUT ?= out/pythons
 
-.PHONY: test test-pythons reproduce bench build clean FORCE
+.PHONY: test test-pythons reproduce bench robustness build clean FORCE
 
 # Which interpreter, checked on every run; rewritten (so the install reruns) only when X.Y changes.
 $(VENV_PYTHON): FORCE
@@ -69,6 +69,16 @@ reproduce: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m benchmarks
+
+# The committed robustness study (docs/robustness/): 3 paths x 5 masses x 9 spreads x 2,000
+# plants on the batch engine, cross-checked over the FMUs; resumes from out/robustness/sweep.sqlite
+ROBUSTNESS_OUT ?= out/robustness
+ROBUSTNESS_WORKERS ?= 2
+robustness: $(STAMP)
+	$(VENV)/bin/pmarm sweep --engine batch --samples 2000 --seed 12 --paths spline,line,circle \
+	  --masses 10,12.5,15,17.5,20 --spreads 0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9 \
+	  --workers $(ROBUSTNESS_WORKERS) --out $(ROBUSTNESS_OUT)
+	$(PY) -m harness.batch.study $(ROBUSTNESS_OUT) docs/robustness
 
 build: $(STAMP)
 	$(VENV)/bin/pmarm build --out build/fmus

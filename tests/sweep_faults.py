@@ -31,6 +31,22 @@ class Unstable:
 
 
 @dataclasses.dataclass(frozen=True)
+class Nudge:
+    """Multiply sample ``sample``'s shoulder F1 by ``factor`` (a plant slightly off the
+    drawn one: as a cross-check run's fault, the check must see the difference)."""
+
+    sample: int
+    factor: float = 1.0 + 1e-6
+
+    def __call__(self, spec):
+        if spec.sample_id != self.sample:
+            return spec
+        c = list(spec.coefficients)
+        c[_F1] *= self.factor
+        return dataclasses.replace(spec, coefficients=tuple(c))
+
+
+@dataclasses.dataclass(frozen=True)
 class ExitOnce:
     """Kill the worker process on the first attempt of ``sample`` (``marker`` marks it)."""
 
