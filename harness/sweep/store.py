@@ -164,7 +164,7 @@ class SweepStore:
                 )
             return
         given = json.loads(json.dumps(dict(identity), sort_keys=True))
-        for key in sorted(set(stored) | set(given)):
+        for key in sorted(set(stored) | set(given), key=lambda k: (k != "format", k)):  # the format first
             if stored.get(key) != given.get(key):
                 if isinstance(stored.get(key), dict) and isinstance(given.get(key), dict):
                     what = f"its {key} differs at {_first_difference(stored[key], given[key])}"
