@@ -56,7 +56,7 @@ def _rows(out: Path) -> list[dict]:
 
 
 def _by_key(rows):
-    return {(r["sample_id"], r["path"], r["mass"]): r for r in rows}
+    return {(r["sample_id"], r["path"], r["mass"], r["spread"]): r for r in rows}
 
 
 def _dask_children() -> set[int]:
@@ -140,7 +140,7 @@ def test_spearman_by_hand_with_ties():
         ({"paths": "spline,square"}, "unknown path 'square'"),
         ({"masses": "10,-5"}, "positive"),
         ({"masses": "ten"}, "not a number"),
-        ({"engine": "libcosim"}, "harness or reference"),
+        ({"engine": "libcosim"}, "harness, reference or batch"),
     ],
 )
 def test_plan_rejects_bad_parameters(kw, match):
@@ -156,7 +156,7 @@ def test_store_refuses_another_sweep_naming_the_difference(tmp_path):
         store.claim(_plan(seed=1, samples=9, paths="line").identity())  # more rows: the same sweep
         with pytest.raises(StoreMismatch, match=r"seed 1, not 2"):
             store.claim(_plan(seed=2).identity())
-        with pytest.raises(StoreMismatch, match=r"spread 0.5, not 0.3"):
+        with pytest.raises(StoreMismatch, match=r"spreads \[0.5\], not \[0.3\]"):
             store.claim(_plan(seed=1, spread=0.3).identity())
         other = plan_sweep(scenario_from_dict({"experiment": {"stop_time": 3.0}}), 4, 0.5, 1, engine="reference")
         with pytest.raises(StoreMismatch, match=r"experiment.stop_time: absent in the store, 3.0 now"):
@@ -167,7 +167,7 @@ def test_store_rows_are_committed_one_by_one_in_wal_mode(tmp_path):
     with SweepStore(tmp_path / STORE_NAME) as store:
         store.claim(_plan().identity())
         spec = next(_plan().rows())
-        store.put({"sample_id": 0, "path": "spline", "mass": 10.0, "seed": 7, **spec.coefficient_map(),
+        store.put({"sample_id": 0, "path": "spline", "mass": 10.0, "spread": 0.5, "seed": 7, **spec.coefficient_map(),
                    "status": "failed", "error": "boom", "engine": "reference"})
         # another connection sees the row at once: it was committed
         other = sqlite3.connect(tmp_path / STORE_NAME)
