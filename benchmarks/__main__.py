@@ -1,8 +1,9 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
-benchmarks/results.json with all results ({"kernel": ..., "master": ..., "fmi": ..., "sweep": ...}).
+benchmarks/results.json with all results ({"kernel": ..., "master": ..., "fmi": ..., "sweep": ..., "batch": ...}).
 
-The sweep benchmark's options (--engine, --samples, --target, --repeat) pass through;
-``--only kernel``, ``--only master``, ``--only fmi`` or ``--only sweep`` runs one.
+The sweep benchmark's options (--engine, --samples, --target, --repeat) and the batch
+benchmark's (--chunk, --scalar-samples, --harness-samples, --rounds, --study, --workers)
+pass through; ``--only kernel``, ``master``, ``fmi``, ``sweep`` or ``batch`` runs one.
 """
 from __future__ import annotations
 
@@ -15,12 +16,13 @@ RESULTS = Path(__file__).resolve().parent / "results.json"
 
 
 def main(argv: list[str] | None = None) -> int:
-    from benchmarks import sweep_bench
+    from benchmarks import batch_bench, sweep_bench
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", choices=("kernel", "master", "fmi", "sweep"))
+    ap.add_argument("--only", choices=("kernel", "master", "fmi", "sweep", "batch"))
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
+    batch_bench.add_arguments(ap.add_argument_group("batch benchmark"))
     args = ap.parse_args(argv)
     results: dict = {}
     if args.only in (None, "kernel"):
@@ -44,7 +46,10 @@ def main(argv: list[str] | None = None) -> int:
         except sweep_bench.BenchmarkError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1
-        print(sweep_bench.table(results["sweep"]), flush=True)
+        print(sweep_bench.table(results["sweep"]), end="\n\n", flush=True)
+    if args.only in (None, "batch"):
+        results["batch"] = batch_bench.run_from_args(args)
+        print(batch_bench.table(results["batch"]), flush=True)
     from harness.results import write_atomic
 
     write_atomic(args.out, lambda f: (json.dump(results, f, indent=2), f.write("\n")))

@@ -13,7 +13,10 @@ round counts for each engine; on a loaded machine the CPU ratio is the steadier 
 the batch rows of the measured samples are checked against the reference rows.
 Then the study of the issue: ``--study`` samples (default 10⁵) in chunks on a process
 pool of 1 and of W (default 2) workers, drawing included, with the wall time and each
-worker's peak resident memory (ru_maxrss).
+worker's peak resident memory (ru_maxrss); and the same ``--study`` samples as the
+command runs them, ``pmarm sweep --engine batch`` (:func:`harness.sweep.execute.run_sweep`:
+Dask LocalCluster, chunks committed to the SQLite store, the default cross-check over the
+FMUs, summary.json), end to end.
 """
 from __future__ import annotations
 
@@ -165,6 +168,26 @@ def study(samples: int, chunk: int, workers: int) -> dict:
     }
 
 
+def sweep_study(samples: int, chunk: int, workers: int) -> dict:
+    """``pmarm sweep --engine batch`` of ``samples`` plants (spline, 10 kg), end to end."""
+    import tempfile
+
+    from harness.sweep.execute import run_sweep
+    from harness.sweep.plan import plan_sweep
+
+    plan = plan_sweep(_scenario(), samples, SPREAD, SEED, engine="batch")
+    with tempfile.TemporaryDirectory(prefix="pmarm-batch-bench-") as tmp:
+        t0 = time.perf_counter()
+        report = run_sweep(plan, tmp, workers=workers, plots=False, chunk=chunk)
+        wall = time.perf_counter() - t0
+    check = report.summary["check"]
+    return {
+        "samples": samples, "chunk": chunk, "workers": report.workers, "wall_s": wall,
+        "startup_s": report.startup_s, "compute_s": report.compute_s, "rate_per_s": report.rate,
+        "ok": report.summary["completed"], "checked_rows": check["rows"], "check_worst_delta_rad": check["worst_delta_rad"],
+    }
+
+
 def run(chunk: int = 2000, scalar_samples: int = 40, harness_samples: int = 6, rounds: int = 3,
         study_samples: int = 100_000, workers: int = 2) -> dict:
     load = os.getloadavg()
@@ -178,6 +201,7 @@ def run(chunk: int = 2000, scalar_samples: int = 40, harness_samples: int = 6, r
             "scaling_rate_ratio": full["rate_per_s"] / one["rate_per_s"],
             "goal_wall_s": GOAL_STUDY_S,
             "goal_peak_rss_mb": GOAL_RSS_MB,
+            "sweep_command": sweep_study(study_samples, chunk, workers),
         }
     res["machine"] = {"cores": os.cpu_count(), "loadavg_start": list(load), "loadavg_end": list(os.getloadavg()),
                       "python": platform.python_version(), "numpy": np.__version__}
@@ -212,6 +236,13 @@ def table(res: dict) -> str:
             f"scaling 1 -> {w['workers']} workers: {st['scaling_rate_ratio']:.2f} x; "
             f"wall goal {GOAL_STUDY_S:.0f} s: {'met' if w['wall_s'] <= GOAL_STUDY_S else 'NOT met'}; "
             f"memory goal {GOAL_RSS_MB:.0f} MB: {'met' if w['peak_rss_mb_per_worker'] <= GOAL_RSS_MB else 'NOT met'}"
+        )
+        c = st["sweep_command"]
+        lines.append(
+            f"pmarm sweep --engine batch: {c['samples']} samples on {c['workers']} worker(s): {c['wall_s']:.1f} s wall "
+            f"({c['startup_s']:.1f} s startup, {c['compute_s']:.1f} s compute, {c['rate_per_s']:.0f} samples/s), "
+            f"{c['ok']} ok, {c['checked_rows']} rows cross-checked over the FMUs, worst |Δ| {c['check_worst_delta_rad']:.2e} rad; "
+            f"wall goal {GOAL_STUDY_S:.0f} s: {'met' if c['wall_s'] <= GOAL_STUDY_S else 'NOT met'}"
         )
     return "\n".join(lines)
 

@@ -17,5 +17,9 @@ def test_batch_bench_small_run_agrees_with_the_reference():
     st = res["study"]
     assert st["workers"]["samples"] == st["workers"]["ok"] == 10 and st["one_worker"]["ok"] == 6
     assert st["workers"]["peak_rss_mb_per_worker"] > 10
+    c = st["sweep_command"]  # the command, end to end: every sample ok, the cross-check passed
+    assert c["samples"] == c["ok"] == 10 and c["workers"] == 2 and c["checked_rows"] == 3
+    assert c["check_worst_delta_rad"] <= 1e-9
     text = batch_bench.table(res)
     assert "batch / harness" in text and "study: 10 samples on 2 worker(s)" in text
+    assert "pmarm sweep --engine batch: 10 samples on 2 worker(s)" in text
