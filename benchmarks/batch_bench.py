@@ -168,8 +168,9 @@ def study(samples: int, chunk: int, workers: int) -> dict:
     }
 
 
-def sweep_study(samples: int, chunk: int, workers: int) -> dict:
-    """``pmarm sweep --engine batch`` of ``samples`` plants (spline, 10 kg), end to end."""
+def sweep_study(samples: int, chunk: int, workers: int, check_every: int = 500) -> dict:
+    """``pmarm sweep --engine batch`` of ``samples`` plants (spline, 10 kg), end to end
+    (``check_every``: the cross-check over the FMUs, 500 by default as in the command)."""
     import tempfile
 
     from harness.sweep.execute import run_sweep
@@ -178,11 +179,11 @@ def sweep_study(samples: int, chunk: int, workers: int) -> dict:
     plan = plan_sweep(_scenario(), samples, SPREAD, SEED, engine="batch")
     with tempfile.TemporaryDirectory(prefix="pmarm-batch-bench-") as tmp:
         t0 = time.perf_counter()
-        report = run_sweep(plan, tmp, workers=workers, plots=False, chunk=chunk)
+        report = run_sweep(plan, tmp, workers=workers, plots=False, chunk=chunk, check_every=check_every)
         wall = time.perf_counter() - t0
     check = report.summary["check"]
     return {
-        "samples": samples, "chunk": chunk, "workers": report.workers, "wall_s": wall,
+        "samples": samples, "chunk": chunk, "check_every": check_every, "workers": report.workers, "wall_s": wall,
         "startup_s": report.startup_s, "compute_s": report.compute_s, "rate_per_s": report.rate,
         "ok": report.summary["completed"], "checked_rows": check["rows"], "check_worst_delta_rad": check["worst_delta_rad"],
     }
@@ -193,7 +194,7 @@ def run(chunk: int = 2000, scalar_samples: int = 40, harness_samples: int = 6, r
     load = os.getloadavg()
     res = {"benchmark": "batch", "side_by_side": side_by_side(chunk, scalar_samples, harness_samples, rounds)}
     if study_samples:
-        one = study(max(chunk, study_samples // 10), chunk, 1)  # scaling: a tenth on one worker
+        one = study(max(chunk, study_samples // 4), chunk, 1)  # scaling: a quarter on one worker
         full = study(study_samples, chunk, workers)
         res["study"] = {
             "one_worker": one,
@@ -202,6 +203,7 @@ def run(chunk: int = 2000, scalar_samples: int = 40, harness_samples: int = 6, r
             "goal_wall_s": GOAL_STUDY_S,
             "goal_peak_rss_mb": GOAL_RSS_MB,
             "sweep_command": sweep_study(study_samples, chunk, workers),
+            "sweep_command_unchecked": sweep_study(study_samples, chunk, workers, check_every=0),
         }
     res["machine"] = {"cores": os.cpu_count(), "loadavg_start": list(load), "loadavg_end": list(os.getloadavg()),
                       "python": platform.python_version(), "numpy": np.__version__}
@@ -237,13 +239,15 @@ def table(res: dict) -> str:
             f"wall goal {GOAL_STUDY_S:.0f} s: {'met' if w['wall_s'] <= GOAL_STUDY_S else 'NOT met'}; "
             f"memory goal {GOAL_RSS_MB:.0f} MB: {'met' if w['peak_rss_mb_per_worker'] <= GOAL_RSS_MB else 'NOT met'}"
         )
-        c = st["sweep_command"]
-        lines.append(
-            f"pmarm sweep --engine batch: {c['samples']} samples on {c['workers']} worker(s): {c['wall_s']:.1f} s wall "
-            f"({c['startup_s']:.1f} s startup, {c['compute_s']:.1f} s compute, {c['rate_per_s']:.0f} samples/s), "
-            f"{c['ok']} ok, {c['checked_rows']} rows cross-checked over the FMUs, worst |Δ| {c['check_worst_delta_rad']:.2e} rad; "
-            f"wall goal {GOAL_STUDY_S:.0f} s: {'met' if c['wall_s'] <= GOAL_STUDY_S else 'NOT met'}"
-        )
+        for key in ("sweep_command", "sweep_command_unchecked"):
+            c = st[key]
+            worst = "" if c["check_worst_delta_rad"] is None else f", worst |Δ| {c['check_worst_delta_rad']:.2e} rad"
+            lines.append(
+                f"pmarm sweep --engine batch --check-every {c['check_every']}: {c['samples']} samples on {c['workers']} "
+                f"worker(s): {c['wall_s']:.1f} s wall ({c['startup_s']:.1f} s startup, {c['compute_s']:.1f} s compute, "
+                f"{c['rate_per_s']:.0f} samples/s), {c['ok']} ok, {c['checked_rows']} rows cross-checked over the FMUs{worst}; "
+                f"wall goal {GOAL_STUDY_S:.0f} s: {'met' if c['wall_s'] <= GOAL_STUDY_S else 'NOT met'}"
+            )
     return "\n".join(lines)
 
 

@@ -22,4 +22,6 @@ def test_batch_bench_small_run_agrees_with_the_reference():
     assert c["check_worst_delta_rad"] <= 1e-9
     text = batch_bench.table(res)
     assert "batch / harness" in text and "study: 10 samples on 2 worker(s)" in text
-    assert "pmarm sweep --engine batch: 10 samples on 2 worker(s)" in text
+    assert "pmarm sweep --engine batch --check-every 500: 10 samples on 2 worker(s)" in text
+    u = st["sweep_command_unchecked"]
+    assert u["ok"] == 10 and u["checked_rows"] == 0 and u["check_worst_delta_rad"] is None
