@@ -304,3 +304,29 @@ def test_resume_after_sigint_on_dask_gives_exactly_n_rows(tmp_path):
 @pytest.mark.integration
 def test_resume_after_sigkill_gives_exactly_n_rows(tmp_path):
     _interrupt_and_resume(tmp_path, signal.SIGKILL, "0")
+
+
+@pytest.mark.integration
+def test_batch_chunks_on_an_existing_scheduler_ship_the_path_csv_and_the_fmus(tmp_path):
+    """Chunks of 4 rows on a scheduler's 2 workers, a sampled path from a CSV, every
+    other row cross-checked over the FMUs (the files travel in the worker plugin):
+    the rows are those of the same sweep in process."""
+    import logging
+
+    from distributed import LocalCluster
+
+    (tmp_path / "p.csv").write_text("t,x,y\n" + "".join(f"{k / 10},{0.5 + 0.004 * k},0.3\n" for k in range(51)))
+    plan = plan_sweep(scenario_from_dict({"path": {"csv": "p.csv"}}, base_dir=tmp_path), 10, 0.6, 7, engine="batch")
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                      silence_logs=logging.CRITICAL) as cluster:
+        report = run_sweep(plan, tmp_path / "d", scheduler=cluster.scheduler_address, plots=False, chunk=4, check_every=2)
+    local = run_sweep(plan, tmp_path / "l", workers=0, plots=False, chunk=4, check_every=2)
+    assert report.workers == 2 and report.summary["completed"] == local.summary["completed"] == 10
+    assert report.summary["check"]["rows"] == 5 and report.summary["check"]["mismatched"] == 0
+    d, lo = _by_key(_rows(tmp_path / "d")), _by_key(_rows(tmp_path / "l"))
+    assert set(d) == set(lo) and {k[1] for k in d} == {"csv:p.csv"}
+    assert all(r["worker"].startswith("tcp://127.0.0.1:") for r in d.values())
+    assert all(r["worker"] == "in-process" for r in lo.values())
+    for k, r in d.items():
+        assert all(r[c] == lo[k][c] for c in (*METRIC_COLUMNS, *FLAG_COLUMNS, "status")), k
+        assert (r["check_delta_rad"] is None) == (lo[k]["check_delta_rad"] is None), k
