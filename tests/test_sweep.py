@@ -278,7 +278,7 @@ def test_failed_sample_is_stored_with_its_message_and_not_retried(tmp_path, no_s
     plan = _plan(samples=4)
     report = run_sweep(plan, tmp_path, workers=2, fault=Unstable(1), plots=False)
     rows = _by_key(_rows(tmp_path))
-    failed = rows[(1, "spline", 10.0)]
+    failed = rows[(1, "spline", 10.0, 0.5)]
     assert failed["status"] == "failed"
     assert "plant state became non-finite" in failed["error"]
     assert failed["late_error_shoulder_rad"] is None
@@ -309,8 +309,8 @@ def test_a_row_that_keeps_killing_workers_is_lost_then_retried_by_the_next_run(t
     plan = _plan(samples=2)
     report = run_sweep(plan, tmp_path, workers=2, fault=ExitAlways(1), plots=False)
     rows = _by_key(_rows(tmp_path))
-    assert rows[(1, "spline", 10.0)]["status"] == "lost"
-    assert "KilledWorker" in rows[(1, "spline", 10.0)]["error"]
+    assert rows[(1, "spline", 10.0, 0.5)]["status"] == "lost"
+    assert "KilledWorker" in rows[(1, "spline", 10.0, 0.5)]["error"]
     assert report.missing >= 1 and report.summary["lost_rows"][-1]["sample_id"] == 1
     again = run_sweep(plan, tmp_path, workers=2, plots=False)  # the crash is gone: compute what is missing
     assert again.computed == report.missing and again.missing == 0
