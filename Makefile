@@ -71,14 +71,18 @@ bench: $(STAMP)
 	$(PY) -m benchmarks
 
 # The committed robustness study (docs/robustness/): 3 paths x 5 masses x 9 spreads x 2,000
-# plants on the batch engine, cross-checked over the FMUs; resumes from out/robustness/sweep.sqlite
+# plants on the batch engine, cross-checked over the FMUs; resumes from out/robustness/sweep.sqlite.
+# The wall time of the sweep goes into map.json.
 ROBUSTNESS_OUT ?= out/robustness
+ROBUSTNESS_DOCS ?= docs/robustness
 ROBUSTNESS_WORKERS ?= 2
 robustness: $(STAMP)
+	@start=$$($(PY) -c 'import time; print(time.time())'); \
 	$(VENV)/bin/pmarm sweep --engine batch --samples 2000 --seed 12 --paths spline,line,circle \
 	  --masses 10,12.5,15,17.5,20 --spreads 0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9 \
-	  --workers $(ROBUSTNESS_WORKERS) --out $(ROBUSTNESS_OUT)
-	$(PY) -m harness.batch.study $(ROBUSTNESS_OUT) docs/robustness
+	  --workers $(ROBUSTNESS_WORKERS) --out $(ROBUSTNESS_OUT) && \
+	$(PY) -m harness.batch.study $(ROBUSTNESS_OUT) $(ROBUSTNESS_DOCS) \
+	  --wall-s $$($(PY) -c "import time; print(round(time.time() - $$start, 1))")
 
 build: $(STAMP)
 	$(VENV)/bin/pmarm build --out build/fmus

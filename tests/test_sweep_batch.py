@@ -330,3 +330,31 @@ def test_batch_chunks_on_an_existing_scheduler_ship_the_path_csv_and_the_fmus(tm
     for k, r in d.items():
         assert all(r[c] == lo[k][c] for c in (*METRIC_COLUMNS, *FLAG_COLUMNS, "status")), k
         assert (r["check_delta_rad"] is None) == (lo[k]["check_delta_rad"] is None), k
+
+
+def test_the_study_report_ranks_the_paper_sets_within_the_drawn_plants(tmp_path):
+    """harness.batch.study over a small grid: Table I's deviations, the headline from the
+    map, and each set's rank recomputed from the store's rows."""
+    from harness.batch.study import deviations, write_study
+    from pmarm_models.muscle import IDEAL, TABLE_I
+
+    plan = _plan(samples=30, seed=4, masses="10,20", spreads="0.3,0.5")
+    run_sweep(plan, tmp_path / "out", workers=0, chunk=40, check_every=0, plots=True)
+    study = write_study(tmp_path / "out", tmp_path / "docs", wall_s=1.5)
+    assert json.loads((tmp_path / "docs" / "map.json").read_text()) == json.loads(json.dumps(study))
+    assert (tmp_path / "docs" / "map_spline.png").exists() and study["wall_s"] == 1.5
+    d = deviations("set3")
+    assert d["elbow_F1"] == pytest.approx(TABLE_I["E3"].F1 / IDEAL.F1 - 1) and d["shoulder_B1d"] == pytest.approx(
+        TABLE_I["S3"].B1d / IDEAL.B1d - 1)
+    cells = {(c["mass_kg"], c["spread"]): c["within_bound"]["value"] for c in study["map"]}
+    for h in study["headline"]:
+        keep = [s for s in (0.3, 0.5) if cells[(h["mass_kg"], s)] >= 0.95]
+        expect = None if 0.3 not in keep else (0.5 if 0.5 in keep else 0.3)
+        assert h["largest_spread_estimate"] == expect, h
+    rows = _rows(tmp_path / "out")
+    for p in study["paper_sets"]:
+        assert p["ranked_at_spread"] == 0.5  # each set's largest deviation is below 0.5
+        sev = [max(r["late_error_shoulder_rad"], r["late_error_elbow_rad"]) / 0.2 if r["status"] == "ok" else math.inf
+               for r in rows if (r["mass"], r["spread"]) == (p["mass_kg"], 0.5)]
+        assert p["of"] == len(sev) == 30
+        assert p["rank"] == pytest.approx(sum(v <= p["severity"] for v in sev) / 30)
