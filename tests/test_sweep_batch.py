@@ -31,7 +31,7 @@ from harness.sweep.chunks import CHECK_TOLERANCE_RAD, check_keys, make_chunks
 from harness.sweep.execute import run_sweep
 from harness.sweep.plan import draw_plant, plan_sweep
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
-from sweep_faults import Nudge, Unstable
+from sweep_faults import ExitAlways, ExitOnce, Nudge, Unstable
 
 REPO = Path(__file__).resolve().parents[1]
 TOL = 1e-12
@@ -358,3 +358,29 @@ def test_the_study_report_ranks_the_paper_sets_within_the_drawn_plants(tmp_path)
                for r in rows if (r["mass"], r["spread"]) == (p["mass_kg"], 0.5)]
         assert p["of"] == len(sev) == 30
         assert p["rank"] == pytest.approx(sum(v <= p["severity"] for v in sev) / 30)
+
+
+@pytest.mark.integration
+def test_a_chunk_that_kills_its_workers_is_lost_alone_then_computed_by_the_next_run(tmp_path):
+    """Chunks of 3 rows on 2 workers; the chunk holding sample 4 kills every worker that
+    runs it: its 3 rows are stored as lost, the other chunks' rows as ok, and the next run
+    computes exactly the lost rows."""
+    plan = _plan(samples=9)
+    report = run_sweep(plan, tmp_path, workers=2, fault=ExitAlways(4), plots=False, chunk=3, check_every=0)
+    rows = _by_key(_rows(tmp_path))
+    lost = sorted(k[0] for k, r in rows.items() if r["status"] == "lost")
+    assert lost == [3, 4, 5] and all("KilledWorker" in rows[k]["error"] for k in rows if k[0] in lost)
+    assert all(r["status"] == "ok" for k, r in rows.items() if k[0] not in lost)
+    assert report.missing == 3
+    again = run_sweep(plan, tmp_path, workers=2, plots=False, chunk=3, check_every=0)
+    assert (again.computed, again.skipped, again.missing) == (3, 6, 0)
+    assert [r["status"] for r in _rows(tmp_path)] == ["ok"] * 9
+
+
+@pytest.mark.integration
+def test_a_chunk_whose_worker_died_once_is_retried_whole(tmp_path):
+    marker = tmp_path / "killed"
+    report = run_sweep(_plan(samples=6), tmp_path / "out", workers=1, fault=ExitOnce(2, str(marker)), plots=False,
+                       chunk=3, check_every=0)
+    assert marker.exists(), "the fault did not kill the worker"
+    assert report.summary["missing"] == 0 and [r["status"] for r in _rows(tmp_path / "out")] == ["ok"] * 6
