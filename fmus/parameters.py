@@ -54,6 +54,7 @@ from pmarm_models.signals import PLANT_STATE_OUTPUTS
 
 from .path_csv import read_path_csv, resource_file
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
+from pmarm_models.actuation import JOINTS
 
 __all__ = [
     "Value",
@@ -82,7 +83,6 @@ Value = Union[float, int, bool, str]
 CUSTOM_SET = "custom"  # coefficient set given number by number
 SAMPLED = "sampled"  # path kind of a CSV path
 SAMPLED_PATH_FILE = "path.csv"  # where build_fmus(path_csv=...) puts the CSV, relative to resources
-JOINTS = ("shoulder", "elbow")  # order of ActuatorParameters' muscle groups and of coefficient_set()
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from .linalg2 import Mat2, Vec2, solve2
 from .muscle import P_MAX_KPA, P_MIN_KPA, IDEAL, MuscleCoefficients, muscle_force
 
 __all__ = [
+    "JOINTS",
     "ActuatorParameters",
     "NominalPressures",
     "Direction",
@@ -41,6 +42,8 @@ __all__ = [
     "affine_torques",
     "drift_and_gain",
 ]
+
+JOINTS = ("shoulder", "elbow")  # the joints, in the order of ActuatorParameters' muscle groups
 
 Direction = tuple[int, int]  # (shoulder, elbow): +1 command rose, -1 fell
 INITIAL_DIRECTION: Direction = (1, 1)

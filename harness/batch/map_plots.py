@@ -12,13 +12,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from pmarm_models.actuation import JOINTS
+
 from ..plots import save_figure  # noqa: E402
 from .maps import QUANTILES  # noqa: E402
 
 __all__ = ["PAPER_POINT", "grid", "plot_heat_map", "plot_quantiles", "save_map_figures"]
 
 PAPER_POINT = (0.5, 10.0)  # (spread, mass [kg]) of the paper's robustness claim
-JOINTS = ("shoulder", "elbow")
 
 
 _save = save_figure

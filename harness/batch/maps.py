@@ -22,6 +22,8 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
+from pmarm_models.actuation import JOINTS
+
 __all__ = [
     "Z95",
     "QUANTILES",
@@ -33,7 +35,6 @@ __all__ = [
 
 Z95 = 1.959963984540054  # Φ⁻¹(0.975)
 QUANTILES = (0.5, 0.95, 0.99)
-JOINTS = ("shoulder", "elbow")
 FINAL = ("ok", "failed")
 
 

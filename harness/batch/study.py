@@ -36,7 +36,6 @@ __all__ = ["PAPER_SETS", "deviations", "paper_set_ranks", "headline", "write_stu
 
 PAPER_SETS = ("set1", "set2", "set3")
 MAP_NAME = "map.json"
-JOINTS = ("shoulder", "elbow")
 
 
 def _columns() -> list[str]:

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Iterable, Mapping
 
 from pmarm_models.muscle import IDEAL
+from pmarm_models.actuation import JOINTS
 
 from ..errors import StoreMismatch, SweepError
 
@@ -51,7 +52,6 @@ __all__ = [
 
 STORE_NAME = "sweep.sqlite"
 FORMAT = "pmarm-sweep/2"
-JOINTS = ("shoulder", "elbow")
 COEFFICIENTS = tuple(IDEAL.numbers())  # F0 F1 K0 K1 B0i B1i B0d B1d (MuscleCoefficients)
 COEFFICIENT_COLUMNS = tuple(f"{j}_{c}" for j in JOINTS for c in COEFFICIENTS)
 # metrics of summary.json, one column each (lists split per joint)
