@@ -1,8 +1,8 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
-benchmarks/results.json with all results ({"kernel": ..., "master": ..., "fmi": ..., "sweep": ...}).
+benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "sweep": ...}).
 
 The sweep benchmark's options (--engine, --samples, --target, --repeat) pass through;
-``--only kernel``, ``--only master``, ``--only fmi`` or ``--only sweep`` runs one.
+``--only startup``, ``--only kernel``, ``--only master``, ``--only fmi`` or ``--only sweep`` runs one.
 """
 from __future__ import annotations
 
@@ -18,11 +18,16 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks import sweep_bench
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", choices=("kernel", "master", "fmi", "sweep"))
+    ap.add_argument("--only", choices=("startup", "kernel", "master", "fmi", "sweep"))
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
     args = ap.parse_args(argv)
     results: dict = {}
+    if args.only in (None, "startup"):
+        from benchmarks import startup_bench
+
+        results["startup"] = startup_bench.run()
+        print(startup_bench.report(results["startup"]), end="\n\n", flush=True)
     if args.only in (None, "kernel"):
         from benchmarks import kernel_bench
 

@@ -48,6 +48,7 @@ from pmarm_models.reference import Experiment
 
 from . import bundle, parameters
 from .bundle import BuildError
+from .cache_key import BINARIES, MODELS, build_key, fmu_binding_ok  # noqa: F401 (the build's API)
 from .path_csv import read_path_csv
 from .interface import DECLARED_TYPES, INTERFACES, UNITS, Interface, Variable
 
@@ -56,15 +57,8 @@ __all__ = ["MODELS", "BuildError", "build_fmus", "build_key", "fmu_binding_ok", 
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-# model name -> adapter script (its stem, made private, is the slave module inside the FMU)
-MODELS = {
-    "PMArmPlant": "pmarm_plant.py",
-    "SlidingModeController": "sliding_mode_controller.py",
-    "TrajectorySource": "trajectory_source.py",
-}
 RUNTIME_MODULES = bundle.RUNTIME_MODULES  # of fmus, bundled
 GENERATION_TOOL_SUFFIX = " + pmarm fmus.build"
-BINARIES = {"linux64": ".so", "win64": ".dll"}  # pythonfmu's platforms and library suffixes
 CO_SIMULATION = {  # capability flags, in the order of the FMI 2.0 schema
     "needsExecutionTool": "false",
     "canHandleVariableCommunicationStepSize": "true",
@@ -192,43 +186,6 @@ def _pythonfmu_description(entries: dict[str, bytes], digest: str, script: str, 
         for name in set(sys.modules) - before:
             if name.startswith(module_prefix):
                 del sys.modules[name]
-
-
-def build_key(path_csv: Path | None = None, native_shim: bool = True) -> str:
-    """The cache key of a build (16 hex digits): a hash of everything that goes into the
-    FMUs (the bundled sources, pythonfmu's binaries, the build and shim code, the path
-    CSV, the shim flag) and of the interpreter that builds them: its version, the real
-    path of sys.executable and of the libpython the shim records."""
-    files = bundle.source_files(tuple(MODELS.values()))
-    for path in sorted([HERE / "build.py", HERE / "bundle.py", *(HERE / "native").rglob("*.[ch]"),
-                        HERE / "native" / "shim.py"]):
-        files[f"build/{path.relative_to(HERE).as_posix()}"] = path.read_bytes()
-    src = bundle.pythonfmu_dir() / "resources" / "binaries"
-    for platform, suffix in BINARIES.items():
-        for lib in sorted((src / platform).glob(f"*{suffix}")):
-            files[f"binaries/{platform}/{lib.name}"] = lib.read_bytes()
-    libpython = ""
-    if native_shim:
-        from .native.shim import ShimBuildError, python_config
-
-        try:
-            libpython = python_config(sys.executable)["libpython"]
-        except ShimBuildError:
-            libpython = "(none)"  # the build itself will say why
-    interpreter = "\0".join((sys.version, os.path.realpath(sys.executable), os.path.realpath(libpython)
-                              if libpython.startswith("/") else libpython))
-    csv = Path(path_csv).read_bytes() if path_csv is not None else b""
-    extra = b"\0".join((interpreter.encode(), b"shim" if native_shim else b"no shim", csv))
-    return bundle.sources_digest(files, extra)[:16]
-
-
-def fmu_binding_ok(fmu_path: Path) -> bool:
-    """False when the FMU's shim records a libpython that no longer exists (an FMU
-    without the shim is bound to no interpreter: True)."""
-    from .native.shim import recorded_libpython
-
-    recorded = recorded_libpython(Path(fmu_path))
-    return recorded is None or os.path.exists(recorded)
 
 
 def sha256_of(path: Path) -> str:

@@ -34,7 +34,7 @@ import zipfile
 from pathlib import Path
 
 __all__ = [
-    "BuildError", "PYTHONFMU_MODULES", "RUNTIME_MODULES", "source_files", "sources_digest",
+    "BuildError", "PYTHONFMU_MODULES", "RUNTIME_MODULES", "source_paths", "source_files", "sources_digest",
     "module_names", "rewrite_imports", "bundle_entries", "write_fmu", "content_guid", "GUID_PLACEHOLDER",
 ]
 
@@ -68,18 +68,24 @@ def pythonfmu_dir() -> Path:
     return Path(dist.locate_file("pythonfmu")).resolve()
 
 
-def source_files(adapters: tuple[str, ...]) -> dict[str, bytes]:
-    """{"pmarm_models/x.py" | "fmus/x.py" | "pythonfmu/x.py": bytes} of everything bundled;
+def source_paths(adapters: tuple[str, ...]) -> dict[str, Path]:
+    """{"pmarm_models/x.py" | "fmus/x.py" | "pythonfmu/x.py": path} of everything bundled;
     ``adapters`` are script names in fmus/ (e.g. "pmarm_plant.py")."""
-    files = {f"pmarm_models/{p.name}": p.read_bytes() for p in sorted((ROOT / "pmarm_models").glob("*.py"))}
+    paths = {f"pmarm_models/{p.name}": p for p in sorted((ROOT / "pmarm_models").glob("*.py"))}
     for name in (*RUNTIME_MODULES, *adapters):
-        files[f"fmus/{name}"] = (HERE / name).read_bytes()
+        paths[f"fmus/{name}"] = HERE / name
     pf = pythonfmu_dir()
     for name in PYTHONFMU_MODULES:
         if not (pf / name).is_file():
             raise BuildError(f"pythonfmu at {pf} has no {name}: pythonfmu 0.7 is required")
-        files[f"pythonfmu/{name}"] = (pf / name).read_bytes()
-    return files
+        paths[f"pythonfmu/{name}"] = pf / name
+    return paths
+
+
+def source_files(adapters: tuple[str, ...]) -> dict[str, bytes]:
+    """{"pmarm_models/x.py" | "fmus/x.py" | "pythonfmu/x.py": bytes} of everything bundled
+    (:func:`source_paths`, read)."""
+    return {name: p.read_bytes() for name, p in source_paths(adapters).items()}
 
 
 def sources_digest(files: dict[str, bytes], extra: bytes = b"") -> str:

@@ -5,7 +5,11 @@ holds one folder per build key (:func:`fmus.build.build_key`): a digest of the s
 that go into the units, an embedded path CSV and the interpreter (version, executable and
 libpython real paths), so a cache never serves stale units nor units bound to another
 Python; units whose recorded libpython is gone are rebuilt. Folders appear atomically:
-a build goes to a temporary folder that is renamed into place.
+a build goes to a temporary folder that is renamed into place. The key is remembered in
+``keys/`` against the inputs' file status (:func:`fmus.cache_key.build_key`), so a run
+hashes nothing while no source changed. Each key folder holds ``.unpacked/``, where the
+harness keeps the units unpacked once (:func:`harness.cosim.fmi.unpacked`), so their
+bundled Python modules are compiled to bytecode once, not at every run.
 """
 from __future__ import annotations
 
@@ -17,6 +21,8 @@ from pathlib import Path
 from .archives import check_archive
 from .errors import FmuError
 from .paper import FMU_FILES
+
+KEEP_UNPACKED = ".unpacked"  # harness.cosim.fmi.KEEP_UNPACKED (not imported: no fmpy here)
 
 __all__ = ["fmu_cache_dir", "ensure_fmus"]
 
@@ -34,7 +40,7 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
     fmu_dir: use the FMUs of this folder (FmuError when one is missing).
     path_csv: the TrajectorySource carries those samples in its resources.
     """
-    from fmus.build import build_fmus, build_key, fmu_binding_ok
+    from fmus.cache_key import build_key, fmu_binding_ok  # light: fmus.build only when building
 
     if fmu_dir is not None:
         paths = {inst: Path(fmu_dir) / f for inst, f in FMU_FILES.items()}
@@ -44,10 +50,13 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
         for p in paths.values():
             check_archive(p, "modelDescription.xml", error=FmuError)
         return paths
-    key = build_key(path_csv, native_shim)  # the sources and the interpreter
-    out = fmu_cache_dir() / f"fmus-{key}"
+    cache = fmu_cache_dir()
+    key = build_key(path_csv, native_shim, memo_dir=cache / "keys")  # the sources and the interpreter
+    out = cache / f"fmus-{key}"
     paths = {inst: out / f for inst, f in FMU_FILES.items()}
     if not all(p.is_file() and fmu_binding_ok(p) for p in paths.values()):
+        from fmus.build import build_fmus
+
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=out.parent))
         try:
@@ -63,4 +72,5 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
+    (out / KEEP_UNPACKED).mkdir(exist_ok=True)  # the units' unpacked copies persist (harness.cosim.fmi)
     return paths

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import io
 import logging
+import os
 import shutil
 import tempfile
 from collections import deque
@@ -56,27 +58,63 @@ logging.getLogger("pmarm").addHandler(logging.NullHandler())
 # run would map new copies of them and grow the process by ~1 MB a run; and extracting
 # into a folder whose library is loaded can crash the process.
 _UNPACKED: dict[str, Path] = {}
+# An FMU whose folder holds a folder of this name (the build cache's, harness.fmu_cache) is
+# unpacked once into it and the copy kept across processes: the Python modules a unit
+# bundles are then compiled to bytecode once (__pycache__ beside them), not at every run.
+# The copy appears whole (unpacked beside it, then renamed) and is never written again.
+KEEP_UNPACKED = ".unpacked"
+_KEPT: set[Path] = set()
 
 
 def unpacked(fmu: Path) -> Path:
     """The folder this process unpacked ``fmu`` into (unpacked now if it has none)."""
-    key = hashlib.sha256(Path(fmu).read_bytes()).hexdigest()
+    data = Path(fmu).read_bytes()
+    key = hashlib.sha256(data).hexdigest()
     folder = _UNPACKED.get(key)
     if folder is None or not folder.is_dir():
-        folder = Path(tempfile.mkdtemp(prefix="pmarm-fmu-"))
-        try:
-            extract(str(fmu), str(folder))
-        except BaseException:
-            shutil.rmtree(folder, ignore_errors=True)  # nothing left behind on a failed unpack
-            raise
+        keep = Path(fmu).parent / KEEP_UNPACKED
+        folder = _kept(keep, key, data) if keep.is_dir() else None
+        if folder is None:
+            folder = Path(tempfile.mkdtemp(prefix="pmarm-fmu-"))
+            _extract(data, folder)
         _UNPACKED[key] = folder
+    return folder
+
+
+def _extract(data: bytes, folder: Path) -> None:
+    try:
+        extract(io.BytesIO(data), str(folder))  # the bytes read once: hashed and unpacked
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)  # nothing left behind on a failed unpack
+        raise
+
+
+def _kept(keep: Path, key: str, data: bytes) -> Path | None:
+    """``keep/<key>``, unpacked now if missing; None when ``keep`` cannot be written."""
+    folder = keep / key[:32]
+    if (folder / "modelDescription.xml").is_file():
+        _KEPT.add(folder)
+        return folder
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=".unpack-", dir=keep))
+    except OSError:
+        return None
+    _extract(data, tmp)
+    try:
+        os.rename(tmp, folder)  # atomic; fails when another process was first
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not (folder / "modelDescription.xml").is_file():
+            return None
+    _KEPT.add(folder)
     return folder
 
 
 @atexit.register
 def _remove_unpacked() -> None:
     for folder in _UNPACKED.values():
-        shutil.rmtree(folder, ignore_errors=True)
+        if folder not in _KEPT:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def read_fmu_description(fmu: Path, validate: bool = True):
