@@ -5,12 +5,14 @@ interleaved round by round (median and spread of ``REPEATS`` rounds):
 
 * ``reference``: ``pmarm_models.reference.simulate`` (no FMI at all);
 * ``harness``: our master over the three FMUs, whose value access is fmus._access
-  (value-reference tables over the output cache);
-* ``floor``: the FMI calls the master makes, hand-written (master_bench's floor: 6 getReal,
-  3 setReal, 3 doStep per step) — what the units cost;
-* ``floor-merged``: a master proposal, the same exchange in 8 calls per step: one getReal
-  per unit serves both the connections and the recording, and the controller's two input
-  groups go in one setReal;
+  (value-reference tables over the output cache); its exchange
+  (harness.cosim.exchange) makes 4 getReal, 2 setReal and 3 doStep per step;
+* ``floor``: the FMI calls the master made before the exchange, hand-written
+  (master_bench's floor: 6 getReal, 3 setReal, 3 doStep per step) — what the units cost;
+* ``floor-merged``: 3 getReal, 2 setReal, 3 doStep per step, hand-written: one getReal per
+  unit serves both the connections and the recording. A lower bound, not a master: the
+  plant's recorded pressures and torques depend directly on its inputs and would be
+  recorded as read before those were written (the harness reads the plant once more);
 * ``harness-generic``: the same, with pythonfmu's generic ``get_*``/``set_*`` (one getter
   lambda per value) put back for the round. The FMUs run in this process and import
   the ``fmus`` package already loaded here, so swapping the class's methods swaps what
@@ -30,12 +32,12 @@ import types
 from pythonfmu import Fmi2Slave
 
 from fmus._slave import PmarmSlave
-from harness.experiments import experiment_data
+from harness.fmu_cache import ensure_fmus
+from harness.paper import experiment_data, paper_system
 from harness.scenario import scenario_from_dict
-from harness.run import ensure_fmus, paper_system
 from pmarm_models.reference import simulate
 
-import harness.master
+import harness.cosim.execution as execution
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
 from benchmarks.master_bench import _harness, _loop, _slaves
@@ -57,12 +59,12 @@ def _timed(f) -> tuple[float, float]:
 def _master(system) -> tuple[float, float]:
     """(CPU s, wall s) of the master's stepping loop."""
     wall = _harness(system)
-    saved = harness.master.time
-    harness.master.time = _CPU_CLOCK  # the master's loop clock, for this one run
+    saved = execution.time
+    execution.time = _CPU_CLOCK  # the master's loop clock, for this one run
     try:
         cpu = _harness(system)
     finally:
-        harness.master.time = saved
+        execution.time = saved
     return cpu, wall
 
 

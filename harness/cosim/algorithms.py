@@ -19,47 +19,59 @@ from typing import Callable, Protocol, Sequence
 __all__ = ["Algorithm", "GaussSeidel", "Jacobi", "ALGORITHMS", "algorithm"]
 
 
-class Transfer(Protocol):
-    def read(self) -> None: ...
+class Exchange(Protocol):  # harness.cosim.exchange.Exchange
+    def gauss_seidel(self) -> None: ...
 
-    def copy(self) -> None: ...
+    def for_record(self) -> None: ...
 
-    def write(self) -> None: ...
+    def read_all(self) -> None: ...
 
-    def run(self) -> None: ...
+    def copy_all(self) -> None: ...
+
+    def write_all(self) -> None: ...
 
 
 class Algorithm(Protocol):
     name: str
 
-    def step(self, units: Sequence, transfers: Sequence[Transfer], t: float, h: float,
+    def step(self, units: Sequence, exchange: Exchange, t: float, h: float,
              observe: Callable[[int], None], k1: int) -> None:
         """Step every unit from ``t`` by ``h``; transfer; ``observe(k1)``, the row of t + h."""
+
+    def record_reads(self, exchange: Exchange) -> Callable[[], None]:
+        """What makes the exchange's ports current for a row, after :meth:`step`'s transfer."""
 
 
 class GaussSeidel:
     name = "gauss-seidel"
 
-    def step(self, units, transfers, t, h, observe, k1) -> None:
+    def step(self, units, exchange, t, h, observe, k1) -> None:
         for s in units:
             s.do_step(t, h)
-        for tr in transfers:
-            tr.run()
+        exchange.gauss_seidel()  # the connections in dependency order
         observe(k1)
+
+    def record_reads(self, exchange):
+        return exchange.for_record  # the units written after their last read
 
 
 class Jacobi:
     name = "jacobi"
 
-    def step(self, units, transfers, t, h, observe, k1) -> None:
+    def step(self, units, exchange, t, h, observe, k1) -> None:
         for s in units:
             s.do_step(t, h)
-        for tr in transfers:  # every output read once at t_{k+1} ...
-            tr.read()
-            tr.copy()
+        exchange.read_all()  # every output read once at t_{k+1} ...
+        exchange.copy_all()
         observe(k1)
-        for tr in transfers:  # ... and only then written to the inputs
-            tr.write()
+        exchange.write_all()  # ... and only then written to the inputs
+
+    def record_reads(self, exchange):
+        return _nothing  # read_all made every port current
+
+
+def _nothing() -> None:
+    pass
 
 
 ALGORITHMS: dict[str, type] = {a.name: a for a in (GaussSeidel, Jacobi)}

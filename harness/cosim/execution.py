@@ -21,6 +21,10 @@ Coupling semantics (proved by tests/test_master.py with mock slaves):
   Initialization propagates as above, so the first step sees consistent inputs.
 * Recording: row k holds every recorded output at t_k after the transfers of t_k
   (gauss-seidel) or as read for the transfer at t_k (jacobi).
+* Calls per step (:class:`harness.cosim.exchange.Exchange`): an output read serves the
+  connections and the record until its unit's inputs are written again, and the inputs
+  of one unit are written with one call per type when nothing reads the unit in between;
+  the values are those of the plain read-copy-write per connection.
 * A unit that returns fmi2Discard, fmi2Error or fmi2Fatal stops the run: the result
   keeps the rows computed until then and names the unit, the function, the status,
   the time and the unit's last log message.
@@ -37,6 +41,7 @@ from .. import interrupts
 from ..errors import SlaveError
 from ..results import Result
 from .algorithms import ALGORITHMS, algorithm
+from .exchange import Exchange
 from .observers import Recorder
 from .slave import Port, Slave
 from .system import System
@@ -134,14 +139,17 @@ class Master:
         check = interrupts.check
         instantiated: list[Slave] = []
         try:
-            transfers = self._initialize(instantiated)
-            rec.open()
+            self._initialize(instantiated)
+            exchange = Exchange(self.slaves, self._order, rec.groups())
+            rec.open(exchange.record)
+            rec.refresh = exchange.read_recorded
             rec.observe(0)
+            rec.refresh = self._algorithm.record_reads(exchange)
             units = list(self.slaves.values())
             loop_start = time.perf_counter()
             for k in range(n):
                 t_now = t0 + k * h
-                step(units, transfers, t_now, h, observe, k + 1)
+                step(units, exchange, t_now, h, observe, k + 1)
                 check()
                 t_now = t0 + (k + 1) * h
                 if progress is not None:

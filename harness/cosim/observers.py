@@ -1,8 +1,9 @@
 """Observers of an execution: the recorder that becomes the Result, and progress.
 
-The :class:`Recorder` reads every recorded variable with one call per unit and type (a
-NumPy view of the unit's ctypes buffer where it has one) into a preallocated float
-array, at the steps of its schedule (every ``every``-th step, and the last). A record
+The :class:`Recorder` takes every recorded variable from one port per unit and type (a
+NumPy view of the unit's ctypes buffer where it has one; the ports of the execution's
+:class:`harness.cosim.exchange.Exchange`, which also serve the connections, or its own)
+into a preallocated float array, at the steps of its schedule (every ``every``-th step, and the last). A record
 larger than :data:`IN_MEMORY_BYTES` is held in an unlinked temporary file (a memory map)
 instead of memory, so a long run streams to disk and leaves nothing behind.
 """
@@ -60,24 +61,44 @@ class Recorder:
         self.data = _array((len(self.rows), len(self.names)))
         self.done = 0  # rows recorded
 
-    def open(self) -> None:
-        """Create the ports (after instantiation)."""
-        for (inst, _), members in self._groups.items():
-            port = self._slaves[inst].port([var for _, var in members])
-            view = np.ctypeslib.as_array(port.values) if isinstance(port.values, ctypes.Array) else None
+    def groups(self) -> dict[tuple[str, str], list[str]]:
+        """(instance, type) → the recorded variables of that unit and type, in column order."""
+        return {k: [var for _, var in members] for k, members in self._groups.items()}
+
+    def open(self, ports: dict | None = None) -> None:
+        """Take the values from ``ports`` ((instance, type) → (port, m): the group's values are
+        the first m of the port's, read by whoever owns it before each row, see
+        :class:`harness.cosim.exchange.Exchange`); else create own ports (after
+        instantiation) and read them at each row."""
+        own = []
+        for key, members in self._groups.items():
+            if ports is None:
+                port, m = self._slaves[key[0]].port([var for _, var in members]), len(members)
+                own.append(port.read)
+            else:
+                port, m = ports[key]
+            view = np.ctypeslib.as_array(port.values)[:m] if isinstance(port.values, ctypes.Array) else None
             cols = [j for j, _ in members]
             where = slice(cols[0], cols[-1] + 1) if cols == list(range(cols[0], cols[-1] + 1)) else np.array(cols)
-            self._ports.append((port, view, where))
+            self._ports.append((port, view, where, m))
+        if ports is None:
+            def refresh() -> None:
+                for read in own:
+                    read()
+            self.refresh = refresh
+
+    def refresh(self) -> None:
+        """Make the ports current before a row (set by the owner of the ports, see open)."""
 
     def observe(self, k: int) -> None:
         """Record the row of step ``k`` if it is on the schedule."""
         i = self._row_of.get(k)
         if i is None:
             return
+        self.refresh()
         row = self.data[i]
-        for port, view, where in self._ports:
-            v = port.read()
-            row[where] = view if view is not None else v
+        for port, view, where, m in self._ports:
+            row[where] = view if view is not None else port.values[:m]
         self.done = i + 1
 
     def result(self, t0: float, h: float, engine: str, error: str | None) -> Result:

@@ -1,0 +1,160 @@
+"""The values a communication step moves: unit outputs into unit inputs and into the record,
+with as few FMI calls as the coupling semantics allow.
+
+Each unit has one *read port* per FMI type, holding its recorded outputs (first, in the
+record's order) and the outputs its connections take; and one *write port* per type
+holding the inputs its connections feed. A connection copies one value from a read port's
+buffer into a write port's buffer (runs of neighbouring values as one slice).
+
+Why fewer calls give the same values (FMI 2.0 co-simulation, between two doSteps): a
+unit's outputs change only when its own inputs are set, so
+
+* an output read once serves every connection and the record until the unit's inputs are
+  written again (then it is read again where it is needed);
+* writing a unit's inputs can wait until its outputs are next read (or the end of the
+  exchange): the other units' outputs do not depend on them; so the connections into one
+  unit that meet before its outputs are read are written with one call per type.
+
+:meth:`Exchange.gauss_seidel` is the transfer of :class:`harness.cosim.algorithms.GaussSeidel`
+as a fixed list of calls, planned once from the connections in dependency order by
+simulating which buffers are current; :meth:`Exchange.for_record` reads again the units
+that were written after their last read (the row holds the values after the transfers).
+For circle/set1 that is 4 getReal and 2 setReal per step instead of 6 and 3.
+:meth:`Exchange.read_all`, :meth:`Exchange.copy_all` and :meth:`Exchange.write_all` are
+the three phases of :class:`harness.cosim.algorithms.Jacobi`. Initialization keeps the
+plain read-copy-write per connection group (:mod:`harness.cosim.execution`).
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+from .slave import Slave
+
+__all__ = ["Exchange"]
+
+
+def _runs(pairs: list[tuple[int, int]]) -> list[tuple[int, int, int]]:
+    """(source index, target index, length) runs of consecutive (i, j) pairs."""
+    runs: list[list[int]] = []
+    for i, j in pairs:
+        if runs and runs[-1][0] + runs[-1][2] == i and runs[-1][1] + runs[-1][2] == j:
+            runs[-1][2] += 1
+        else:
+            runs.append([i, j, 1])
+    return [tuple(r) for r in runs]
+
+
+def _copier(src, dst, pairs: list[tuple[int, int]]) -> Callable[[], None]:
+    """A function copying ``src.values[i]`` into ``dst.values[j]`` for the pairs."""
+    runs = _runs(pairs)
+    if len(runs) == 1:
+        i, j, n = runs[0]
+        if n == 1:
+            def copy_one() -> None:
+                dst.values[j] = src.values[i]
+            return copy_one
+
+        def copy_run() -> None:
+            dst.values[j:j + n] = src.values[i:i + n]
+        return copy_run
+
+    def copy_runs() -> None:
+        d, v = dst.values, src.values
+        for i, j, n in runs:
+            d[j:j + n] = v[i:i + n]
+    return copy_runs
+
+
+class Exchange:
+    """Read and write ports of ``slaves`` for the connections ``order`` (dependency order)
+    and the recorded variables ``record`` ((instance, type) → variable names, in order).
+    Create it after instantiation (ports hold FMI buffers)."""
+
+    def __init__(self, slaves: dict[str, Slave], order, record: dict[tuple[str, str], list[str]]):
+        self.slaves = slaves
+        reads: dict[tuple[str, str], list[str]] = {k: list(v) for k, v in record.items()}
+        writes: dict[tuple[str, str], list[str]] = {}
+        for c in order:
+            t = slaves[c.source].variables[c.source_variable].type
+            names = reads.setdefault((c.source, t), [])
+            if c.source_variable not in names:
+                names.append(c.source_variable)
+            writes.setdefault((c.target, slaves[c.target].variables[c.target_variable].type), []).append(c.target_variable)
+        self.read_ports = {k: slaves[k[0]].port(v) for k, v in reads.items()}
+        self.write_ports = {k: slaves[k[0]].port(v) for k, v in writes.items()}
+        self.record = {k: (self.read_ports[k], len(v)) for k, v in record.items()}
+        # per connection: (source unit, target unit, copy function); grouped as the plain transfer
+        self._groups: list[tuple[str, str, list[tuple[tuple[str, str], int, tuple[str, str], int]]]] = []
+        for c in order:
+            sk = (c.source, slaves[c.source].variables[c.source_variable].type)
+            tk = (c.target, slaves[c.target].variables[c.target_variable].type)
+            link = (sk, reads[sk].index(c.source_variable), tk, writes[tk].index(c.target_variable))
+            if self._groups and self._groups[-1][:2] == (c.source, c.target):
+                self._groups[-1][2].append(link)
+            else:
+                self._groups.append((c.source, c.target, [link]))
+        self.gauss_seidel, self.for_record = self._plan_gauss_seidel()
+        recorded = dict.fromkeys(k[0] for k in self.record)
+        self.read_recorded = _sequence([f for u in recorded for f in self._reads_of(u)])  # e.g. row 0
+        self.read_all, self.copy_all, self.write_all = self._plan_jacobi()
+
+    # -- building blocks ---------------------------------------------------------
+    def _reads_of(self, unit: str) -> list[Callable]:
+        return [p.read for k, p in self.read_ports.items() if k[0] == unit]
+
+    def _writes_of(self, unit: str) -> list[Callable]:
+        return [p.write for k, p in self.write_ports.items() if k[0] == unit]
+
+    def _copies(self, links) -> list[Callable[[], None]]:
+        """One copier per (read port, write port) of ``links``."""
+        by_ports: dict[tuple, list[tuple[int, int]]] = {}
+        for sk, i, tk, j in links:
+            by_ports.setdefault((sk, tk), []).append((i, j))
+        return [_copier(self.read_ports[sk], self.write_ports[tk], pairs) for (sk, tk), pairs in by_ports.items()]
+
+    # -- plans -------------------------------------------------------------------
+    def _plan_gauss_seidel(self) -> tuple[Callable[[], None], Callable[[], None]]:
+        ops: list[Callable] = []
+        current: set[str] = set()  # units whose read ports hold their outputs as they are now
+        pending: dict[str, None] = {}  # units with copied values not yet written, in order
+
+        def flush(unit: str) -> None:
+            if unit in pending:
+                ops.extend(self._writes_of(unit))
+                del pending[unit]
+                current.discard(unit)
+
+        for source, target, links in self._groups:
+            if source not in current:
+                flush(source)
+                ops.extend(self._reads_of(source))
+                current.add(source)
+            ops.extend(self._copies(links))  # at once: the value of this moment
+            pending[target] = None
+        for unit in list(pending):
+            flush(unit)
+        stale = [u for u in dict.fromkeys(k[0] for k in self.record) if u not in current]
+        record_ops = [f for u in stale for f in self._reads_of(u)]
+        return _sequence(ops), _sequence(record_ops)
+
+    def _plan_jacobi(self):
+        units = list(dict.fromkeys(k[0] for k in self.read_ports))
+        reads = [f for u in units for f in self._reads_of(u)]
+        copies = [f for _, _, links in self._groups for f in self._copies(links)]
+        targets = list(dict.fromkeys(t for _, t, _ in self._groups))
+        writes = [f for u in targets for f in self._writes_of(u)]
+        return _sequence(reads), _sequence(copies), _sequence(writes)
+
+
+def _sequence(fs: list[Callable[[], None]]) -> Callable[[], None]:
+    """One function calling ``fs`` in order."""
+    fs = tuple(fs)
+    if not fs:
+        return lambda: None
+    if len(fs) == 1:
+        return fs[0]
+
+    def run() -> None:
+        for f in fs:
+            f()
+    return run
