@@ -6,7 +6,7 @@ interleaved round by round (median and spread of ``REPEATS`` rounds):
 * ``reference``: ``pmarm_models.reference.simulate`` (no FMI at all);
 * ``harness``: our master over the three FMUs, whose value access is fmus._access
   (value-reference tables over the output cache); its exchange
-  (harness.cosim.exchange) makes 4 getReal, 2 setReal and 3 doStep per step;
+  (harness.cosim.exchange) makes 4 getReal, 1 getBoolean, 2 setReal and 3 doStep per step;
 * ``floor``: the FMI calls the master made before the exchange, hand-written
   (master_bench's floor: 6 getReal, 3 setReal, 3 doStep per step) — what the units cost;
 * ``floor-merged``: 3 getReal, 2 setReal, 3 doStep per step, hand-written: one getReal per
@@ -14,9 +14,10 @@ interleaved round by round (median and spread of ``REPEATS`` rounds):
   plant's recorded pressures and torques depend directly on its inputs and would be
   recorded as read before those were written (the harness reads the plant once more);
 * ``harness-generic``: the same, with pythonfmu's generic ``get_*``/``set_*`` (one getter
-  lambda per value) put back for the round. The FMUs run in this process and import
-  the ``fmus`` package already loaded here, so swapping the class's methods swaps what
-  the units execute: a before/after in one run.
+  lambda per value) put back for the round. The FMUs run in this process, each on the
+  private copy of ``fmus._slave`` it bundles (``_pmarm_<digest>_fmus._slave``, loaded
+  once per process by the first unit): swapping that class's methods (and its bundled
+  pythonfmu's ``Fmi2Slave``'s) swaps what the units execute: a before/after in one run.
 
 Times are CPU seconds of this process (``time.process_time``, also for the master's loop
 clock): on a machine shared with other work, wall times swing by a factor of two with
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import os
 import statistics
+import sys
 import time
 import types
 
@@ -129,18 +131,59 @@ def _merged(system) -> tuple[float, float]:
     return _merged_loop(system, time.process_time), _merged_loop(system, time.perf_counter)
 
 
+def _bundled_slave_classes() -> list[tuple[type, type]]:
+    """(PmarmSlave, Fmi2Slave) of every private fmus._slave loaded in this process (and of the host's)."""
+    pairs = [(PmarmSlave, Fmi2Slave)]
+    for name, mod in list(sys.modules.items()):
+        if name.startswith("_pmarm_") and name.endswith("_fmus._slave") and hasattr(mod, "PmarmSlave"):
+            base = next(b for b in mod.PmarmSlave.__mro__ if b.__name__ == "Fmi2Slave")
+            pairs.append((mod.PmarmSlave, base))
+    return pairs
+
+
 def _generic(system) -> tuple[float, float]:
-    saved = {n: PmarmSlave.__dict__.get(n) for n in _ACCESSORS}
+    pairs = _bundled_slave_classes()
+    saved = [(cls, {n: cls.__dict__.get(n) for n in _ACCESSORS}) for cls, _ in pairs]
     try:
-        for n in _ACCESSORS:
-            setattr(PmarmSlave, n, getattr(Fmi2Slave, n))
+        for cls, base in pairs:
+            for n in _ACCESSORS:
+                setattr(cls, n, getattr(base, n))
         return _master(system)
     finally:
-        for n, f in saved.items():
-            if f is None:
-                delattr(PmarmSlave, n)
-            else:
-                setattr(PmarmSlave, n, f)
+        for cls, names in saved:
+            for n, f in names.items():
+                if f is None:
+                    delattr(cls, n)
+                else:
+                    setattr(cls, n, f)
+
+
+def _call_costs(system, calls: int = 3000) -> dict[str, float]:
+    """CPU µs per FMI call of the units themselves (pythonfmu's binary, its Python entry, our
+    value access; the ctypes call): getReal of one output already evaluated, setReal of one
+    input, and one doStep of the trajectory source (whose step does almost nothing)."""
+    slaves = _slaves(system)
+    try:
+        out: dict[str, float] = {}
+        traj, ctrl = slaves["trajectory"], slaves["controller"]
+        get = traj.port([next(n for n, v in traj.variables.items() if v.causality == "output" and v.type == "Real")])
+        put = ctrl.port([next(n for n, v in ctrl.variables.items() if v.causality == "input" and v.type == "Real")])
+        get.read()
+        for name, f in (("getReal, 1 value, evaluated", get.read), ("setReal, 1 value", put.write)):
+            t = time.process_time()
+            for _ in range(calls):
+                f()
+            out[name] = 1e6 * (time.process_time() - t) / calls
+        h, t0 = system.experiment.step, system.experiment.start_time
+        t = time.process_time()
+        for k in range(calls):
+            traj.do_step(t0 + k * h, h)
+        out["doStep, trajectory"] = 1e6 * (time.process_time() - t) / calls
+        return out
+    finally:
+        for s in slaves.values():
+            s.terminate()
+            s.free()
 
 
 def run() -> dict:
@@ -175,6 +218,7 @@ def run() -> dict:
         "floor_over_reference": med["floor"] / med["reference"],
         "merged_over_reference": med["floor-merged"] / med["reference"],
         "goal_harness_over_reference": 1.3,
+        "call_cpu_us": _call_costs(system),
     }
 
 
@@ -189,7 +233,9 @@ def report(res: dict) -> str:
                   f"(goal <= {res['goal_harness_over_reference']})",
               f"harness-generic / reference = {res['generic_over_reference']:.2f}",
               f"floor / reference           = {res['floor_over_reference']:.2f}",
-              f"floor-merged / reference    = {res['merged_over_reference']:.2f}"]
+              f"floor-merged / reference    = {res['merged_over_reference']:.2f}", "",
+              "CPU us per FMI call (the units' fixed cost): " + ", ".join(
+                  f"{k} {v:.1f}" for k, v in res["call_cpu_us"].items())]
     return "\n".join(lines)
 
 

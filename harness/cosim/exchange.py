@@ -19,7 +19,10 @@ unit's outputs change only when its own inputs are set, so
 as a fixed list of calls, planned once from the connections in dependency order by
 simulating which buffers are current; :meth:`Exchange.for_record` reads again the units
 that were written after their last read (the row holds the values after the transfers).
-For circle/set1 that is 4 getReal and 2 setReal per step instead of 6 and 3.
+Only the read ports a step needs are read: for circle/set1 that is 4 getReal, 1
+getBoolean and 2 setReal per step instead of 6 getReal, 1 getBoolean and 3 setReal
+(the plant is read twice: its angles feed the controller, whose commands then change the
+plant's pressures and torques, recorded after the write).
 :meth:`Exchange.read_all`, :meth:`Exchange.copy_all` and :meth:`Exchange.write_all` are
 the three phases of :class:`harness.cosim.algorithms.Jacobi`. Initialization keeps the
 plain read-copy-write per connection group (:mod:`harness.cosim.execution`).
@@ -115,26 +118,26 @@ class Exchange:
     # -- plans -------------------------------------------------------------------
     def _plan_gauss_seidel(self) -> tuple[Callable[[], None], Callable[[], None]]:
         ops: list[Callable] = []
-        current: set[str] = set()  # units whose read ports hold their outputs as they are now
+        current: set[tuple[str, str]] = set()  # read ports holding their unit's outputs as they are now
         pending: dict[str, None] = {}  # units with copied values not yet written, in order
 
         def flush(unit: str) -> None:
             if unit in pending:
                 ops.extend(self._writes_of(unit))
                 del pending[unit]
-                current.discard(unit)
+                current.difference_update([k for k in current if k[0] == unit])
 
         for source, target, links in self._groups:
-            if source not in current:
-                flush(source)
-                ops.extend(self._reads_of(source))
-                current.add(source)
+            for key in dict.fromkeys(sk for sk, _, _, _ in links):
+                if key not in current:
+                    flush(source)
+                    ops.append(self.read_ports[key].read)
+                    current.add(key)
             ops.extend(self._copies(links))  # at once: the value of this moment
             pending[target] = None
         for unit in list(pending):
             flush(unit)
-        stale = [u for u in dict.fromkeys(k[0] for k in self.record) if u not in current]
-        record_ops = [f for u in stale for f in self._reads_of(u)]
+        record_ops = [self.read_ports[k].read for k in self.record if k not in current]
         return _sequence(ops), _sequence(record_ops)
 
     def _plan_jacobi(self):

@@ -280,7 +280,9 @@ class Port:
         if self._string:
             self.values = list(self.slave._fmu.getString(list(self.vr)))
             return self.values
-        self.slave._check(self._get_name, self._get(self.slave._c, self.vr, self.n, self.values))
+        status = self._get(self.slave._c, self.vr, self.n, self.values)
+        if status > _OK_OR_WARNING:
+            self.slave._check(self._get_name, status)
         return self.values
 
     def write(self) -> None:
@@ -290,4 +292,6 @@ class Port:
             except Exception:
                 raise SlaveError(self.slave.name, "fmi2SetString", 3, self.slave.last_log) from None
             return
-        self.slave._check(self._set_name, self._set(self.slave._c, self.vr, self.n, self.values))
+        status = self._set(self.slave._c, self.vr, self.n, self.values)
+        if status > _OK_OR_WARNING:
+            self.slave._check(self._set_name, status)
