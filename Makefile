@@ -68,7 +68,7 @@ reproduce: $(STAMP)
 	$(VENV)/bin/pmarm reproduce --out $(OUT)
 
 bench: $(STAMP)
-	$(PY) -m benchmarks
+	$(PY) -m benchmarks $(BENCH_ARGS)
 
 build: $(STAMP)
 	$(VENV)/bin/pmarm build --out build/fmus

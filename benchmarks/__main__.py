@@ -1,8 +1,8 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
-benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "sweep": ...}).
+benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "loops": ..., "sweep": ...}).
 
 The sweep benchmark's options (--engine, --samples, --target, --repeat) pass through;
-``--only startup``, ``--only kernel``, ``--only master``, ``--only fmi`` or ``--only sweep`` runs one.
+``--only startup``, ``--only kernel``, ``--only master``, ``--only fmi``, ``--only loops`` or ``--only sweep`` runs one.
 """
 from __future__ import annotations
 
@@ -18,9 +18,11 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks import sweep_bench
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", choices=("startup", "kernel", "master", "fmi", "sweep"))
+    ap.add_argument("--only", choices=("startup", "kernel", "master", "fmi", "loops", "sweep"))
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
+    ap.add_argument("--before", type=Path, help="a checkout of an earlier commit with its own .venv: its sweep "
+                    "benchmark runs after ours, on the same samples (samples/s per core before/after)")
     args = ap.parse_args(argv)
     results: dict = {}
     if args.only in (None, "startup"):
@@ -43,6 +45,11 @@ def main(argv: list[str] | None = None) -> int:
 
         results["fmi"] = fmi_bench.run()
         print(fmi_bench.report(results["fmi"]), end="\n\n", flush=True)
+    if args.only in (None, "loops"):
+        from benchmarks import loops_bench
+
+        results["loops"] = loops_bench.run()
+        print(loops_bench.report(results["loops"]), end="\n\n", flush=True)
     if args.only in (None, "sweep"):
         try:
             results["sweep"] = sweep_bench.run_from_args(args)
@@ -50,6 +57,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 1
         print(sweep_bench.table(results["sweep"]), flush=True)
+        if args.before is not None:
+            try:
+                results["sweep_before"] = sweep_bench.run_before(args.before, results["sweep"], args.engine)
+            except sweep_bench.BenchmarkError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 1
+            print("\nbefore (" + results["sweep_before"]["commit"] + "):\n" + sweep_bench.table(results["sweep_before"]))
+            print("\n" + sweep_bench.per_core(results["sweep_before"], results["sweep"]), flush=True)
     from harness.results import write_atomic
 
     write_atomic(args.out, lambda f: (json.dump(results, f, indent=2), f.write("\n")))

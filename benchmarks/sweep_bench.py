@@ -163,6 +163,38 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def run_before(checkout: Path, after: dict, engine: str = "harness") -> dict:
+    """This benchmark as the earlier commit in ``checkout`` (with its own ``.venv``) runs it,
+    on ``after``'s number of samples, one run per configuration, with its own FMU cache."""
+    import json
+    import subprocess
+
+    checkout = Path(checkout).resolve()
+    python = checkout / ".venv" / "bin" / "python"
+    if not python.is_file():
+        raise BenchmarkError(f"{checkout} has no .venv (make .venv/.installed there)")
+    code = ("import json, sys; from benchmarks import sweep_bench; "
+            f"print(json.dumps(sweep_bench.run({engine!r}, {after['samples']}, 15.0, 1)))")
+    env = {**os.environ, "PMARM_CACHE": str(checkout / ".pmarm-cache")}
+    proc = subprocess.run([str(python), "-c", code], cwd=checkout, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BenchmarkError(f"the sweep benchmark of {checkout} failed: {proc.stderr[-2000:]}")
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    head = subprocess.run(["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    res["commit"] = head.stdout.strip() or str(checkout)
+    return res
+
+
+def per_core(before: dict, after: dict) -> str:
+    """Samples per second per core, before and after: the plain loop (one core) and 2 workers / 2."""
+    def rates(res):
+        by = {c["workers"]: c["rate_per_s"] for c in res["configs"]}
+        return by[0], by[2] / 2
+    (b0, b2), (a0, a2) = rates(before), rates(after)
+    return (f"samples/s per core, before -> after: plain loop {b0:.2f} -> {a0:.2f} ({a0 / b0:.2f}x); "
+            f"2 workers per core {b2:.2f} -> {a2:.2f} ({a2 / b2:.2f}x)")
+
+
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--engine", choices=("harness", "reference"), default="harness", help="sweep engine (default: harness)")
     ap.add_argument("--samples", type=int, help="sweep samples per configuration (default: from a calibration run)")

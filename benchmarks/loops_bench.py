@@ -1,0 +1,196 @@
+"""Four loops on circle/set1, 500 steps of 0.01 s, side by side (issue 11, item 4):
+
+* ``reference``: ``pmarm_models.reference.simulate`` in-process (no FMI);
+* ``harness``: our master over the three FMUs (the stepping loop, recording every output);
+* ``ecos``: Ecos (ecospy) on the SSP exported by ``pmarm export-ssp --example circle_set1``,
+  in-process: 500 ``step(1)`` after ``init`` (nothing recorded);
+* ``libcosim``: libcosim (libcosimpy) on the same SSP, in-process: 500 ``step()`` after a
+  first step (libcosim initializes in its first step; nothing recorded).
+
+Loading and initialization are excluded from every timing. Each case runs in a fresh
+child process per round (two co-simulation libraries and our master in one process would
+share the units' interpreter state), the cases interleaved round by round; the child
+times only its loop. Medians and spreads of ``REPEATS`` rounds, wall and CPU time of the
+child's loop (Ecos may step its units on several threads: wall below CPU).
+
+The foreign engines record nothing while the harness records its 27 outputs at every
+step: the ratios below favour them.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+REPEATS = 5
+STEPS = 500
+CASES = ("reference", "harness", "ecos", "libcosim")
+GOALS = {"libcosim_over_harness": 5.0, "harness_over_ecos": 0.8}
+
+
+def _loop():
+    from harness.paper import experiment_data
+    from harness.scenario import scenario_from_dict
+
+    return scenario_from_dict(experiment_data("circle_set1")).closed_loop()
+
+
+def _reference() -> tuple[float, float, int]:
+    from pmarm_models.reference import simulate
+
+    loop = _loop()
+    c, w = time.process_time(), time.perf_counter()
+    simulate(loop)
+    return time.perf_counter() - w, time.process_time() - c, loop.experiment.n_steps
+
+
+def _harness() -> tuple[float, float, int]:
+    import harness.cosim.execution as execution
+    from harness.engines.harness import run_system
+    from harness.fmu_cache import ensure_fmus
+    from harness.paper import paper_system
+
+    loop = _loop()
+    system = paper_system(loop, ensure_fmus())
+    cpu: list[float] = []
+
+    def clock() -> float:  # the master reads its loop clock at the start and the end of the loop
+        cpu.append(time.process_time())
+        return time.perf_counter()
+
+    execution.time = types.SimpleNamespace(perf_counter=clock)
+    walls: list[float] = []
+    orig = execution.Master.run
+
+    def run(self, progress=None):
+        r = orig(self, progress)
+        walls.append(self.loop_seconds)
+        return r
+
+    execution.Master.run = run
+    result = run_system(system)
+    assert result.error is None, result.error
+    return walls[-1], cpu[-1] - cpu[-2], system.experiment.n_steps
+
+
+def _ecos(ssp: str) -> tuple[float, float, int]:
+    from harness.engines.ecos import _import_ecospy
+
+    _import_ecospy()
+    from ecospy import EcosLib, EcosSimulation
+
+    EcosLib.set_log_level("warn")
+    sim = EcosSimulation(step_size=0.01, ssp_path=ssp)
+    try:
+        if not sim.init(0.0, "start_values"):
+            raise RuntimeError(f"ecos init: {EcosLib.get_last_error()}")
+        c, w = time.process_time(), time.perf_counter()
+        for _ in range(STEPS):
+            sim.step(1)
+        wall, cpu = time.perf_counter() - w, time.process_time() - c
+        sim.terminate()
+    finally:
+        sim.free()
+    return wall, cpu, STEPS
+
+
+def _libcosim(ssp: str) -> tuple[float, float, int]:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_ssp_file(ssp)
+    if not execution.step():  # initializes, then steps once: not timed
+        raise RuntimeError("libcosim: the first step failed")
+    c, w = time.process_time(), time.perf_counter()
+    for _ in range(STEPS):
+        if not execution.step():
+            raise RuntimeError("libcosim: a step failed")
+    wall, cpu = time.perf_counter() - w, time.process_time() - c
+    del execution
+    return wall, cpu, STEPS
+
+
+def child(case: str, ssp: str) -> None:
+    """Run one case here and print {"wall": s, "cpu": s, "steps": n} (the loop only)."""
+    f = {"reference": _reference, "harness": _harness,
+         "ecos": lambda: _ecos(ssp), "libcosim": lambda: _libcosim(ssp)}[case]
+    wall, cpu, n = f()
+    print(json.dumps({"wall": wall, "cpu": cpu, "steps": n}))
+
+
+def _in_child(case: str, ssp: Path) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.loops_bench", "--child", case, str(ssp)],
+                          capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{case}: {proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def run() -> dict:
+    from harness.fmu_cache import ensure_fmus
+
+    ensure_fmus()
+    work = Path(tempfile.mkdtemp(prefix="pmarm-loops-"))
+    try:
+        ssp = work / "circle_set1.ssp"
+        subprocess.run([sys.executable, "-m", "harness.cli", "export-ssp", "--example", "circle_set1",
+                        "--out", str(ssp)], check=True, stdout=subprocess.DEVNULL)
+        walls: dict[str, list[float]] = {k: [] for k in CASES}
+        cpus: dict[str, list[float]] = {k: [] for k in CASES}
+        for _ in range(REPEATS):
+            for k in CASES:
+                r = _in_child(k, ssp)
+                walls[k].append(1e6 * r["wall"] / r["steps"])
+                cpus[k].append(1e6 * r["cpu"] / r["steps"])
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    med = {k: statistics.median(v) for k, v in walls.items()}
+    cpu = {k: statistics.median(v) for k, v in cpus.items()}
+    return {
+        "experiment": "circle_set1", "steps": STEPS, "repeats": REPEATS, "cores": os.cpu_count(),
+        "wall_us_per_step": med,
+        "wall_spread_us_per_step": {k: [min(v), max(v)] for k, v in walls.items()},
+        "cpu_us_per_step": cpu,
+        "cpu_spread_us_per_step": {k: [min(v), max(v)] for k, v in cpus.items()},
+        "libcosim_over_harness": med["libcosim"] / med["harness"],
+        "harness_over_ecos": med["harness"] / med["ecos"],
+        "harness_over_reference": med["harness"] / med["reference"],
+        "cpu_libcosim_over_harness": cpu["libcosim"] / cpu["harness"],
+        "cpu_harness_over_ecos": cpu["harness"] / cpu["ecos"],
+        "goals": GOALS,
+    }
+
+
+def report(res: dict) -> str:
+    lines = [f"four loops per step ({res['experiment']}, {res['steps']} steps, median of {res['repeats']} "
+             f"interleaved rounds, a child process per case and round, {res['cores']} cores; "
+             "loading and initialization excluded)", "",
+             f"{'loop':10s} {'wall us/step':>12s}  {'spread':16s} {'CPU us/step':>11s}  {'spread':16s}"]
+    for k in CASES:
+        lo, hi = res["wall_spread_us_per_step"][k]
+        clo, chi = res["cpu_spread_us_per_step"][k]
+        lines.append(f"{k:10s} {res['wall_us_per_step'][k]:12.1f}  [{lo:6.1f}, {hi:6.1f}] "
+                     f"{res['cpu_us_per_step'][k]:11.1f}  [{clo:6.1f}, {chi:6.1f}]")
+    g = res["goals"]
+    lines += ["",
+              f"libcosim / harness  = {res['libcosim_over_harness']:.2f} wall, {res['cpu_libcosim_over_harness']:.2f} CPU "
+              f"(goal >= {g['libcosim_over_harness']})",
+              f"harness / ecos      = {res['harness_over_ecos']:.2f} wall, {res['cpu_harness_over_ecos']:.2f} CPU "
+              f"(goal <= {g['harness_over_ecos']})",
+              f"harness / reference = {res['harness_over_reference']:.2f} wall"]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        child(sys.argv[2], sys.argv[3])
+    else:
+        print(report(run()))
