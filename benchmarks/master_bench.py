@@ -62,7 +62,8 @@ def _loop(system, wrappers: bool) -> float:
         rec = {}
         for name in _record_list(variables):
             inst, var = name.split(".", 1)
-            rec.setdefault(inst, []).append(variables[inst][var].value_reference)
+            if variables[inst][var].type == "Real":  # (a Boolean output would need getBoolean)
+                rec.setdefault(inst, []).append(variables[inst][var].value_reference)
         groups = [
             (slaves[s], [slaves[s].variables[v].value_reference for v in sv], slaves[t], [slaves[t].variables[v].value_reference for v in tv])
             for s, sv, t, tv in _groups(system)
