@@ -1,6 +1,6 @@
 """Sweep throughput: samples per second in a plain loop, on 1 and on 2 Dask workers.
 
-All three run the same samples (same seed, same N) through :func:`harness.sweep.run_sweep`
+All three run the same samples (same seed, same N) through :func:`harness.sweep.execute.run_sweep`
 into fresh stores, side by side in one process, so they differ only in how the rows are
 executed: ``workers=0`` is the plain loop in this process (no Dask), ``workers=W`` a
 LocalCluster of W processes. Startup (cluster start, FMU upload, worker warm-up) is
@@ -35,7 +35,7 @@ class BenchmarkError(RuntimeError):
 
 def _plan(engine: str, samples: int, seed: int):
     from harness.scenario import scenario_from_dict
-    from harness.sweep import plan_sweep
+    from harness.sweep.plan import plan_sweep
 
     return plan_sweep(scenario_from_dict({}), samples, 0.5, seed, engine=engine)
 
@@ -52,7 +52,7 @@ def _stored(out: Path) -> list[dict]:
 
 
 def _run(plan, workers: int, root: Path) -> tuple[dict, dict]:
-    from harness.sweep import run_sweep
+    from harness.sweep.execute import run_sweep
 
     from harness.sweep.store import METRIC_COLUMNS
 
@@ -83,7 +83,7 @@ def run(engine: str = "harness", samples: int | None = None, target_s: float = 1
     import dask
     import distributed
 
-    from harness.sweep import default_workers
+    from harness.sweep.execute import default_workers
 
     load_start = os.getloadavg()
     fmu_build_s = None
