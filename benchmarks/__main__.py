@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "loops"):
         from benchmarks import loops_bench
 
-        results["loops"] = loops_bench.run()
+        results["loops"] = loops_bench.run(args.before)
         print(loops_bench.report(results["loops"]), end="\n\n", flush=True)
     if args.only in (None, "sweep"):
         try:

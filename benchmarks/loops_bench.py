@@ -126,28 +126,73 @@ def child(case: str, ssp: str) -> None:
     print(json.dumps({"wall": wall, "cpu": cpu, "steps": n}))
 
 
-def _in_child(case: str, ssp: Path) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.loops_bench", "--child", case, str(ssp)],
-                          capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
+# The reference and the master of an earlier checkout (the layout before issue 10), run by its
+# own interpreter in its own folder: the same two loops, timed the same way.
+BEFORE_CHILD = """
+import json, sys, time, types
+import harness.master
+from harness.experiments import experiment_data
+from harness.run import ensure_fmus, paper_system
+from harness.scenario import scenario_from_dict
+from pmarm_models.reference import simulate
+from benchmarks.master_bench import _harness
+loop = scenario_from_dict(experiment_data("circle_set1")).closed_loop()
+if sys.argv[1] == "reference":
+    c, w = time.process_time(), time.perf_counter()
+    simulate(loop)
+    wall, cpu = time.perf_counter() - w, time.process_time() - c
+else:
+    system = paper_system(loop, ensure_fmus())
+    cpu_marks = []
+    def clock():
+        cpu_marks.append(time.process_time())
+        return time.perf_counter()
+    harness.master.time = types.SimpleNamespace(perf_counter=clock)
+    wall = _harness(system)
+    cpu = cpu_marks[-1] - cpu_marks[-2]
+print(json.dumps({"wall": wall, "cpu": cpu, "steps": loop.experiment.n_steps}))
+"""
+
+
+def _in_child(case: str, ssp: Path, before: Path | None = None) -> dict:
+    if case.endswith("-before") and case.split("-")[0] in ("reference", "harness"):
+        cmd, cwd = [str(before / ".venv" / "bin" / "python"), "-c", BEFORE_CHILD, case.split("-")[0]], before
+        env = {**os.environ, "PMARM_CACHE": str(before / ".pmarm-cache")}
+    else:
+        cmd = [sys.executable, "-m", "benchmarks.loops_bench", "--child", case.split("-")[0], str(ssp)]
+        cwd, env = Path(__file__).resolve().parent.parent, None
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
     if proc.returncode != 0:
         raise RuntimeError(f"{case}: {proc.stderr[-2000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def run() -> dict:
+def _export(python: list[str], out: Path, cwd: Path, env: dict | None = None) -> Path:
+    subprocess.run([*python, "-m", "harness.cli", "export-ssp", "--example", "circle_set1", "--out", str(out)],
+                   check=True, stdout=subprocess.DEVNULL, cwd=cwd, env=env)
+    return out
+
+
+def run(before: Path | None = None) -> dict:
+    """Measure; ``before``: also the four loops of an earlier checkout with its own .venv
+    (its reference and master run there, Ecos and libcosim here on the SSP it exports)."""
     from harness.fmu_cache import ensure_fmus
 
     ensure_fmus()
+    cases = list(CASES) + ([f"{k}-before" for k in CASES] if before is not None else [])
     work = Path(tempfile.mkdtemp(prefix="pmarm-loops-"))
     try:
-        ssp = work / "circle_set1.ssp"
-        subprocess.run([sys.executable, "-m", "harness.cli", "export-ssp", "--example", "circle_set1",
-                        "--out", str(ssp)], check=True, stdout=subprocess.DEVNULL)
-        walls: dict[str, list[float]] = {k: [] for k in CASES}
-        cpus: dict[str, list[float]] = {k: [] for k in CASES}
+        here = Path(__file__).resolve().parent.parent
+        ssps = {"": _export([sys.executable], work / "circle_set1.ssp", here)}
+        if before is not None:
+            before = Path(before).resolve()
+            env = {**os.environ, "PMARM_CACHE": str(before / ".pmarm-cache")}
+            ssps["-before"] = _export([str(before / ".venv" / "bin" / "python")], work / "before.ssp", before, env)
+        walls: dict[str, list[float]] = {k: [] for k in cases}
+        cpus: dict[str, list[float]] = {k: [] for k in cases}
         for _ in range(REPEATS):
-            for k in CASES:
-                r = _in_child(k, ssp)
+            for k in cases:
+                r = _in_child(k, ssps["-before" if k.endswith("-before") else ""], before)
                 walls[k].append(1e6 * r["wall"] / r["steps"])
                 cpus[k].append(1e6 * r["cpu"] / r["steps"])
     finally:
@@ -166,6 +211,13 @@ def run() -> dict:
         "cpu_libcosim_over_harness": cpu["libcosim"] / cpu["harness"],
         "cpu_harness_over_ecos": cpu["harness"] / cpu["ecos"],
         "goals": GOALS,
+        "before": str(before) if before is not None else None,
+        "after_over_before": {k: med[k] / med[f"{k}-before"] for k in CASES} if before is not None else None,
+        "before_ratios": {
+            "libcosim_over_harness": med["libcosim-before"] / med["harness-before"],
+            "harness_over_ecos": med["harness-before"] / med["ecos-before"],
+            "harness_over_reference": med["harness-before"] / med["reference-before"],
+        } if before is not None else None,
     }
 
 
@@ -173,11 +225,11 @@ def report(res: dict) -> str:
     lines = [f"four loops per step ({res['experiment']}, {res['steps']} steps, median of {res['repeats']} "
              f"interleaved rounds, a child process per case and round, {res['cores']} cores; "
              "loading and initialization excluded)", "",
-             f"{'loop':10s} {'wall us/step':>12s}  {'spread':16s} {'CPU us/step':>11s}  {'spread':16s}"]
-    for k in CASES:
+             f"{'loop':17s} {'wall us/step':>12s}  {'spread':16s} {'CPU us/step':>11s}  {'spread':16s}"]
+    for k in res["wall_us_per_step"]:
         lo, hi = res["wall_spread_us_per_step"][k]
         clo, chi = res["cpu_spread_us_per_step"][k]
-        lines.append(f"{k:10s} {res['wall_us_per_step'][k]:12.1f}  [{lo:6.1f}, {hi:6.1f}] "
+        lines.append(f"{k:17s} {res['wall_us_per_step'][k]:12.1f}  [{lo:6.1f}, {hi:6.1f}] "
                      f"{res['cpu_us_per_step'][k]:11.1f}  [{clo:6.1f}, {chi:6.1f}]")
     g = res["goals"]
     lines += ["",
@@ -186,6 +238,11 @@ def report(res: dict) -> str:
               f"harness / ecos      = {res['harness_over_ecos']:.2f} wall, {res['cpu_harness_over_ecos']:.2f} CPU "
               f"(goal <= {g['harness_over_ecos']})",
               f"harness / reference = {res['harness_over_reference']:.2f} wall"]
+    if res.get("before_ratios"):
+        b = res["before_ratios"]
+        lines += [f"before ({res['before']}): libcosim / harness = {b['libcosim_over_harness']:.2f}, "
+                  f"harness / ecos = {b['harness_over_ecos']:.2f}, harness / reference = {b['harness_over_reference']:.2f}",
+                  "after / before: " + ", ".join(f"{k} {v:.2f}" for k, v in res["after_over_before"].items())]
     return "\n".join(lines)
 
 

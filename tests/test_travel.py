@@ -24,7 +24,7 @@ from fmus.build import MODELS, build_fmus, build_key, fmu_binding_ok, sha256_of
 
 REPO = Path(__file__).resolve().parents[1]
 MODIFICATIONS = {  # file: (original text, modified text)
-    "pmarm_models/muscle.py": ("return self.F0 + self.F1 * P", "return self.F0 + 2 * self.F1 * P"),
+    "pmarm_models/muscle.py": ("scale = LENGTH_UNITS[self.length_unit]", "scale = 1.5 * LENGTH_UNITS[self.length_unit]"),
     "pmarm_models/paths.py": ("return 0.39624 + A * math.sin(a)", "return 0.49624 + A * math.sin(a)"),
 }
 N_STEPS, H = 100, 0.01
@@ -243,7 +243,7 @@ def _point_hint_at(fmu: Path, libpython: str) -> None:
 
 @pytest.mark.integration
 def test_cache_rebuilds_when_the_recorded_libpython_is_gone(monkeypatch, tmp_path):
-    from harness import run
+    from harness import fmu_cache as run
 
     monkeypatch.setenv("PMARM_CACHE", str(tmp_path / "cache"))
     first = run.ensure_fmus()
@@ -301,7 +301,8 @@ def test_the_harness_runs_the_physics_of_the_fmus_it_is_given(original, modified
     modified TrajectorySource and plant with the original controller."""
     import dataclasses
 
-    from harness.run import paper_system, run_system
+    from harness.engines.harness import run_system
+    from harness.paper import paper_system
     from pmarm_models.reference import Experiment, paper_loop
 
     loop = paper_loop("spline", "set1", experiment=dataclasses.replace(Experiment(), stop_time=1.2))

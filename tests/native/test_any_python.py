@@ -284,7 +284,7 @@ def test_ecos_command_line_runs_the_paper_ssp_with_the_build_python_hidden(built
     hidden and nothing set, and with the oldest other Python through PMARM_LIBPYTHON, its
     CSV is the same as with the build's Python in plain sight."""
     from conftest import ecos_cli
-    from harness.run import paper_system
+    from harness.paper import paper_system
     from harness.ssp import write_ssp
     from pmarm_models.reference import paper_loop
 

@@ -1,0 +1,81 @@
+"""What `pmarm run` no longer redoes at every start: the build key is remembered against
+its inputs' file status (fmus.cache_key), and the cached units are unpacked once
+(harness.cosim.fmi.unpacked). Both must never serve something stale."""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from fmus import cache_key
+from fmus.cache_key import build_key
+
+
+def test_the_remembered_key_is_the_computed_one(tmp_path):
+    memo = tmp_path / "keys"
+    assert build_key(memo_dir=memo) == build_key()  # computed, then remembered
+    assert len(list(memo.glob("key-*"))) == 1
+    assert build_key(memo_dir=memo) == build_key()  # remembered
+    assert build_key(native_shim=False, memo_dir=memo) == build_key(native_shim=False)
+
+
+def test_a_changed_input_is_never_served_from_the_memo(tmp_path, monkeypatch):
+    extra = tmp_path / "input.py"
+    extra.write_text("x = 1\n")
+    paths = cache_key._key_paths
+    monkeypatch.setattr(cache_key, "_key_paths", lambda: {**paths(), "extra/input.py": extra})
+    memo = tmp_path / "keys"
+    first = build_key(memo_dir=memo)
+    (entry,) = memo.glob("key-*")
+    entry.write_text("0123456789abcdef\n\n")  # a remembered key is used while nothing changed ...
+    assert build_key(memo_dir=memo) == "0123456789abcdef"
+    extra.write_text("x = 22\n")  # ... and not once an input changed
+    second = build_key(memo_dir=memo)
+    assert second != "0123456789abcdef" and second != first
+    assert second == build_key()
+
+
+def test_a_memo_whose_libpython_is_gone_is_not_used(tmp_path):
+    memo = tmp_path / "keys"
+    build_key(memo_dir=memo)
+    (entry,) = memo.glob("key-*")
+    entry.write_text(f"0123456789abcdef\n{tmp_path / 'gone' / 'libpython3.so'}\n")
+    assert build_key(memo_dir=memo) == build_key()
+
+
+@pytest.mark.integration
+def test_cached_units_are_unpacked_once_and_others_into_temporary_folders(tmp_path, monkeypatch):
+    from harness.cosim import fmi
+    from harness.fmu_cache import ensure_fmus
+
+    fmu = ensure_fmus()["plant"]
+    kept = tmp_path / "kept"
+    (kept / fmi.KEEP_UNPACKED).mkdir(parents=True)
+    shutil.copy(fmu, kept / fmu.name)
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    shutil.copy(fmu, plain / fmu.name)
+    changed = tmp_path / "changed"
+    (changed / fmi.KEEP_UNPACKED).mkdir(parents=True)
+
+    monkeypatch.setattr(fmi, "_UNPACKED", {})  # as in a new process
+    folder = fmi.unpacked(kept / fmu.name)
+    assert folder.parent == kept / fmi.KEEP_UNPACKED and (folder / "modelDescription.xml").is_file()
+    stamp = (folder / "modelDescription.xml").stat().st_mtime_ns
+    monkeypatch.setattr(fmi, "_UNPACKED", {})
+    assert fmi.unpacked(kept / fmu.name) == folder  # reused, not unpacked again
+    assert (folder / "modelDescription.xml").stat().st_mtime_ns == stamp
+    assert [p.name for p in (kept / fmi.KEEP_UNPACKED).iterdir()] == [folder.name]  # nothing left beside it
+
+    assert fmi.unpacked(plain / fmu.name) == folder  # the same content: one folder per process
+    monkeypatch.setattr(fmi, "_UNPACKED", {})
+    other = fmi.unpacked(plain / fmu.name)  # no .unpacked/: a temporary folder, removed at exit
+    assert not other.is_relative_to(plain) and other not in fmi._KEPT
+
+    # another archive under the same name gets its own folder (keyed by content)
+    data = bytearray((kept / fmu.name).read_bytes())
+    (changed / fmu.name).write_bytes(bytes(data) + b"\0")  # trailing bytes: another content, same entries
+    assert fmi.unpacked(changed / fmu.name).name != folder.name
+    fmi._remove_unpacked()
+    assert folder.is_dir() and not other.exists()
