@@ -33,6 +33,7 @@ class Exchange(Protocol):  # harness.cosim.exchange.Exchange
 
 class Algorithm(Protocol):
     name: str
+    split_reads: bool  # harness.cosim.exchange.Exchange's split
 
     def step(self, units: Sequence, exchange: Exchange, t: float, h: float,
              observe: Callable[[int], None], k1: int) -> None:
@@ -44,6 +45,7 @@ class Algorithm(Protocol):
 
 class GaussSeidel:
     name = "gauss-seidel"
+    split_reads = True  # a unit read and then written: separate connection and record ports
 
     def step(self, units, exchange, t, h, observe, k1) -> None:
         for s in units:
@@ -57,6 +59,7 @@ class GaussSeidel:
 
 class Jacobi:
     name = "jacobi"
+    split_reads = False  # every unit read once per step
 
     def step(self, units, exchange, t, h, observe, k1) -> None:
         for s in units:

@@ -71,39 +71,59 @@ def _copier(src, dst, pairs: list[tuple[int, int]]) -> Callable[[], None]:
 class Exchange:
     """Read and write ports of ``slaves`` for the connections ``order`` (dependency order)
     and the recorded variables ``record`` ((instance, type) → variable names, in order).
-    Create it after instantiation (ports hold FMI buffers)."""
+    Create it after instantiation (ports hold FMI buffers).
 
-    def __init__(self, slaves: dict[str, Slave], order, record: dict[tuple[str, str], list[str]]):
+    split: give a unit that the Gauss-Seidel transfer reads and then writes two read ports,
+    the variables its connections take (read before the write: a unit computes only what is
+    asked, e.g. the plant's angles, not its pressures) and the recorded ones (read after);
+    for Jacobi, which reads every unit once, False."""
+
+    def __init__(self, slaves: dict[str, Slave], order, record: dict[tuple[str, str], list[str]],
+                 split: bool = True):
         self.slaves = slaves
-        reads: dict[tuple[str, str], list[str]] = {k: list(v) for k, v in record.items()}
+        conn: dict[tuple[str, str], list[str]] = {}
         writes: dict[tuple[str, str], list[str]] = {}
         for c in order:
-            t = slaves[c.source].variables[c.source_variable].type
-            names = reads.setdefault((c.source, t), [])
+            names = conn.setdefault((c.source, slaves[c.source].variables[c.source_variable].type), [])
             if c.source_variable not in names:
                 names.append(c.source_variable)
             writes.setdefault((c.target, slaves[c.target].variables[c.target_variable].type), []).append(c.target_variable)
-        self.read_ports = {k: slaves[k[0]].port(v) for k, v in reads.items()}
-        self.write_ports = {k: slaves[k[0]].port(v) for k, v in writes.items()}
-        self.record = {k: (self.read_ports[k], len(v)) for k, v in record.items()}
-        # per connection: (source unit, target unit, copy function); grouped as the plain transfer
-        self._groups: list[tuple[str, str, list[tuple[tuple[str, str], int, tuple[str, str], int]]]] = []
+        # per connection group: (source unit, target unit, [(source key, name, target key, index)])
+        groups: list[tuple[str, str, list]] = []
         for c in order:
             sk = (c.source, slaves[c.source].variables[c.source_variable].type)
             tk = (c.target, slaves[c.target].variables[c.target_variable].type)
-            link = (sk, reads[sk].index(c.source_variable), tk, writes[tk].index(c.target_variable))
-            if self._groups and self._groups[-1][:2] == (c.source, c.target):
-                self._groups[-1][2].append(link)
+            link = (sk, c.source_variable, tk, writes[tk].index(c.target_variable))
+            if groups and groups[-1][:2] == (c.source, c.target):
+                groups[-1][2].append(link)
             else:
-                self._groups.append((c.source, c.target, [link]))
+                groups.append((c.source, c.target, [link]))
+        split_keys = _read_then_written(groups) & set(record) if split else set()
+        self._conn, self._rec = {}, {}
+        conn_names: dict[tuple[str, str], list[str]] = {}  # the variables of each connection port
+        for key in dict.fromkeys([*record, *conn]):
+            if key in split_keys:
+                conn_names[key] = conn[key]
+                self._conn[key] = slaves[key[0]].port(conn[key])
+                self._rec[key] = slaves[key[0]].port(list(record[key]))
+                continue
+            names = list(record.get(key, []))
+            names += [n for n in conn.get(key, []) if n not in names]
+            conn_names[key] = names
+            self._conn[key] = self._rec[key] = slaves[key[0]].port(names)
+        self.write_ports = {k: slaves[k[0]].port(v) for k, v in writes.items()}
+        self.record = {k: (self._rec[k], len(v)) for k, v in record.items()}
+        self._groups = [(s, t, [(sk, conn_names[sk].index(n), tk, j) for sk, n, tk, j in links])
+                        for s, t, links in groups]
         self.gauss_seidel, self.for_record = self._plan_gauss_seidel()
-        recorded = dict.fromkeys(k[0] for k in self.record)
-        self.read_recorded = _sequence([f for u in recorded for f in self._reads_of(u)])  # e.g. row 0
+        self.read_recorded = _sequence([p.read for p in dict.fromkeys(p for p, _ in self.record.values())])  # row 0
         self.read_all, self.copy_all, self.write_all = self._plan_jacobi()
 
     # -- building blocks ---------------------------------------------------------
     def _reads_of(self, unit: str) -> list[Callable]:
-        return [p.read for k, p in self.read_ports.items() if k[0] == unit]
+        """The reads of every port of ``unit`` (each port once)."""
+        ports = [p for k, p in [*self._conn.items(), *self._rec.items()] if k[0] == unit]
+        return [p.read for p in dict.fromkeys(ports)]
 
     def _writes_of(self, unit: str) -> list[Callable]:
         return [p.write for k, p in self.write_ports.items() if k[0] == unit]
@@ -113,12 +133,12 @@ class Exchange:
         by_ports: dict[tuple, list[tuple[int, int]]] = {}
         for sk, i, tk, j in links:
             by_ports.setdefault((sk, tk), []).append((i, j))
-        return [_copier(self.read_ports[sk], self.write_ports[tk], pairs) for (sk, tk), pairs in by_ports.items()]
+        return [_copier(self._conn[sk], self.write_ports[tk], pairs) for (sk, tk), pairs in by_ports.items()]
 
     # -- plans -------------------------------------------------------------------
     def _plan_gauss_seidel(self) -> tuple[Callable[[], None], Callable[[], None]]:
         ops: list[Callable] = []
-        current: set[tuple[str, str]] = set()  # read ports holding their unit's outputs as they are now
+        current: set[tuple[str, str]] = set()  # connection ports holding their unit's outputs as they are now
         pending: dict[str, None] = {}  # units with copied values not yet written, in order
 
         def flush(unit: str) -> None:
@@ -131,22 +151,39 @@ class Exchange:
             for key in dict.fromkeys(sk for sk, _, _, _ in links):
                 if key not in current:
                     flush(source)
-                    ops.append(self.read_ports[key].read)
+                    ops.append(self._conn[key].read)
                     current.add(key)
             ops.extend(self._copies(links))  # at once: the value of this moment
             pending[target] = None
         for unit in list(pending):
             flush(unit)
-        record_ops = [self.read_ports[k].read for k in self.record if k not in current]
+        record_ops = [self._rec[k].read for k in self.record if not (k in current and self._rec[k] is self._conn[k])]
         return _sequence(ops), _sequence(record_ops)
 
     def _plan_jacobi(self):
-        units = list(dict.fromkeys(k[0] for k in self.read_ports))
-        reads = [f for u in units for f in self._reads_of(u)]
+        units = list(dict.fromkeys(k[0] for k in [*self._conn, *self._rec]))
+        reads = [f for u in units for f in self._reads_of(u)]  # every port once (split=False: one per unit and type)
         copies = [f for _, _, links in self._groups for f in self._copies(links)]
         targets = list(dict.fromkeys(t for _, t, _ in self._groups))
         writes = [f for u in targets for f in self._writes_of(u)]
         return _sequence(reads), _sequence(copies), _sequence(writes)
+
+
+def _read_then_written(groups) -> set[tuple[str, str]]:
+    """The (unit, type) read ports the Gauss-Seidel transfer of ``groups`` reads and then
+    writes the unit's inputs (their values change after the read)."""
+    current: set[tuple[str, str]] = set()
+    pending: set[str] = set()
+    stale: set[tuple[str, str]] = set()
+    for source, target, links in groups:
+        if source in pending:
+            pending.discard(source)
+            stale.update(k for k in current if k[0] == source)
+            current.difference_update([k for k in current if k[0] == source])
+        current.update(sk for sk, _, _, _ in links)
+        pending.add(target)
+    stale.update(k for k in current if k[0] in pending)
+    return stale
 
 
 def _sequence(fs: list[Callable[[], None]]) -> Callable[[], None]:

@@ -140,7 +140,7 @@ class Master:
         instantiated: list[Slave] = []
         try:
             self._initialize(instantiated)
-            exchange = Exchange(self.slaves, self._order, rec.groups())
+            exchange = Exchange(self.slaves, self._order, rec.groups(), split=self._algorithm.split_reads)
             rec.open(exchange.record)
             rec.refresh = exchange.read_recorded
             rec.observe(0)
