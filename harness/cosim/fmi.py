@@ -66,10 +66,22 @@ KEEP_UNPACKED = ".unpacked"
 _KEPT: set[Path] = set()
 
 
+def _content(fmu: Path) -> tuple[bytes, str]:
+    """(bytes, sha256 hex) of ``fmu``, read once per file status and process."""
+    st = os.stat(fmu)
+    status = (os.path.abspath(fmu), st.st_size, st.st_mtime_ns, st.st_ino)
+    if _LAST_READ.get("status") != status:
+        data = Path(fmu).read_bytes()
+        _LAST_READ.update(status=status, data=data, key=hashlib.sha256(data).hexdigest())
+    return _LAST_READ["data"], _LAST_READ["key"]
+
+
+_LAST_READ: dict = {}
+
+
 def unpacked(fmu: Path) -> Path:
     """The folder this process unpacked ``fmu`` into (unpacked now if it has none)."""
-    data = Path(fmu).read_bytes()
-    key = hashlib.sha256(data).hexdigest()
+    data, key = _content(fmu)
     folder = _UNPACKED.get(key)
     if folder is None or not folder.is_dir():
         keep = Path(fmu).parent / KEEP_UNPACKED
@@ -126,6 +138,37 @@ def read_fmu_description(fmu: Path, validate: bool = True):
         raise FmuError(f"{fmu}: its modelDescription.xml cannot be read ({type(exc).__name__})") from None
 
 
+def checked_description(fmu: Path):
+    """:func:`read_fmu_description` (validated against the FMI schema); for a unit kept
+    unpacked (KEEP_UNPACKED) the schema check runs once per content and fmpy version, its
+    verdict remembered beside the copy (in a fresh process the check costs ~25 ms: it loads
+    the schema)."""
+    keep = Path(fmu).parent / KEEP_UNPACKED
+    if not keep.is_dir():
+        return read_fmu_description(fmu)
+    marker = keep / f"{_content(fmu)[1][:32]}.valid"
+    stamp = f"valid for fmpy {_fmpy_version()}\n"
+    try:
+        if marker.read_text() == stamp:
+            return read_fmu_description(fmu, validate=False)
+    except OSError:
+        pass
+    md = read_fmu_description(fmu)
+    try:
+        tmp = marker.with_name(f".{marker.name}.{os.getpid()}")
+        tmp.write_text(stamp)
+        os.replace(tmp, marker)
+    except OSError:
+        pass  # not writable: checked again next time
+    return md
+
+
+def _fmpy_version() -> str:
+    import fmpy
+
+    return getattr(fmpy, "__version__", "?")
+
+
 def model_variables(fmu: Path, model_description=None) -> dict[str, VariableInfo]:
     """name → VariableInfo for every variable of the FMU, with feedthrough deps."""
     return variable_infos(model_description or read_fmu_description(fmu))
@@ -137,7 +180,7 @@ class FMUSlave:
     def __init__(self, name: str, fmu: Path, unpack_dir: Path | None = None, log_lines: int = 20):
         self.name = name
         self.fmu = Path(fmu)
-        self.md = read_fmu_description(self.fmu)
+        self.md = checked_description(self.fmu)
         if self.md.coSimulation is None:
             raise SlaveError(name, "read_model_description", None, f"{self.fmu} has no co-simulation interface")
         self.variables = model_variables(self.fmu, self.md)
