@@ -1,8 +1,10 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
-benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "loops": ..., "sweep": ...}).
+benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "loops": ...,
+"sweep": ..., "sweep_before": ..., "batch": ...}).
 
-The sweep benchmark's options (--engine, --samples, --target, --repeat) pass through;
-``--only startup``, ``--only kernel``, ``--only master``, ``--only fmi``, ``--only loops`` or ``--only sweep`` runs one.
+The sweep benchmark's options (--engine, --samples, --target, --repeat, --before) and the batch
+benchmark's (--chunk, --scalar-samples, --harness-samples, --rounds, --study, --workers)
+pass through; ``--only startup``, ``kernel``, ``master``, ``fmi``, ``loops``, ``sweep`` or ``batch`` runs one.
 """
 from __future__ import annotations
 
@@ -15,14 +17,16 @@ RESULTS = Path(__file__).resolve().parent / "results.json"
 
 
 def main(argv: list[str] | None = None) -> int:
-    from benchmarks import sweep_bench
+    from benchmarks import batch_bench, sweep_bench
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", choices=("startup", "kernel", "master", "fmi", "loops", "sweep"))
+    ap.add_argument("--only", choices=("startup", "kernel", "master", "fmi", "loops", "sweep", "batch"))
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
     ap.add_argument("--before", type=Path, help="a checkout of an earlier commit with its own .venv: its sweep "
-                    "benchmark runs after ours, on the same samples (samples/s per core before/after)")
+                    "benchmark runs after ours, on the same samples (samples/s per core before/after), and its "
+                    "reference, master, Ecos and libcosim loops run beside ours")
+    batch_bench.add_arguments(ap.add_argument_group("batch benchmark"))
     args = ap.parse_args(argv)
     results: dict = {}
     if args.only in (None, "startup"):
@@ -65,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             print("\nbefore (" + results["sweep_before"]["commit"] + "):\n" + sweep_bench.table(results["sweep_before"]))
             print("\n" + sweep_bench.per_core(results["sweep_before"], results["sweep"]), flush=True)
+        print(flush=True)
+    if args.only in (None, "batch"):
+        results["batch"] = batch_bench.run_from_args(args)
+        print(batch_bench.table(results["batch"]), flush=True)
     from harness.results import write_atomic
 
     write_atomic(args.out, lambda f: (json.dump(results, f, indent=2), f.write("\n")))

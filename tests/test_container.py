@@ -46,10 +46,24 @@ def theta_of(result) -> np.ndarray:
     return np.column_stack([np.asarray(result[n], dtype=float) for n in THETA])
 
 
-def simulate(fmu: Path) -> np.ndarray:
-    from fmpy import simulate_fmu
+_SIMULATE = """
+import sys, numpy as np
+from fmpy import simulate_fmu
+r = simulate_fmu(sys.argv[1], output=sys.argv[3:], logger=lambda *a: None)
+np.save(sys.argv[2], np.column_stack([np.asarray(r[n], dtype=float) for n in sys.argv[3:]]))
+"""
 
-    return theta_of(simulate_fmu(str(fmu), output=THETA, logger=lambda *a: None))
+
+def simulate(fmu: Path) -> np.ndarray:
+    """fmpy.simulate_fmu on the container, in a fresh process: the container binary loads
+    the units' libraries into its host process (in this one, next to other units, it can crash)."""
+    import subprocess
+    import sys
+
+    out = Path(fmu).with_suffix(".theta.npy")
+    subprocess.run([sys.executable, "-c", _SIMULATE, str(fmu), str(out), *THETA], check=True, capture_output=True,
+                   timeout=600)
+    return np.load(out)
 
 
 @pytest.fixture(scope="module")
@@ -225,9 +239,9 @@ FMPY_ONLY = """
 import json, sys
 from fmpy import simulate_fmu
 r = simulate_fmu(sys.argv[1], output=["plant.theta1", "plant.theta2"], logger=lambda *a: None)
-# the units' own copies of fmus and pmarm_models load from the FMU's resources; nothing else of pmarm
+# the units' own (private-named) copies of fmus and pmarm_models load from the FMU's resources; nothing else of pmarm
 ours = {m: getattr(mod, "__file__", None) for m, mod in sys.modules.items()
-        if m.split(".")[0] in ("harness", "fmus", "pmarm_models", "click", "pydantic")}
+        if m.split(".")[0] in ("harness", "fmus", "pmarm_models", "click", "pydantic") or m.startswith("_pmarm_")}
 json.dump({"theta1": r["plant.theta1"].tolist(), "theta2": r["plant.theta2"].tolist(), "ours": ours},
           open(sys.argv[2], "w"))
 """

@@ -26,24 +26,12 @@ from harness.errors import StoreMismatch, SweepError
 from harness.sweep.analysis import spearman
 from harness.sweep.execute import run_sweep
 from harness.sweep.plan import draw_plant, plan_sweep
-from harness.sweep.store import COEFFICIENT_COLUMNS, STORE_NAME, SweepStore
+from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
 from sweep_faults import ExitAlways, ExitOnce, Unstable
 from pmarm_models.muscle import IDEAL
 
 REPO = Path(__file__).resolve().parents[1]
-METRICS = (
-    "status",
-    "late_error_shoulder_rad",
-    "late_error_elbow_rad",
-    "max_error_shoulder_rad",
-    "max_error_elbow_rad",
-    "pressure_min_kPa",
-    "pressure_max_kPa",
-    "within_bound",
-    "elbow_error_exceeds_shoulder",
-    "pressures_in_band",
-    "error",
-)
+METRICS = ("status", *METRIC_COLUMNS, *FLAG_COLUMNS, "error")
 
 
 def _plan(samples=4, spread=0.5, seed=7, engine="reference", **kw):
@@ -56,7 +44,7 @@ def _rows(out: Path) -> list[dict]:
 
 
 def _by_key(rows):
-    return {(r["sample_id"], r["path"], r["mass"]): r for r in rows}
+    return {(r["sample_id"], r["path"], r["mass"], r["spread"]): r for r in rows}
 
 
 def _dask_children() -> set[int]:
@@ -140,7 +128,7 @@ def test_spearman_by_hand_with_ties():
         ({"paths": "spline,square"}, "unknown path 'square'"),
         ({"masses": "10,-5"}, "positive"),
         ({"masses": "ten"}, "not a number"),
-        ({"engine": "libcosim"}, "harness or reference"),
+        ({"engine": "libcosim"}, "harness, reference or batch"),
     ],
 )
 def test_plan_rejects_bad_parameters(kw, match):
@@ -156,7 +144,7 @@ def test_store_refuses_another_sweep_naming_the_difference(tmp_path):
         store.claim(_plan(seed=1, samples=9, paths="line").identity())  # more rows: the same sweep
         with pytest.raises(StoreMismatch, match=r"seed 1, not 2"):
             store.claim(_plan(seed=2).identity())
-        with pytest.raises(StoreMismatch, match=r"spread 0.5, not 0.3"):
+        with pytest.raises(StoreMismatch, match=r"spreads \[0.5\], not \[0.3\]"):
             store.claim(_plan(seed=1, spread=0.3).identity())
         other = plan_sweep(scenario_from_dict({"experiment": {"stop_time": 3.0}}), 4, 0.5, 1, engine="reference")
         with pytest.raises(StoreMismatch, match=r"experiment.stop_time: absent in the store, 3.0 now"):
@@ -167,7 +155,7 @@ def test_store_rows_are_committed_one_by_one_in_wal_mode(tmp_path):
     with SweepStore(tmp_path / STORE_NAME) as store:
         store.claim(_plan().identity())
         spec = next(_plan().rows())
-        store.put({"sample_id": 0, "path": "spline", "mass": 10.0, "seed": 7, **spec.coefficient_map(),
+        store.put({"sample_id": 0, "path": "spline", "mass": 10.0, "spread": 0.5, "seed": 7, **spec.coefficient_map(),
                    "status": "failed", "error": "boom", "engine": "reference"})
         # another connection sees the row at once: it was committed
         other = sqlite3.connect(tmp_path / STORE_NAME)
@@ -278,7 +266,7 @@ def test_failed_sample_is_stored_with_its_message_and_not_retried(tmp_path, no_s
     plan = _plan(samples=4)
     report = run_sweep(plan, tmp_path, workers=2, fault=Unstable(1), plots=False)
     rows = _by_key(_rows(tmp_path))
-    failed = rows[(1, "spline", 10.0)]
+    failed = rows[(1, "spline", 10.0, 0.5)]
     assert failed["status"] == "failed"
     assert "plant state became non-finite" in failed["error"]
     assert failed["late_error_shoulder_rad"] is None
@@ -309,8 +297,8 @@ def test_a_row_that_keeps_killing_workers_is_lost_then_retried_by_the_next_run(t
     plan = _plan(samples=2)
     report = run_sweep(plan, tmp_path, workers=2, fault=ExitAlways(1), plots=False)
     rows = _by_key(_rows(tmp_path))
-    assert rows[(1, "spline", 10.0)]["status"] == "lost"
-    assert "KilledWorker" in rows[(1, "spline", 10.0)]["error"]
+    assert rows[(1, "spline", 10.0, 0.5)]["status"] == "lost"
+    assert "KilledWorker" in rows[(1, "spline", 10.0, 0.5)]["error"]
     assert report.missing >= 1 and report.summary["lost_rows"][-1]["sample_id"] == 1
     again = run_sweep(plan, tmp_path, workers=2, plots=False)  # the crash is gone: compute what is missing
     assert again.computed == report.missing and again.missing == 0
