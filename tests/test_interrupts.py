@@ -1,6 +1,6 @@
 """Ctrl-C: every command exits 130, partial results are kept and marked interrupted, and an
 interrupt is never stored as a sample's failure (it is taken between steps, never inside a
-unit). The tests wait on observed state (an unpacked unit, a committed row), not on time."""
+unit). The tests wait on observed state (a loaded unit in the log, a committed row), not on time."""
 from __future__ import annotations
 
 import json
@@ -39,9 +39,12 @@ def _wait_for(predicate, proc, what: str, timeout: float = 120.0) -> None:
 @pytest.mark.integration
 def test_ctrl_c_stops_a_run_with_130_and_keeps_marked_partial_results(tmp_path):
     (tmp_path / "long.toml").write_text(LONG)
-    proc = _start(["run", "long.toml", "--no-plots", "--out", "out"], tmp_path)
-    # the units are being loaded: from here on the interrupt is deferred to a step boundary
-    _wait_for(lambda: any((tmp_path / "tmp").glob("pmarm-fmu-*")), proc, "an unpacked unit")
+    log = tmp_path / "run.log"
+    proc = _start(["run", "long.toml", "--no-plots", "--out", "out", "--log-level", "debug", "--log-file", str(log)],
+                  tmp_path)
+    # a unit is loaded (unpacked: into TMPDIR, or kept in the build cache): from here on the
+    # interrupt is deferred to a step boundary
+    _wait_for(lambda: log.is_file() and "start values" in log.read_text(), proc, "a loaded unit")
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
