@@ -154,9 +154,37 @@ print(json.dumps({"wall": wall, "cpu": cpu, "steps": loop.experiment.n_steps}))
 """
 
 
+# Ecos or libcosim on an SSP, the loops of _ecos and _libcosim with nothing of pmarm imported
+FOREIGN_CHILD = """
+import json, sys, time
+engine, ssp, steps = sys.argv[1], sys.argv[2], int(sys.argv[3])
+if engine == "ecos":
+    from ecospy import EcosLib, EcosSimulation
+    EcosLib.set_log_level("warn")
+    sim = EcosSimulation(step_size=0.01, ssp_path=ssp)
+    assert sim.init(0.0, "start_values"), EcosLib.get_last_error()
+    step = lambda: sim.step(1)
+else:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_ssp_file(ssp)
+    assert execution.step()
+    step = execution.step
+c, w = time.process_time(), time.perf_counter()
+for _ in range(steps):
+    step()
+wall, cpu = time.perf_counter() - w, time.process_time() - c
+print(json.dumps({"wall": wall, "cpu": cpu, "steps": steps}))
+"""
+
+
 def _in_child(case: str, ssp: Path, before: Path | None = None) -> dict:
-    if case.endswith("-before") and case.split("-")[0] in ("reference", "harness"):
-        cmd, cwd = [str(before / ".venv" / "bin" / "python"), "-c", BEFORE_CHILD, case.split("-")[0]], before
+    if case.endswith("-before"):
+        # the earlier units import pmarm_models by its plain name: they run with their own checkout
+        engine = case.split("-")[0]
+        code = BEFORE_CHILD if engine in ("reference", "harness") else FOREIGN_CHILD
+        cmd, cwd = [str(before / ".venv" / "bin" / "python"), "-c", code, engine, str(ssp), str(STEPS)], before
         env = {**os.environ, "PMARM_CACHE": str(before / ".pmarm-cache")}
     else:
         cmd = [sys.executable, "-m", "benchmarks.loops_bench", "--child", case.split("-")[0], str(ssp)]
@@ -167,8 +195,10 @@ def _in_child(case: str, ssp: Path, before: Path | None = None) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _export(python: list[str], out: Path, cwd: Path, env: dict | None = None) -> Path:
-    subprocess.run([*python, "-m", "harness.cli", "export-ssp", "--example", "circle_set1", "--out", str(out)],
+def _export(venv_bin: Path, out: Path, cwd: Path, env: dict | None = None, example: list[str] | None = None) -> Path:
+    """``pmarm export-ssp --example circle_set1`` (or ``example``: how that checkout names the
+    scenario) of the environment whose bin folder is ``venv_bin``."""
+    subprocess.run([str(venv_bin / "pmarm"), "export-ssp", *(example or ["--example", "circle_set1"]), "--out", str(out)],
                    check=True, stdout=subprocess.DEVNULL, cwd=cwd, env=env)
     return out
 
@@ -183,11 +213,12 @@ def run(before: Path | None = None) -> dict:
     work = Path(tempfile.mkdtemp(prefix="pmarm-loops-"))
     try:
         here = Path(__file__).resolve().parent.parent
-        ssps = {"": _export([sys.executable], work / "circle_set1.ssp", here)}
+        ssps = {"": _export(Path(sys.executable).parent, work / "circle_set1.ssp", here)}
         if before is not None:
             before = Path(before).resolve()
             env = {**os.environ, "PMARM_CACHE": str(before / ".pmarm-cache")}
-            ssps["-before"] = _export([str(before / ".venv" / "bin" / "python")], work / "before.ssp", before, env)
+            ssps["-before"] = _export(before / ".venv" / "bin", work / "before.ssp", before, env,
+                                      ["examples/circle_set1.toml"])  # 5f6725f's export-ssp has no --example
         walls: dict[str, list[float]] = {k: [] for k in cases}
         cpus: dict[str, list[float]] = {k: [] for k in cases}
         for _ in range(REPEATS):
