@@ -7,6 +7,8 @@
 * ``libcosim``: libcosim (libcosimpy) on the same SSP, in-process: 500 ``step()`` after a
   first step (libcosim initializes in its first step; nothing recorded).
 
+``ecos-1cpu`` and ``libcosim-1cpu``: the same, the child pinned to one CPU (see PINNED).
+
 Loading and initialization are excluded from every timing. Each case runs in a fresh
 child process per round (two co-simulation libraries and our master in one process would
 share the units' interpreter state), the cases interleaved round by round; the child
@@ -32,6 +34,10 @@ from pathlib import Path
 REPEATS = 5
 STEPS = 500
 CASES = ("reference", "harness", "ecos", "libcosim")
+# Ecos and libcosim step their units on thread pools; pythonfmu units then hand the GIL between
+# threads, which costs a varying multiple of the step (2-5x between runs on the same machine).
+# Pinned to one CPU (sched_setaffinity before the library loads) their pools run one thread.
+PINNED = ("ecos-1cpu", "libcosim-1cpu")
 GOALS = {"libcosim_over_harness": 5.0, "harness_over_ecos": 0.8}
 
 
@@ -120,6 +126,9 @@ def _libcosim(ssp: str) -> tuple[float, float, int]:
 
 def child(case: str, ssp: str) -> None:
     """Run one case here and print {"wall": s, "cpu": s, "steps": n} (the loop only)."""
+    if case.endswith("-1cpu"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+        case = case[: -len("-1cpu")]
     f = {"reference": _reference, "harness": _harness,
          "ecos": lambda: _ecos(ssp), "libcosim": lambda: _libcosim(ssp)}[case]
     wall, cpu, n = f()
@@ -187,7 +196,7 @@ def _in_child(case: str, ssp: Path, before: Path | None = None) -> dict:
         cmd, cwd = [str(before / ".venv" / "bin" / "python"), "-c", code, engine, str(ssp), str(STEPS)], before
         env = {**os.environ, "PMARM_CACHE": str(before / ".pmarm-cache")}
     else:
-        cmd = [sys.executable, "-m", "benchmarks.loops_bench", "--child", case.split("-")[0], str(ssp)]
+        cmd = [sys.executable, "-m", "benchmarks.loops_bench", "--child", case, str(ssp)]
         cwd, env = Path(__file__).resolve().parent.parent, None
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
     if proc.returncode != 0:
@@ -209,7 +218,7 @@ def run(before: Path | None = None) -> dict:
     from harness.fmu_cache import ensure_fmus
 
     ensure_fmus()
-    cases = list(CASES) + ([f"{k}-before" for k in CASES] if before is not None else [])
+    cases = list(CASES) + list(PINNED) + ([f"{k}-before" for k in CASES] if before is not None else [])
     work = Path(tempfile.mkdtemp(prefix="pmarm-loops-"))
     try:
         here = Path(__file__).resolve().parent.parent
@@ -241,6 +250,8 @@ def run(before: Path | None = None) -> dict:
         "harness_over_reference": med["harness"] / med["reference"],
         "cpu_libcosim_over_harness": cpu["libcosim"] / cpu["harness"],
         "cpu_harness_over_ecos": cpu["harness"] / cpu["ecos"],
+        "pinned_libcosim_over_harness": med["libcosim-1cpu"] / med["harness"],
+        "pinned_harness_over_ecos": med["harness"] / med["ecos-1cpu"],
         "goals": GOALS,
         "before": str(before) if before is not None else None,
         "after_over_before": {k: med[k] / med[f"{k}-before"] for k in CASES} if before is not None else None,
@@ -268,7 +279,9 @@ def report(res: dict) -> str:
               f"(goal >= {g['libcosim_over_harness']})",
               f"harness / ecos      = {res['harness_over_ecos']:.2f} wall, {res['cpu_harness_over_ecos']:.2f} CPU "
               f"(goal <= {g['harness_over_ecos']})",
-              f"harness / reference = {res['harness_over_reference']:.2f} wall"]
+              f"harness / reference = {res['harness_over_reference']:.2f} wall",
+              f"pinned to one CPU: libcosim / harness = {res['pinned_libcosim_over_harness']:.2f}, "
+              f"harness / ecos = {res['pinned_harness_over_ecos']:.2f} wall"]
     if res.get("before_ratios"):
         b = res["before_ratios"]
         lines += [f"before ({res['before']}): libcosim / harness = {b['libcosim_over_harness']:.2f}, "
