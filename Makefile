@@ -68,7 +68,7 @@ reproduce: $(STAMP)
 	$(VENV)/bin/pmarm reproduce --out $(OUT)
 
 bench: $(STAMP)
-	$(PY) -m benchmarks
+	$(PY) -m benchmarks $(BENCH_ARGS)
 
 # The committed robustness study (docs/robustness/): 3 paths x 5 masses x 9 spreads x 2,000
 # plants on the batch engine, cross-checked over the FMUs; resumes from out/robustness/sweep.sqlite.

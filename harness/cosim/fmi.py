@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import io
 import logging
+import os
 import shutil
 import tempfile
 from collections import deque
@@ -56,27 +58,75 @@ logging.getLogger("pmarm").addHandler(logging.NullHandler())
 # run would map new copies of them and grow the process by ~1 MB a run; and extracting
 # into a folder whose library is loaded can crash the process.
 _UNPACKED: dict[str, Path] = {}
+# An FMU whose folder holds a folder of this name (the build cache's, harness.fmu_cache) is
+# unpacked once into it and the copy kept across processes: the Python modules a unit
+# bundles are then compiled to bytecode once (__pycache__ beside them), not at every run.
+# The copy appears whole (unpacked beside it, then renamed) and is never written again.
+KEEP_UNPACKED = ".unpacked"
+_KEPT: set[Path] = set()
+
+
+def _content(fmu: Path) -> tuple[bytes, str]:
+    """(bytes, sha256 hex) of ``fmu``, read once per file status and process."""
+    st = os.stat(fmu)
+    status = (os.path.abspath(fmu), st.st_size, st.st_mtime_ns, st.st_ino)
+    if _LAST_READ.get("status") != status:
+        data = Path(fmu).read_bytes()
+        _LAST_READ.update(status=status, data=data, key=hashlib.sha256(data).hexdigest())
+    return _LAST_READ["data"], _LAST_READ["key"]
+
+
+_LAST_READ: dict = {}
 
 
 def unpacked(fmu: Path) -> Path:
     """The folder this process unpacked ``fmu`` into (unpacked now if it has none)."""
-    key = hashlib.sha256(Path(fmu).read_bytes()).hexdigest()
+    data, key = _content(fmu)
     folder = _UNPACKED.get(key)
     if folder is None or not folder.is_dir():
-        folder = Path(tempfile.mkdtemp(prefix="pmarm-fmu-"))
-        try:
-            extract(str(fmu), str(folder))
-        except BaseException:
-            shutil.rmtree(folder, ignore_errors=True)  # nothing left behind on a failed unpack
-            raise
+        keep = Path(fmu).parent / KEEP_UNPACKED
+        folder = _kept(keep, key, data) if keep.is_dir() else None
+        if folder is None:
+            folder = Path(tempfile.mkdtemp(prefix="pmarm-fmu-"))
+            _extract(data, folder)
         _UNPACKED[key] = folder
+    return folder
+
+
+def _extract(data: bytes, folder: Path) -> None:
+    try:
+        extract(io.BytesIO(data), str(folder))  # the bytes read once: hashed and unpacked
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)  # nothing left behind on a failed unpack
+        raise
+
+
+def _kept(keep: Path, key: str, data: bytes) -> Path | None:
+    """``keep/<key>``, unpacked now if missing; None when ``keep`` cannot be written."""
+    folder = keep / key[:32]
+    if (folder / "modelDescription.xml").is_file():
+        _KEPT.add(folder)
+        return folder
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=".unpack-", dir=keep))
+    except OSError:
+        return None
+    _extract(data, tmp)
+    try:
+        os.rename(tmp, folder)  # atomic; fails when another process was first
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not (folder / "modelDescription.xml").is_file():
+            return None
+    _KEPT.add(folder)
     return folder
 
 
 @atexit.register
 def _remove_unpacked() -> None:
     for folder in _UNPACKED.values():
-        shutil.rmtree(folder, ignore_errors=True)
+        if folder not in _KEPT:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def read_fmu_description(fmu: Path, validate: bool = True):
@@ -86,6 +136,37 @@ def read_fmu_description(fmu: Path, validate: bool = True):
         return read_model_description(str(fmu), validate=validate)
     except Exception as exc:  # fmpy raises lxml's, zipfile's or its own errors
         raise FmuError(f"{fmu}: its modelDescription.xml cannot be read ({type(exc).__name__})") from None
+
+
+def checked_description(fmu: Path):
+    """:func:`read_fmu_description` (validated against the FMI schema); for a unit kept
+    unpacked (KEEP_UNPACKED) the schema check runs once per content and fmpy version, its
+    verdict remembered beside the copy (in a fresh process the check costs ~25 ms: it loads
+    the schema)."""
+    keep = Path(fmu).parent / KEEP_UNPACKED
+    if not keep.is_dir():
+        return read_fmu_description(fmu)
+    marker = keep / f"{_content(fmu)[1][:32]}.valid"
+    stamp = f"valid for fmpy {_fmpy_version()}\n"
+    try:
+        if marker.read_text() == stamp:
+            return read_fmu_description(fmu, validate=False)
+    except OSError:
+        pass
+    md = read_fmu_description(fmu)
+    try:
+        tmp = marker.with_name(f".{marker.name}.{os.getpid()}")
+        tmp.write_text(stamp)
+        os.replace(tmp, marker)
+    except OSError:
+        pass  # not writable: checked again next time
+    return md
+
+
+def _fmpy_version() -> str:
+    import fmpy
+
+    return getattr(fmpy, "__version__", "?")
 
 
 def model_variables(fmu: Path, model_description=None) -> dict[str, VariableInfo]:
@@ -99,7 +180,7 @@ class FMUSlave:
     def __init__(self, name: str, fmu: Path, unpack_dir: Path | None = None, log_lines: int = 20):
         self.name = name
         self.fmu = Path(fmu)
-        self.md = read_fmu_description(self.fmu)
+        self.md = checked_description(self.fmu)
         if self.md.coSimulation is None:
             raise SlaveError(name, "read_model_description", None, f"{self.fmu} has no co-simulation interface")
         self.variables = model_variables(self.fmu, self.md)
@@ -242,7 +323,9 @@ class Port:
         if self._string:
             self.values = list(self.slave._fmu.getString(list(self.vr)))
             return self.values
-        self.slave._check(self._get_name, self._get(self.slave._c, self.vr, self.n, self.values))
+        status = self._get(self.slave._c, self.vr, self.n, self.values)
+        if status > _OK_OR_WARNING:
+            self.slave._check(self._get_name, status)
         return self.values
 
     def write(self) -> None:
@@ -252,4 +335,6 @@ class Port:
             except Exception:
                 raise SlaveError(self.slave.name, "fmi2SetString", 3, self.slave.last_log) from None
             return
-        self.slave._check(self._set_name, self._set(self.slave._c, self.vr, self.n, self.values))
+        status = self._set(self.slave._c, self.vr, self.n, self.values)
+        if status > _OK_OR_WARNING:
+            self.slave._check(self._set_name, status)
