@@ -4,7 +4,6 @@ its inputs' file status (fmus.cache_key), and the cached units are unpacked once
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
 
 import pytest
 
