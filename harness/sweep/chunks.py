@@ -22,7 +22,6 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
-from itertools import islice
 from typing import Callable, Sequence
 
 from .plan import Job, RowSpec, SweepPlan, row_engine, scenario_data
@@ -157,7 +156,7 @@ def run_chunk_rows(job: Job, chunk: Chunk, fmu_dir, base_dir, check: Job | None 
     return out
 
 
-def chunk_on_worker(job: Job, chunk: Chunk, check: Job | None) -> list[dict]:
+def chunk_on_worker(job: Job, check: Job | None, chunk: Chunk) -> list[dict]:
     """The Dask task: one chunk on a worker, with the files its plugin unpacked."""
     from distributed import get_worker
 
@@ -178,34 +177,10 @@ def run_chunk_futures(client, job: Job, check: Job | None, chunks: list[Chunk], 
                       done: Callable[[Sequence[RowSpec], list[dict]], None], retries: int = 1) -> None:
     """Keep ``window`` chunk tasks in flight; ``done(specs, outcomes)`` as each completes
     (a task that broke, e.g. KilledWorker after the retries: its rows are ``lost``)."""
-    from concurrent.futures import CancelledError
+    from .cluster import run_windowed
 
-    from distributed import as_completed
+    def finished(chunk: Chunk, result, lost: str | None) -> None:
+        done(chunk.specs, result if lost is None else [{"status": "lost", "error": lost} for _ in chunk.specs])
 
-    pending = iter(chunks)
-    chunk_of: dict[str, Chunk] = {}
-    ac = as_completed(loop=client.loop, with_results=True, raise_errors=False)
-
-    def submit(n: int) -> None:
-        todo = list(islice(pending, n))
-        if not todo:
-            return
-        keys = [f"pmarm-chunk-{c.index}-{token}" for c in todo]
-        futures = client.map(chunk_on_worker, [job] * len(todo), todo, [check] * len(todo), key=keys,
-                             retries=retries, pure=False)
-        for f, c in zip(futures, todo):
-            chunk_of[f.key] = c
-        ac.update(futures)
-
-    submit(window)
-    for batch in ac.batches():
-        for fut, result in batch:
-            chunk = chunk_of.pop(fut.key)
-            if isinstance(result, CancelledError) or fut.status == "cancelled":
-                result = [{"status": "lost", "error": f"the task was cancelled: {result}"} for _ in chunk.specs]
-            elif fut.status == "error":  # the task broke, not the simulation (KilledWorker, ...)
-                exc = result[1]
-                result = [{"status": "lost", "error": f"{type(exc).__name__}: {exc}"} for _ in chunk.specs]
-            fut.release()
-            done(chunk.specs, result)
-        submit(len(batch))
+    run_windowed(client, chunk_on_worker, chunks, (job, check), lambda c: f"pmarm-chunk-{c.index}-{token}",
+                 window, retries, finished)

@@ -30,7 +30,6 @@ import time
 import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass
-from itertools import islice
 from pathlib import Path
 from typing import Callable, Mapping
 
@@ -38,7 +37,7 @@ from ..errors import StoreMismatch, SweepError
 from .analysis import analyze, write_outputs
 from .chunks import DEFAULT_CHECK_EVERY, DEFAULT_CHUNK, check_job, check_keys, make_chunks, run_chunk_futures, run_chunk_rows
 from .plan import PATH_CSV, Job, RowSpec, SweepPlan
-from .cluster import CONNECT_TIMEOUT_S, dask_client, probe_scheduler
+from .cluster import CONNECT_TIMEOUT_S, dask_client, probe_scheduler, run_windowed
 from .store import STORE_NAME, SweepStore, remove_store
 from .worker import files_plugin, materialize, run_on_worker, simulate_row, warm_up
 
@@ -284,41 +283,10 @@ def _execute(plan, todo, store, report, opt: _Options) -> None:
 
 
 def _run_futures(client, job: Job, todo: list[RowSpec], token: str, window: int, done) -> None:
-    """Keep ``window`` row tasks in flight; store each row as it completes.
+    """Keep ``window`` row tasks in flight; store each row as it completes (a task that
+    broke, not its simulation, is a ``lost`` row)."""
+    def finished(spec: RowSpec, outcome, lost: str | None) -> None:
+        done(spec, outcome if lost is None else {"status": "lost", "error": lost})
 
-    Results come with the completions (gathered in the background, in batches), and
-    each batch is replaced by as many new tasks with one call: a few Dask messages per
-    row, not a round trip each.
-    """
-    from concurrent.futures import CancelledError
-
-    from distributed import as_completed
-
-    pending = iter(todo)
-    spec_of: dict[str, RowSpec] = {}
-    ac = as_completed(loop=client.loop, with_results=True, raise_errors=False)
-
-    def submit(n: int) -> None:
-        specs = list(islice(pending, n))
-        if not specs:
-            return
-        keys = [f"pmarm-row-{s.sample_id}-{s.path}-{s.mass:g}-{token}" for s in specs]
-        futures = client.map(run_on_worker, [job] * len(specs), specs, key=keys, retries=TASK_RETRIES, pure=False)
-        for f, spec in zip(futures, specs):
-            spec_of[f.key] = spec
-        ac.update(futures)
-
-    submit(window)
-    for batch in ac.batches():
-        for fut, result in batch:
-            spec = spec_of.pop(fut.key)
-            if isinstance(result, CancelledError) or fut.status == "cancelled":
-                outcome = {"status": "lost", "error": f"the task was cancelled: {result}"}
-            elif fut.status == "error":  # the task broke, not the simulation (KilledWorker, ...)
-                exc = result[1]
-                outcome = {"status": "lost", "error": f"{type(exc).__name__}: {exc}"}
-            else:
-                outcome = result
-            fut.release()
-            done(spec, outcome)
-        submit(len(batch))
+    run_windowed(client, run_on_worker, todo, (job,), lambda s: f"pmarm-row-{s.sample_id}-{s.path}-{s.mass:g}-{s.spread:g}-{token}",
+                 window, TASK_RETRIES, finished)
