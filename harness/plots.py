@@ -12,11 +12,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA  # noqa: E402
 
-from .results import Result, write_atomic  # noqa: E402
+from .results import RUN_FIGURES, Result, write_atomic  # noqa: E402
 
 __all__ = ["plot_path", "plot_effort", "plot_errors", "plot_error_comparison", "save_run_figures"]
 
-RUN_FIGURES = ("path.png", "effort.png", "errors.png")  # what save_run_figures writes
 
 
 def save_figure(fig, path: Path) -> Path:
@@ -28,7 +27,6 @@ def save_figure(fig, path: Path) -> Path:
     return Path(path)
 
 
-_save = save_figure
 
 
 def plot_path(r: Result, title: str, path: Path) -> None:
@@ -42,7 +40,7 @@ def plot_path(r: Result, title: str, path: Path) -> None:
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title(title)
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_effort(r: Result, title: str, path: Path) -> None:
@@ -63,7 +61,7 @@ def plot_effort(r: Result, title: str, path: Path) -> None:
     a2.grid(alpha=0.3)
     a2.legend(ncol=5, fontsize=8)
     a1.set_title(title)
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_errors(r: Result, bound: tuple[float, float], title: str, path: Path) -> None:
@@ -79,7 +77,7 @@ def plot_errors(r: Result, bound: tuple[float, float], title: str, path: Path) -
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title(title + f"  (bound ±Γ/μ = ±{bound[0]:g} rad)")
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_error_comparison(results: dict[str, Result], joint: int, bound: float, title: str, path: Path) -> None:
@@ -95,7 +93,7 @@ def plot_error_comparison(results: dict[str, Result], joint: int, bound: float, 
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title(title)
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def save_run_figures(r: Result, bound: tuple[float, float], title: str, out: Path) -> list[Path]:

@@ -11,7 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Result", "current_umask", "write_atomic", "write_json", "summarize", "subsample", "first_non_finite"]
+__all__ = ["RUN_FIGURES", "Result", "current_umask", "write_atomic", "write_json", "summarize", "subsample", "first_non_finite"]
+
+
+RUN_FIGURES = ("path.png", "effort.png", "errors.png")  # the figures of one run (harness.plots)
 
 
 @dataclass

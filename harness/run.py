@@ -14,11 +14,11 @@ import tempfile
 from pathlib import Path
 
 from .errors import RunStopped
-from .results import Result, summarize, write_json
+from .results import RUN_FIGURES, Result, summarize, write_json
 
 __all__ = ["RUN_FILES", "check_out_dir", "run_ssp", "write_run"]
 
-RUN_FILES = ("results.csv", "summary.json", "path.png", "effort.png", "errors.png")  # what a run owns in OUT
+RUN_FILES = ("results.csv", "summary.json", *RUN_FIGURES)  # what a run owns in OUT
 
 
 def check_out_dir(out: Path) -> None:

@@ -22,7 +22,6 @@ __all__ = ["PAPER_POINT", "grid", "plot_heat_map", "plot_quantiles", "save_map_f
 PAPER_POINT = (0.5, 10.0)  # (spread, mass [kg]) of the paper's robustness claim
 
 
-_save = save_figure
 
 
 def grid(cells: Sequence[Mapping], path: str):
@@ -69,7 +68,7 @@ def plot_heat_map(cells: Sequence[Mapping], path: str, out: Path, level: float =
     n = min(c["n"] for c in cells if c["path"] == path)
     ax.set_title(f"{path}: P(max late |θ̃| ≤ Γ/μ for both joints), ≥ {n} plants per cell")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8, markerscale=0.5, frameon=False)
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def plot_quantiles(cells: Sequence[Mapping], path: str, out: Path, bound: Sequence[float] = (0.2, 0.2)) -> Path:
@@ -94,7 +93,7 @@ def plot_quantiles(cells: Sequence[Mapping], path: str, out: Path, bound: Sequen
     axes[0].set_ylabel("late error quantile [rad] (completed plants)")
     fig.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7)
     fig.suptitle(f"{path}: late-error quantiles against the spread")
-    return _save(fig, out)
+    return save_figure(fig, out)
 
 
 def save_map_figures(cells: Sequence[Mapping], out: Path, bound: Sequence[float] = (0.2, 0.2)) -> list[Path]:

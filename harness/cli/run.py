@@ -27,6 +27,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
 
     flags = dict(scenario=scenario, example=example, path_kind=path_kind, path_csv=path_csv, coefficients=coefficients,
                  mass=mass, length_unit=length_unit, coupling=coupling, max_steps=max_steps)
+    loop = described = None  # an SSP's loop is known once it is read
     with Output(log_level, log_file, quiet, progress) as output:
         if ssp is not None:
             _refuse_with_ssp({**flags, "fmu_dir": fmu_dir})

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import tempfile
-from typing import Callable
 
 import numpy as np
 
@@ -117,10 +116,3 @@ def _array(shape: tuple[int, int]) -> np.ndarray:
     data = np.memmap(tempfile.TemporaryFile(prefix="pmarm-record-"), dtype=np.float64, mode="w+", shape=shape)
     data[:] = np.nan
     return data
-
-
-def progress_observer(progress: Callable[[int, int], None] | None, n: int) -> Callable[[int], None] | None:
-    """``progress(k, n)`` after step k, or None."""
-    if progress is None:
-        return None
-    return lambda k: progress(k, n)

@@ -17,7 +17,6 @@ __all__ = ["FIGURES", "plot_late_errors", "plot_pressure_range", "plot_sensitivi
 FIGURES = ("late_error_hist.png", "pressure_range.png", "sensitivity.png")
 
 
-_save = save_figure
 
 
 def _bins(n: int) -> int:
@@ -36,7 +35,7 @@ def plot_late_errors(rows: list[dict], bound: list[float], title: str, path: Pat
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_pressure_range(rows: list[dict], band: list[float], title: str, path: Path) -> Path:
@@ -54,7 +53,7 @@ def plot_pressure_range(rows: list[dict], band: list[float], title: str, path: P
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_sensitivity(sensitivity: dict, title: str, path: Path) -> Path:
@@ -71,7 +70,7 @@ def plot_sensitivity(sensitivity: dict, title: str, path: Path) -> Path:
         ax.grid(alpha=0.3, axis="x")
         ax.tick_params(axis="y", labelsize=8)
     fig.suptitle(f"{title} (n = {sensitivity['n']})")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def save_sweep_figures(rows: list[dict], summary: dict, out: Path) -> list[Path]:
