@@ -45,7 +45,6 @@ from .paper import INSTANCES
 
 __all__ = [
     "FMU_NAME",
-    "crosscheck_result",
     "COUPLING",
     "INSTALL_HINT",
     "ClosedLoopFmu",
@@ -221,52 +220,3 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         shutil.rmtree(work, ignore_errors=True)
     return ClosedLoopFmu(dest, dest.stat().st_size, "sequential" if sequential else COUPLING,
                          loop.experiment.step, tuple(collect.messages))
-
-
-def crosscheck_result(trial):
-    """The crosscheck host ``container``: the closed-loop FMU of ``trial``'s Jacobi loop,
-    run by ``fmpy.simulate_fmu`` at the nominal step in a child process (the container
-    binary loads the units' libraries into its host process, which must be a fresh one);
-    (Result with the compared signals under the harness's names, the coupling its parallel
-    container implements)."""
-    import subprocess
-    import sys
-
-    import numpy as np
-
-    from .crosscheck.compare import COMPARED
-    from .errors import EngineError
-    from .results import Result
-
-    loop = trial.loops[COUPLING]
-    built = build_closed_loop(loop, trial.workdir / "container", fmu_dir=trial.fmu_dir, path_csv=trial.path_csv)
-    e = loop.experiment
-    out = trial.workdir / "container" / "rows.npy"
-    cmd = [sys.executable, "-m", "harness.container", str(built.path), str(e.n_steps), repr(e.step),
-           repr(e.start_time), str(out), *COMPARED]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    if proc.returncode != 0 or not out.is_file():
-        tail = " ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
-        raise EngineError("container", f"the closed-loop FMU's process exited {proc.returncode}: {tail}")
-    rows = np.load(out)
-    columns = {name: np.asarray(rows[:, j + 1], dtype=float) for j, name in enumerate(COMPARED)}
-    return Result(np.asarray(rows[:, 0], dtype=float), columns, engine="container"), COUPLING
-
-
-def _run_main(argv: list[str]) -> None:
-    """``python -m harness.container FMU N_STEPS STEP START OUT.npy OUTPUT...``: the rows."""
-    from types import SimpleNamespace
-
-    import numpy as np
-
-    from .crosscheck.replay import fmpy_unit
-
-    fmu, n, h, t0, out, *outputs = argv
-    unit = SimpleNamespace(fmu=Path(fmu), name="closed_loop", start_values={})
-    np.save(out, fmpy_unit(unit, {}, outputs, int(n), float(h), float(t0)))
-
-
-if __name__ == "__main__":
-    import sys
-
-    _run_main(sys.argv[1:])

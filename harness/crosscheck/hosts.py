@@ -1,18 +1,8 @@
 """The hosts of the crosscheck: who runs the system, and what each is compared with.
 
-===================  =========================================================  ======================  =========
-row                  what runs                                                  baseline                tolerance
-===================  =========================================================  ======================  =========
-harness (g.-s.)      our master over the three FMUs (fmpy), Gauss–Seidel         reference (g.-s.)       1e-12
-harness (jacobi)     the same, Jacobi                                            reference (jacobi)      1e-12
-reference            pmarm_models' monolithic closed loop, in process           — (the baseline)        —
-libcosim             the exported SSP in libcosim (child process)                harness (jacobi)        1e-9
-ecos                 the exported SSP in Ecos through ecospy (child process)    harness (jacobi)        1e-9
-ecos-cli             the SSP in the wheel's ``ecos`` binary, no Python env       harness (jacobi)        CSV digits
-c-host               each FMU alone in host.c (plain C), recorded inputs         harness (jacobi)        1e-9
-fmpy-single          each FMU alone in ``fmpy.simulate_fmu``, recorded inputs    harness (jacobi)        1e-12
-container            the closed loop as one FMU (harness.container)              its coupling's run      1e-9
-===================  =========================================================  ======================  =========
+:data:`HOSTS` is the one list of the host rows (the ``--hosts`` names, what runs, the
+baseline, the default tolerance, ``available()``); :func:`hosts_table` renders it as the
+table of docs/CI.md and README.md (``python -m harness.docs`` writes them).
 
 libcosim, Ecos and ecos-cli are Jacobi masters (docs/EXCHANGE.md), so they are compared
 with the harness run Jacobi. They record a unit's *inputs* differently (libcosim: the
@@ -21,18 +11,16 @@ re-evaluates the controller's direct-feedthrough command after that transfer), s
 outputs are compared, and for Ecos the command the plant received (``plant.dp_s``) stands
 for ``controller.dp_s`` (see harness.engines.ecos). ecos-cli prints 6 decimals: its
 tolerance is half a unit of the last printed digit plus 1e-9. The replays are explained
-in :mod:`harness.crosscheck.replay`.
+in :mod:`harness.crosscheck.replay`; the container host in
+:mod:`harness.crosscheck.container`.
 
 A host whose software is missing is *skipped* with what to install (``available()``);
 one that cannot run an experiment raises :class:`HostSkipped` (e.g. FMUs without the
-native shim). To wire the container: ``harness.container`` defines
-``crosscheck_result(trial) -> (Result, coupling)`` (see :func:`_container`).
+native shim).
 """
 from __future__ import annotations
 
 import dataclasses
-import importlib
-import importlib.util
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -45,12 +33,16 @@ from ..results import Result
 from .compare import COMPARED
 
 __all__ = ["Host", "HOSTS", "HOST_NAMES", "HostSkipped", "Observed", "Trial", "IN_PROCESS_TOL", "BINARY_TOL",
-           "CONTAINER_MODULE", "CONTAINER_HOOK"]
+           "hosts_table"]
 
 IN_PROCESS_TOL = 1e-12
 BINARY_TOL = 1e-9
-CONTAINER_MODULE, CONTAINER_HOOK = "harness.container", "crosscheck_result"
 ENGINES_HINT = "pip install 'pmarm[engines]'"
+
+
+def _number(x: float) -> str:
+    """1e-09 written 1e-9."""
+    return f"{x:g}".replace("e-0", "e-")
 
 
 class HostSkipped(Exception):
@@ -133,7 +125,8 @@ class Trial:
 class Host:
     """One row of the matrix. name: the --hosts name; baseline: (engine, coupling) it is
     compared with (None: it is the baseline; a host may name another at run time,
-    :class:`Observed`); tolerance: the default (None: per signal, from the host)."""
+    :class:`Observed`); tolerance: the default (None: per signal, from the host, as
+    ``tolerance_note`` says); what: what runs, as the docs' table shows it."""
 
     name: str
     label: str
@@ -143,10 +136,15 @@ class Host:
     run: Callable[[Trial], Observed]
     available: Callable[[], str | None] = lambda: None
     what: str = ""
+    tolerance_note: str = ""
 
     @property
     def baseline_label(self) -> str:
         return f"{self.baseline[0]} ({self.baseline[1]})" if self.baseline else "—"
+
+    @property
+    def tolerance_label(self) -> str:
+        return _number(self.tolerance) if self.tolerance is not None else (self.tolerance_note or "—")
 
 
 # ------------------------------------------------------------------ the runs
@@ -252,40 +250,49 @@ def _fmpy_single(trial: Trial) -> Observed:
     return Observed(replay(trial.system("jacobi"), trial.run("harness", "jacobi"), fmpy_unit, "fmpy-single"))
 
 
-def _container_available() -> str | None:
-    if importlib.util.find_spec(CONTAINER_MODULE) is None:
-        return "not built here yet"
-    if not hasattr(importlib.import_module(CONTAINER_MODULE), CONTAINER_HOOK):
-        return f"not built here yet ({CONTAINER_MODULE} has no {CONTAINER_HOOK}())"
-    return None
-
-
 def _container(trial: Trial) -> Observed:
-    """``harness.container.crosscheck_result(trial) -> (Result, coupling)``: the closed-loop
-    FMU run (e.g. by fmpy.simulate_fmu) with the compared signals under the harness's
-    names, and the coupling its container implements ("gauss-seidel" or "jacobi")."""
-    result, coupling = getattr(importlib.import_module(CONTAINER_MODULE), CONTAINER_HOOK)(trial)
-    return Observed(result, baseline=("harness", coupling))
+    from .container import run
+
+    return run(trial)
+
+
+def _container_available() -> str | None:
+    from .container import available
+
+    return available()
 
 
 HOSTS = [
     Host("harness", "harness (gauss-seidel)", "in-process", ("reference", "gauss-seidel"), IN_PROCESS_TOL,
-         _harness("gauss-seidel"), what="our master over the FMUs (fmpy), Gauss–Seidel"),
+         _harness("gauss-seidel"), what="our master over the three FMUs (fmpy), Gauss–Seidel"),
     Host("harness", "harness (jacobi)", "in-process", ("reference", "jacobi"), IN_PROCESS_TOL,
-         _harness("jacobi"), what="our master over the FMUs (fmpy), Jacobi"),
+         _harness("jacobi"), what="our master over the three FMUs (fmpy), Jacobi"),
     Host("reference", "reference", "in-process", None, None, _reference,
-         what="pmarm_models' monolithic closed loop (the baseline)"),
+         what="pmarm_models' monolithic closed loop, in process (the baseline)"),
     Host("libcosim", "libcosim", "binary", ("harness", "jacobi"), BINARY_TOL, _libcosim,
-         _engine_available("libcosim"), "the SSP in libcosim (libcosimpy)"),
+         _engine_available("libcosim"), "the exported SSP in libcosim (libcosimpy), child process"),
     Host("ecos", "ecos", "binary", ("harness", "jacobi"), BINARY_TOL, _ecos, _engine_available("ecos"),
-         "the SSP in Ecos (ecospy)"),
+         "the exported SSP in Ecos (ecospy), child process"),
     Host("ecos-cli", "ecos-cli", "csv", ("harness", "jacobi"), None, _ecos_cli, _ecos_cli_available,
-         "the SSP in the ecos binary, no Python in its environment"),
+         "the SSP in the `ecos` binary of the ecospy wheel, no Python variables in its environment",
+         tolerance_note=f"the CSV's printed precision + {_number(BINARY_TOL)}"),
     Host("c-host", "c-host", "binary", ("harness", "jacobi"), BINARY_TOL, _c_host, _c_host_available,
-         "each FMU alone in host.c (plain C), recorded inputs"),
+         "each FMU alone in a plain C host (`harness/crosscheck/host.c`, compiled with `cc`), "
+         "inputs recorded from the harness run"),
     Host("fmpy-single", "fmpy-single", "in-process", ("harness", "jacobi"), IN_PROCESS_TOL, _fmpy_single,
-         what="each FMU alone in fmpy.simulate_fmu, recorded inputs"),
+         what="each FMU alone in `fmpy.simulate_fmu`, inputs recorded from the harness run"),
     Host("container", "container", "binary", ("harness", "jacobi"), BINARY_TOL, _container, _container_available,
-         "the closed loop as one FMU container"),
+         "the closed loop as one FMU (an fmu-manipulation-toolbox container, `harness/container.py`), "
+         "run by `fmpy.simulate_fmu` in a child process"),
 ]
 HOST_NAMES = list(dict.fromkeys(h.name for h in HOSTS))
+
+
+def hosts_table() -> str:
+    """The markdown table of :data:`HOSTS` (docs/CI.md, README.md)."""
+    lines = ["| host (`--hosts`) | what runs | baseline | default tolerance |", "|---|---|---|---|"]
+    for h in HOSTS:
+        row = f"`{h.name}`" + (f" ({h.label.split(' (', 1)[1]}" if h.label != h.name else "")
+        baseline = h.baseline_label if h.baseline else "— (it is the baseline)"
+        lines.append(f"| {row} | {h.what} | {baseline} | {h.tolerance_label} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,69 @@
+"""The crosscheck host ``container``: the closed loop as one FMU (:mod:`harness.container`).
+
+:func:`run` builds ``PMArmClosedLoop.fmu`` for a trial's loop in the coupling the
+container computes (:data:`harness.container.COUPLING`) and runs it with
+``fmpy.simulate_fmu`` at the nominal step in a child process: the container binary
+loads the units' libraries into its host process, which must be a fresh one. The child
+is this module, ``python -m harness.crosscheck.container FMU N_STEPS STEP START OUT.npy
+OUTPUT...``, which writes the rows (time, *outputs) to OUT.npy.
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+__all__ = ["available", "run", "child"]
+
+CHILD_TIMEOUT_S = 600
+
+
+def available() -> str | None:
+    """None when the closed-loop FMU can be built here, else what to install."""
+    from ..container import available as container_available
+
+    return container_available()
+
+
+def run(trial):
+    """The Observed of the closed-loop FMU of ``trial``: the compared signals under the
+    harness's names, with the harness run in the container's coupling as its baseline."""
+    import numpy as np
+
+    from ..container import COUPLING, build_closed_loop
+    from ..errors import EngineError
+    from ..results import Result
+    from .compare import COMPARED
+    from .hosts import Observed
+
+    loop = trial.loops[COUPLING]
+    built = build_closed_loop(loop, trial.workdir / "container", fmu_dir=trial.fmu_dir, path_csv=trial.path_csv)
+    e = loop.experiment
+    out = trial.workdir / "container" / "rows.npy"
+    cmd = [sys.executable, "-m", __name__, str(built.path), str(e.n_steps), repr(e.step),
+           repr(e.start_time), str(out), *COMPARED]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=CHILD_TIMEOUT_S)
+    if proc.returncode != 0 or not out.is_file():
+        tail = " ".join((proc.stderr or proc.stdout).strip().splitlines()[-3:])
+        raise EngineError("container", f"the closed-loop FMU's process exited {proc.returncode}: {tail}")
+    rows = np.load(out)
+    columns = {name: np.asarray(rows[:, j + 1], dtype=float) for j, name in enumerate(COMPARED)}
+    result = Result(np.asarray(rows[:, 0], dtype=float), columns, engine="container")
+    return Observed(result, baseline=("harness", COUPLING))
+
+
+def child(argv: list[str]) -> None:
+    """The child process: ``FMU N_STEPS STEP START OUT.npy OUTPUT...`` → OUT.npy holds the rows."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from .replay import fmpy_unit
+
+    fmu, n, h, t0, out, *outputs = argv
+    unit = SimpleNamespace(fmu=Path(fmu), name="closed_loop", start_values={})
+    np.save(out, fmpy_unit(unit, {}, outputs, int(n), float(h), float(t0)))
+
+
+if __name__ == "__main__":
+    child(sys.argv[1:])

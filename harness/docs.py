@@ -1,0 +1,77 @@
+"""The tables of the docs that are rendered from the code, so that they cannot drift.
+
+    python -m harness.docs            # rewrite the generated blocks of README.md and docs/*.md
+    python -m harness.docs --check    # exit 1 naming each file whose blocks differ
+
+A generated block is the text between ``<!-- generated: NAME -->`` and
+``<!-- end generated: NAME -->``; :data:`TABLES` maps NAME to the function that renders
+it: ``hosts`` (:data:`harness.crosscheck.hosts.HOSTS`), ``engines``
+(:data:`harness.engines.ENGINES`). tests/test_docs.py checks the committed files.
+"""
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+from typing import Callable
+
+__all__ = ["TABLES", "FILES", "render", "render_file", "main"]
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = ("README.md", "docs/CI.md")
+_BLOCK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end generated: (?P=name) -->)", re.S)
+
+
+def _hosts() -> str:
+    from .crosscheck.hosts import hosts_table
+
+    return hosts_table()
+
+
+def _engines() -> str:
+    from .engines import engines_table
+
+    return engines_table()
+
+
+TABLES: dict[str, Callable[[], str]] = {"hosts": _hosts, "engines": _engines}
+
+
+def render(text: str, where: str = "text") -> str:
+    """``text`` with every generated block rendered anew; KeyError for an unknown block."""
+    def block(m: re.Match) -> str:
+        name = m.group("name")
+        if name not in TABLES:
+            raise KeyError(f"{where}: unknown generated block {name!r} (expected one of {', '.join(TABLES)})")
+        return m.group(1) + TABLES[name]() + m.group(4)
+
+    return _BLOCK.sub(block, text)
+
+
+def render_file(path: Path) -> tuple[str, str]:
+    """(the committed text, the text with its blocks rendered) of ``path``."""
+    text = Path(path).read_text(encoding="utf-8")
+    return text, render(text, str(path))
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    check = argv == ["--check"]
+    if argv and not check:
+        print("usage: python -m harness.docs [--check]", file=sys.stderr)
+        return 2
+    stale = []
+    for name in FILES:
+        path = ROOT / name
+        old, new = render_file(path)
+        if old != new:
+            stale.append(name)
+            if not check:
+                path.write_text(new, encoding="utf-8")
+    for name in stale:
+        print(f"{name}: {'differs from the code' if check else 'rewritten'}")
+    return 1 if check and stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
