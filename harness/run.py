@@ -49,7 +49,7 @@ def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int
     output of the three units is in the result as with a scenario
     (:func:`harness.paper.with_all_outputs`). The reference engine runs no SSPs.
     """
-    from .engines import engine_module
+    from .engines import CAPABILITIES, capabilities, engine_module
     from .engines.harness import run_system
     from .archives import check_archive
     from .errors import EngineError, ScenarioError, SspError
@@ -58,8 +58,10 @@ def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int
     from .results import first_non_finite, subsample
     from .ssp import SSD_NAME, read_pmarm_experiment, read_ssp
 
-    if engine == "reference":
-        raise ScenarioError("--ssp: the reference engine runs scenarios, not SSPs (use harness, libcosim or ecos)")
+    caps = capabilities(engine)
+    if not caps.runs_ssp:
+        can = [name for name, (_, c) in CAPABILITIES.items() if c.runs_ssp]
+        raise ScenarioError(f"--ssp: the {engine} engine runs scenarios, not SSPs (use {', '.join(can[:-1])} or {can[-1]})")
     module = engine_module(engine)
     if not Path(ssp).is_dir():
         check_archive(ssp, SSD_NAME, error=SspError)  # a file that is no SSP: a user error before anything runs
@@ -67,17 +69,18 @@ def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int
     with tempfile.TemporaryDirectory(prefix="pmarm-ssp-") as tmp:
         system = read_ssp(ssp, Path(tmp))
         loop = loop_from_system(system, Path(tmp), **settings)
-        if engine == "harness":
+        if caps.in_process:
             try:
                 result = run_system(system, loop.experiment.coupling, progress=progress, record_every=record_every)
             except Interrupted as exc:
                 exc.loop, exc.described = loop, {"ssp": str(ssp)}  # for the caller's partial results
                 raise
         else:
-            if loop.experiment.coupling != "jacobi":
-                _log.info("%s couples Jacobi: the SSP's coupling %r is the harness's", engine, loop.experiment.coupling)
+            if loop.experiment.coupling not in caps.couplings:
+                _log.info("%s couples %s: the SSP's coupling %r is the harness's", engine, "/".join(caps.couplings),
+                          loop.experiment.coupling)
             try:
-                result = module.run_ssp(Path(ssp), recording_plan(module.RECORDS))
+                result = module.run_ssp(Path(ssp), recording_plan(caps.record_types))
             except EngineError as exc:
                 if exc.result is None:
                     raise

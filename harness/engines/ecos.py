@@ -56,12 +56,13 @@ import numpy as np
 from ..errors import EngineError, EngineUnavailable
 from ..results import Result
 from ..ssp import parameter_set_names
+from . import capabilities
 from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
 ENGINE = NAME = "ecos"
-RECORDS = ("Real", "Integer", "Boolean")  # the variable types it can record
+RECORDS = capabilities(NAME).record_types  # the variable types it can record
 
 
 def _pip_tbb() -> Path | None:

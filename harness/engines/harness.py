@@ -7,9 +7,9 @@ from typing import Callable
 from .. import interrupts
 from ..cosim.checks import plan_system
 from ..cosim.execution import Master
-from ..cosim.observers import RECORDABLE_TYPES
 from ..cosim.system import System
 from ..results import Result
+from . import capabilities
 
 __all__ = ["NAME", "available", "run", "run_system", "record_list"]
 
@@ -25,11 +25,12 @@ def record_list(variables: dict) -> list[str]:
     """"instance.variable" of every output of the units that is a number (Real, Integer,
     Boolean, Enumeration; not String), in modelDescription order (variables: instance →
     VariableInfo table)."""
+    types = capabilities(NAME).record_types
     return [
         f"{inst}.{v.name}"
         for inst, vs in variables.items()
         for v in vs.values()
-        if v.causality == "output" and v.type in RECORDABLE_TYPES
+        if v.causality == "output" and v.type in types
     ]
 
 

@@ -64,12 +64,13 @@ import numpy as np
 from ..errors import EngineError, EngineUnavailable, SspError
 from ..results import Result
 from ..ssp import NS_OSP, NS_SSC, NS_SSD, OSP_ANNOTATION_TYPE, open_ssd
+from . import capabilities
 from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
 ENGINE = NAME = "libcosim"
-RECORDS = ("Real", "Integer")  # the variable types it can record
+RECORDS = capabilities(NAME).record_types  # the variable types it can record
 _NS = 1_000_000_000
 
 

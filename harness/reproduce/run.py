@@ -18,7 +18,7 @@ from pmarm_models.assumptions import SERIES as ASSUMPTION_SERIES, measure_assump
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
 from pmarm_models.sliding_mode import SlidingModeParameters
 
-from ..engines import run_scenario
+from ..engines import ORACLE, run_scenario
 from ..errors import RunStopped
 from ..paper import FIGURES, PAPER_EXPERIMENTS, experiment_data
 from ..results import Result, summarize, write_atomic, write_json
@@ -92,7 +92,8 @@ def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, e
             r = run_scenario(sc, engine=engine, fmu_dir=fmu_dir)
             if r.error is not None:
                 raise RunStopped(f"{name} ({lu}): {r.error}")
-            ref = run_scenario(sc, engine="reference") if engine != "reference" else r
+            by_engine = {engine: r}
+            ref = by_engine[ORACLE] if ORACLE in by_engine else run_scenario(sc, engine=ORACLE)
             s = summarize(r, sc.closed_loop(), {})
             s.pop("scenario")
             loop = sc.closed_loop()
