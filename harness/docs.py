@@ -28,10 +28,28 @@ def _hosts() -> str:
     return hosts_table()
 
 
-def _engines() -> str:
-    from .engines import engines_table
+def _docstring_line(module: str) -> str:
+    """The first line of ``module``'s docstring, read without importing it (roles as code)."""
+    import ast
+    import importlib.util
 
-    return engines_table()
+    source = Path(importlib.util.find_spec(module).origin).read_text(encoding="utf-8")
+    line = (ast.get_docstring(ast.parse(source)) or "").strip().splitlines()[0]
+    return re.sub(r":\w+:`([^`]+)`", r"`\1`", line).rstrip(".")
+
+
+def _engines() -> str:
+    """The markdown table of the engine registry (:data:`harness.engines.CAPABILITIES`)."""
+    from .engines import CAPABILITIES
+
+    yes = {True: "yes", False: "no"}
+    lines = ["| engine (`--engine`) | what runs the system | couplings | units it loads | runs an SSP "
+             "| in process | records |", "|---|---|---|---|---|---|---|"]
+    for name, (module, c) in CAPABILITIES.items():
+        units = f"FMI {', '.join(c.fmi_versions)} FMUs" if c.uses_fmus else "none (computes the loop itself)"
+        lines.append(f"| `{name}` | {_docstring_line(module)} | {', '.join(c.couplings)} | {units} "
+                     f"| {yes[c.runs_ssp]} | {yes[c.in_process]} | {', '.join(c.record_types)} |")
+    return "\n".join(lines) + "\n"
 
 
 TABLES: dict[str, Callable[[], str]] = {"hosts": _hosts, "engines": _engines}

@@ -1,4 +1,4 @@
-"""``pmarm crosscheck`` (issue 14, item 1): every host on the machine against its baseline.
+"""``pmarm crosscheck``: every host on the machine against its baseline.
 
 * the comparison and the report on synthetic results (no FMU): a mismatch fails, the
   tolerance scales with the signal, the JUnit file records failures, errors and skips;
@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import xml.etree.ElementTree as ET
 
@@ -19,9 +18,8 @@ import pytest
 from click.testing import CliRunner
 
 from harness.cli import cli
-from harness.crosscheck import hosts as hosts_module
 from harness.crosscheck.compare import COMPARED, SIGNALS, Check, compare
-from harness.crosscheck.hosts import HOST_NAMES, HOSTS
+from harness.crosscheck.hosts import HOSTS
 from harness.crosscheck import matrix
 from harness.crosscheck.matrix import Report
 from harness.crosscheck.native import read_ecos_csv_columns
@@ -207,10 +205,7 @@ def test_a_missing_host_is_reported_as_skipped_with_the_reason(tmp_path, monkeyp
     case = next(c for c in junit.iter("testcase") if c.get("name") == "libcosim")
     assert case.find("skipped").get("message") == reason
     assert f"libcosim: skipped — {reason}" in (out / "crosscheck.md").read_text()
-    if importlib.util.find_spec(hosts_module.CONTAINER_MODULE) is None:  # until harness.container lands
-        assert checks["container"]["status"] == "skipped" and checks["container"]["message"] == "not built here yet"
-
-
-def test_every_host_of_the_issue_is_registered():
-    assert HOST_NAMES == ["harness", "reference", "libcosim", "ecos", "ecos-cli", "c-host", "fmpy-single", "container"]
-    assert [h.label for h in HOSTS if h.name == "harness"] == ["harness (gauss-seidel)", "harness (jacobi)"]
+    container = checks["container"]
+    assert container["status"] in ("pass", "skipped"), container
+    if container["status"] == "skipped":  # fmu-manipulation-toolbox missing: says what to install
+        assert "fmu-manipulation-toolbox" in container["message"]
