@@ -40,7 +40,6 @@ from harness.scenario import scenario_from_dict
 from pmarm_models.reference import simulate
 
 import harness.cosim.execution as execution
-from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
 from benchmarks.master_bench import _harness, _loop, _slaves
 
@@ -83,43 +82,42 @@ def _floor(system) -> tuple[float, float]:
 
 
 def _merged_loop(system, clock) -> float:
-    """Gauss-Seidel as the master does it, each unit's outputs read once per step."""
+    """Gauss-Seidel as the master does it, each unit's outputs read once per step (the
+    binding's ports: one read per unit, the connected inputs written from its values)."""
     slaves = _slaves(system)
     try:
         exp = system.experiment
-        outs = {k: [v for v in s.variables.values() if v.causality == "output" and v.type == "Real"]
-                for k, s in slaves.items()}
-        index = {k: {v.name: i for i, v in enumerate(vs)} for k, vs in outs.items()}
-        reads = {k: ((fmi2ValueReference * len(vs))(*[v.value_reference for v in vs]), (fmi2Real * len(vs))(), len(vs))
-                 for k, vs in outs.items()}
+        reads = {k: s.port([v.name for v in s.variables.values() if v.causality == "output" and v.type == "Real"])
+                 for k, s in slaves.items()}
+        index = {k: {name: i for i, name in enumerate(p.names)} for k, p in reads.items()}
+
         def target(dst: str, srcs: tuple[str, ...]):
             conns = [c for c in system.connections if c.target == dst and c.source in srcs]
-            vr = (fmi2ValueReference * len(conns))(*[slaves[dst].variables[c.target_variable].value_reference
-                                                     for c in conns])
-            return vr, (fmi2Real * len(conns))(), [(c.source, index[c.source][c.source_variable]) for c in conns]
+            port = slaves[dst].port([c.target_variable for c in conns])
+            return port, [(reads[c.source].values, index[c.source][c.source_variable]) for c in conns]
+
         to_controller, to_plant = target("controller", ("trajectory", "plant")), target("plant", ("controller",))
-        sl = slaves
-        def read(k):
-            a, v, m = reads[k]
-            sl[k]._get_real(sl[k]._c, a, m, v)
-        def write(k, tgt):
-            vr, buf, src = tgt
-            for j, (s, i) in enumerate(src):
-                buf[j] = reads[s][1][i]
-            sl[k]._set_real(sl[k]._c, vr, len(src), buf)
-        steps = [(s._do_step, s._c) for s in slaves.values()]
+
+        def write(tgt):
+            port, src = tgt
+            for j, (values, i) in enumerate(src):
+                port.values[j] = values[i]
+            port.write()
+
+        read_trajectory, read_plant, read_controller = (reads[k].read for k in ("trajectory", "plant", "controller"))
+        steps = [s.do_step for s in slaves.values()]
         n, h, t0 = exp.n_steps, exp.step, exp.start_time
         start = clock()
         for k in range(n + 1):
-            read("trajectory")
-            read("plant")
-            write("controller", to_controller)
-            read("controller")
-            write("plant", to_plant)
+            read_trajectory()
+            read_plant()
+            write(to_controller)
+            read_controller()
+            write(to_plant)
             if k < n:
                 t = t0 + k * h
-                for do, c in steps:
-                    do(c, t, h, 1)
+                for do in steps:
+                    do(t, h)
         return clock() - start
     finally:
         for s in slaves.values():

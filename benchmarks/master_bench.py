@@ -2,8 +2,9 @@
 
 Four ways to run the same closed loop (spline path, coefficient set 1, 500 steps):
 
-* ``floor``: a hand-written loop making exactly the FMI calls the master makes
-  (same batches, preallocated ctypes arrays, no master logic) — what the FMUs cost;
+* ``floor``: a hand-written loop making exactly the FMI calls the master makes, through
+  the binding's ports (same batches, preallocated ctypes arrays, no master logic) — what
+  the FMUs cost;
 * ``harness``: our Master (harness.engines.harness.run_system), recording every output;
 * ``fmpy-wrappers``: the same loop through fmpy's convenience calls
   (FMU2Slave.getReal/setReal/doStep, which allocate arrays and lists every call);
@@ -15,8 +16,6 @@ from __future__ import annotations
 
 import statistics
 import time
-
-from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
 from harness.paper import experiment_data
 from harness.cosim.fmi import FMUSlave
@@ -59,46 +58,45 @@ def _loop(system, wrappers: bool) -> float:
     try:
         n, h, t0 = system.experiment.n_steps, system.experiment.step, system.experiment.start_time
         variables = {k: s.variables for k, s in slaves.items()}
-        rec = {}
+        rec: dict[str, list[str]] = {}
         for name in _record_list(variables):
             inst, var = name.split(".", 1)
             if variables[inst][var].type == "Real":  # (a Boolean output would need getBoolean)
-                rec.setdefault(inst, []).append(variables[inst][var].value_reference)
-        groups = [
-            (slaves[s], [slaves[s].variables[v].value_reference for v in sv], slaves[t], [slaves[t].variables[v].value_reference for v in tv])
-            for s, sv, t, tv in _groups(system)
-        ]
+                rec.setdefault(inst, []).append(var)
         if wrappers:
-            fmus = {k: s._fmu for k, s in slaves.items()}
+            groups = [([slaves[s].variables[v].value_reference for v in sv], slaves[t]._fmu,
+                       [slaves[t].variables[v].value_reference for v in tv], slaves[s]._fmu)
+                      for s, sv, t, tv in _groups(system)]
+            recorded = [(slaves[i]._fmu, [variables[i][v].value_reference for v in names]) for i, names in rec.items()]
+            fmus = [s._fmu for s in slaves.values()]
             start = time.perf_counter()
             for k in range(n + 1):
-                for src, svr, dst, dvr in groups:
-                    dst._fmu.setReal(dvr, src._fmu.getReal(svr))
-                for inst, vrs in rec.items():
-                    fmus[inst].getReal(vrs)
+                for svr, dst, dvr, src in groups:
+                    dst.setReal(dvr, src.getReal(svr))
+                for f, vrs in recorded:
+                    f.getReal(vrs)
                 if k < n:
-                    for f in fmus.values():
+                    for f in fmus:
                         f.doStep(t0 + k * h, h)
             return time.perf_counter() - start
-        prepared = []
-        for src, svr, dst, dvr in groups:
-            a = (fmi2ValueReference * len(svr))(*svr)
-            b = (fmi2ValueReference * len(dvr))(*dvr)
-            v = (fmi2Real * len(svr))()
-            prepared.append((src._get_real, src._c, a, dst._set_real, dst._c, b, v, len(svr)))
-        recs = [(slaves[i]._get_real, slaves[i]._c, (fmi2ValueReference * len(v))(*v), (fmi2Real * len(v))(), len(v)) for i, v in rec.items()]
-        steps = [(s._do_step, s._c) for s in slaves.values()]
+        transfers = []
+        for s, sv, t, tv in _groups(system):
+            source, target = slaves[s].port(sv), slaves[t].port(tv)
+            target.values = source.values  # one buffer: read into it, write from it
+            transfers.append((source.read, target.write))
+        records = [slaves[i].port(names).read for i, names in rec.items()]
+        steps = [s.do_step for s in slaves.values()]
         start = time.perf_counter()
         for k in range(n + 1):
-            for get, sc, a, set_, dc, b, v, m in prepared:
-                get(sc, a, m, v)
-                set_(dc, b, m, v)
-            for get, c, a, v, m in recs:
-                get(c, a, m, v)
+            for read, write in transfers:
+                read()
+                write()
+            for read in records:
+                read()
             if k < n:
                 t = t0 + k * h
-                for do, c in steps:
-                    do(c, t, h, 1)
+                for do in steps:
+                    do(t, h)
         return time.perf_counter() - start
     finally:
         for s in slaves.values():

@@ -8,7 +8,7 @@ Python; units whose recorded libpython is gone are rebuilt. Folders appear atomi
 a build goes to a temporary folder that is renamed into place. The key is remembered in
 ``keys/`` against the inputs' file status (:func:`fmus.cache_key.build_key`), so a run
 hashes nothing while no source changed. Each key folder holds ``.unpacked/``, where the
-harness keeps the units unpacked once (:func:`harness.cosim.fmi.unpacked`), so their
+harness keeps the units unpacked once (:data:`harness.unpack_cache.KEEP_UNPACKED`), so their
 bundled Python modules are compiled to bytecode once, not at every run.
 """
 from __future__ import annotations
@@ -21,8 +21,7 @@ from pathlib import Path
 from .archives import check_archive
 from .errors import FmuError
 from .paper import FMU_FILES
-
-KEEP_UNPACKED = ".unpacked"  # harness.cosim.fmi.KEEP_UNPACKED (not imported: no fmpy here)
+from .unpack_cache import KEEP_UNPACKED
 
 __all__ = ["fmu_cache_dir", "ensure_fmus"]
 
@@ -72,5 +71,5 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
         finally:
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
-    (out / KEEP_UNPACKED).mkdir(exist_ok=True)  # the units' unpacked copies persist (harness.cosim.fmi)
+    (out / KEEP_UNPACKED).mkdir(exist_ok=True)  # the units' unpacked copies persist (harness.unpack_cache)
     return paths

@@ -1,8 +1,9 @@
 """What `pmarm run` no longer redoes at every start: the build key is remembered against
 its inputs' file status (fmus.cache_key), and the cached units are unpacked once
-(harness.cosim.fmi.unpacked). Both must never serve something stale."""
+(harness.unpack_cache.unpacked). Both must never serve something stale."""
 from __future__ import annotations
 
+import hashlib
 import shutil
 
 import pytest
@@ -45,36 +46,62 @@ def test_a_memo_whose_libpython_is_gone_is_not_used(tmp_path):
 
 @pytest.mark.integration
 def test_cached_units_are_unpacked_once_and_others_into_temporary_folders(tmp_path, monkeypatch):
-    from harness.cosim import fmi
+    from harness import unpack_cache
     from harness.fmu_cache import ensure_fmus
 
     fmu = ensure_fmus()["plant"]
     kept = tmp_path / "kept"
-    (kept / fmi.KEEP_UNPACKED).mkdir(parents=True)
+    (kept / unpack_cache.KEEP_UNPACKED).mkdir(parents=True)
     shutil.copy(fmu, kept / fmu.name)
     plain = tmp_path / "plain"
     plain.mkdir()
     shutil.copy(fmu, plain / fmu.name)
     changed = tmp_path / "changed"
-    (changed / fmi.KEEP_UNPACKED).mkdir(parents=True)
+    (changed / unpack_cache.KEEP_UNPACKED).mkdir(parents=True)
 
-    monkeypatch.setattr(fmi, "_UNPACKED", {})  # as in a new process
-    folder = fmi.unpacked(kept / fmu.name)
-    assert folder.parent == kept / fmi.KEEP_UNPACKED and (folder / "modelDescription.xml").is_file()
+    monkeypatch.setattr(unpack_cache, "_UNPACKED", {})  # as in a new process
+    folder = unpack_cache.unpacked(kept / fmu.name)
+    assert folder.parent == kept / unpack_cache.KEEP_UNPACKED and (folder / "modelDescription.xml").is_file()
     stamp = (folder / "modelDescription.xml").stat().st_mtime_ns
-    monkeypatch.setattr(fmi, "_UNPACKED", {})
-    assert fmi.unpacked(kept / fmu.name) == folder  # reused, not unpacked again
+    monkeypatch.setattr(unpack_cache, "_UNPACKED", {})
+    assert unpack_cache.unpacked(kept / fmu.name) == folder  # reused, not unpacked again
     assert (folder / "modelDescription.xml").stat().st_mtime_ns == stamp
-    assert [p.name for p in (kept / fmi.KEEP_UNPACKED).iterdir()] == [folder.name]  # nothing left beside it
+    assert [p.name for p in (kept / unpack_cache.KEEP_UNPACKED).iterdir()] == [folder.name]  # nothing left beside it
 
-    assert fmi.unpacked(plain / fmu.name) == folder  # the same content: one folder per process
-    monkeypatch.setattr(fmi, "_UNPACKED", {})
-    other = fmi.unpacked(plain / fmu.name)  # no .unpacked/: a temporary folder, removed at exit
-    assert not other.is_relative_to(plain) and other not in fmi._KEPT
+    assert unpack_cache.unpacked(plain / fmu.name) == folder  # the same content: one folder per process
+    monkeypatch.setattr(unpack_cache, "_UNPACKED", {})
+    other = unpack_cache.unpacked(plain / fmu.name)  # no .unpacked/: a temporary folder, removed at exit
+    assert not other.is_relative_to(plain) and other not in unpack_cache._KEPT
 
     # another archive under the same name gets its own folder (keyed by content)
     data = bytearray((kept / fmu.name).read_bytes())
     (changed / fmu.name).write_bytes(bytes(data) + b"\0")  # trailing bytes: another content, same entries
-    assert fmi.unpacked(changed / fmu.name).name != folder.name
-    fmi._remove_unpacked()
+    assert unpack_cache.unpacked(changed / fmu.name).name != folder.name
+    unpack_cache._remove_unpacked()
     assert folder.is_dir() and not other.exists()
+
+
+def test_the_schema_verdict_is_remembered_beside_a_kept_unit_per_content_and_checker(tmp_path):
+    from harness import unpack_cache
+
+    calls: list[bool] = []
+
+    def read(validate: bool) -> str:
+        calls.append(validate)
+        return "md"
+
+    plain = tmp_path / "plain.fmu"
+    plain.write_bytes(b"one")
+    assert unpack_cache.schema_checked(plain, read, "fmpy 1") == "md"
+    assert unpack_cache.schema_checked(plain, read, "fmpy 1") == "md"
+    assert calls == [True, True]  # not kept: checked every time
+    (tmp_path / unpack_cache.KEEP_UNPACKED).mkdir()
+    calls.clear()
+    for checker in ("fmpy 1", "fmpy 1", "fmpy 2", "fmpy 2"):
+        unpack_cache.schema_checked(plain, read, checker)
+    assert calls == [True, False, True, False]  # once per checker
+    plain.write_bytes(b"two")  # another content: checked again
+    unpack_cache.schema_checked(plain, read, "fmpy 2")
+    assert calls[-1] is True
+    assert sorted(p.name for p in (tmp_path / unpack_cache.KEEP_UNPACKED).iterdir()) == sorted(
+        f"{h[:32]}.valid" for h in (hashlib.sha256(b).hexdigest() for b in (b"one", b"two")))

@@ -5,7 +5,9 @@
 preallocated value-reference and value arrays (no per-step allocation), and every
 status is checked in one place (:meth:`FMUSlave._check`), raised as
 :class:`harness.errors.SlaveError` with the instance, the function, the status and
-the unit's last log message.
+the unit's last log message. Where a unit is unpacked (once per content and process, or
+kept across processes beside a build cache) and when its description's schema check is
+skipped is :mod:`harness.unpack_cache`'s choice, not the binding's.
 
 The units' log messages go to Python :mod:`logging`, one logger per instance
 (``pmarm.fmu.<instance>``), at the level of their FMI status (ok → INFO, warning and
@@ -16,13 +18,7 @@ choice (the CLI's ``--log-level``); without one, a NullHandler on ``pmarm`` keep
 """
 from __future__ import annotations
 
-import atexit
-import hashlib
-import io
 import logging
-import os
-import shutil
-import tempfile
 from collections import deque
 from pathlib import Path
 
@@ -42,6 +38,7 @@ from fmpy.fmi2 import (
 
 from ..archives import check_archive
 from ..errors import STATUS_LABELS, FmuError, SlaveError
+from ..unpack_cache import schema_checked, unpacked
 from .slave import VariableInfo, variable_infos
 
 __all__ = ["FMUSlave", "LOGGER", "model_variables", "read_model_description", "read_fmu_description"]
@@ -51,82 +48,6 @@ _FATAL = 4
 LOGGER = "pmarm.fmu"  # the units' messages: LOGGER + "." + instance
 _LEVELS = {0: logging.INFO, 1: logging.WARNING, 2: logging.WARNING, 3: logging.ERROR, 4: logging.CRITICAL, 5: logging.INFO}
 logging.getLogger("pmarm").addHandler(logging.NullHandler())
-
-
-# One unpacked folder per FMU content and process, removed at exit. A folder is never
-# unpacked twice: the units' libraries (and pythonfmu's) do not unload, so a new folder per
-# run would map new copies of them and grow the process by ~1 MB a run; and extracting
-# into a folder whose library is loaded can crash the process.
-_UNPACKED: dict[str, Path] = {}
-# An FMU whose folder holds a folder of this name (the build cache's, harness.fmu_cache) is
-# unpacked once into it and the copy kept across processes: the Python modules a unit
-# bundles are then compiled to bytecode once (__pycache__ beside them), not at every run.
-# The copy appears whole (unpacked beside it, then renamed) and is never written again.
-KEEP_UNPACKED = ".unpacked"
-_KEPT: set[Path] = set()
-
-
-def _content(fmu: Path) -> tuple[bytes, str]:
-    """(bytes, sha256 hex) of ``fmu``, read once per file status and process."""
-    st = os.stat(fmu)
-    status = (os.path.abspath(fmu), st.st_size, st.st_mtime_ns, st.st_ino)
-    if _LAST_READ.get("status") != status:
-        data = Path(fmu).read_bytes()
-        _LAST_READ.update(status=status, data=data, key=hashlib.sha256(data).hexdigest())
-    return _LAST_READ["data"], _LAST_READ["key"]
-
-
-_LAST_READ: dict = {}
-
-
-def unpacked(fmu: Path) -> Path:
-    """The folder this process unpacked ``fmu`` into (unpacked now if it has none)."""
-    data, key = _content(fmu)
-    folder = _UNPACKED.get(key)
-    if folder is None or not folder.is_dir():
-        keep = Path(fmu).parent / KEEP_UNPACKED
-        folder = _kept(keep, key, data) if keep.is_dir() else None
-        if folder is None:
-            folder = Path(tempfile.mkdtemp(prefix="pmarm-fmu-"))
-            _extract(data, folder)
-        _UNPACKED[key] = folder
-    return folder
-
-
-def _extract(data: bytes, folder: Path) -> None:
-    try:
-        extract(io.BytesIO(data), str(folder))  # the bytes read once: hashed and unpacked
-    except BaseException:
-        shutil.rmtree(folder, ignore_errors=True)  # nothing left behind on a failed unpack
-        raise
-
-
-def _kept(keep: Path, key: str, data: bytes) -> Path | None:
-    """``keep/<key>``, unpacked now if missing; None when ``keep`` cannot be written."""
-    folder = keep / key[:32]
-    if (folder / "modelDescription.xml").is_file():
-        _KEPT.add(folder)
-        return folder
-    try:
-        tmp = Path(tempfile.mkdtemp(prefix=".unpack-", dir=keep))
-    except OSError:
-        return None
-    _extract(data, tmp)
-    try:
-        os.rename(tmp, folder)  # atomic; fails when another process was first
-    except OSError:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if not (folder / "modelDescription.xml").is_file():
-            return None
-    _KEPT.add(folder)
-    return folder
-
-
-@atexit.register
-def _remove_unpacked() -> None:
-    for folder in _UNPACKED.values():
-        if folder not in _KEPT:
-            shutil.rmtree(folder, ignore_errors=True)
 
 
 def read_fmu_description(fmu: Path, validate: bool = True):
@@ -139,28 +60,10 @@ def read_fmu_description(fmu: Path, validate: bool = True):
 
 
 def checked_description(fmu: Path):
-    """:func:`read_fmu_description` (validated against the FMI schema); for a unit kept
-    unpacked (KEEP_UNPACKED) the schema check runs once per content and fmpy version, its
-    verdict remembered beside the copy (in a fresh process the check costs ~25 ms: it loads
-    the schema)."""
-    keep = Path(fmu).parent / KEEP_UNPACKED
-    if not keep.is_dir():
-        return read_fmu_description(fmu)
-    marker = keep / f"{_content(fmu)[1][:32]}.valid"
-    stamp = f"valid for fmpy {_fmpy_version()}\n"
-    try:
-        if marker.read_text() == stamp:
-            return read_fmu_description(fmu, validate=False)
-    except OSError:
-        pass
-    md = read_fmu_description(fmu)
-    try:
-        tmp = marker.with_name(f".{marker.name}.{os.getpid()}")
-        tmp.write_text(stamp)
-        os.replace(tmp, marker)
-    except OSError:
-        pass  # not writable: checked again next time
-    return md
+    """:func:`read_fmu_description` validated against the FMI schema, the verdict cached
+    for a unit kept unpacked (:func:`harness.unpack_cache.schema_checked`)."""
+    return schema_checked(fmu, lambda validate: read_fmu_description(fmu, validate=validate),
+                          f"fmpy {_fmpy_version()}")
 
 
 def _fmpy_version() -> str:
@@ -199,11 +102,7 @@ class FMUSlave:
             modelIdentifier=self.md.coSimulation.modelIdentifier,
             instanceName=name,
         )
-        f = self._fmu._functions  # the raw ctypes functions (no fmpy wrapper)
-        self._get_real, self._set_real = f["fmi2GetReal"], f["fmi2SetReal"]
-        self._get_int, self._set_int = f["fmi2GetInteger"], f["fmi2SetInteger"]
-        self._get_bool, self._set_bool = f["fmi2GetBoolean"], f["fmi2SetBoolean"]
-        self._do_step = f["fmi2DoStep"]
+        self._do_step = self._fmu._functions["fmi2DoStep"]  # the raw ctypes function (no fmpy wrapper)
         self._c = None
         self._fatal = False
         self._callbacks = fmi2CallbackFunctions()

@@ -26,15 +26,15 @@ def available() -> str | None:
 
 
 def run(trial):
-    """The Observed of the closed-loop FMU of ``trial``: the compared signals under the
-    harness's names, with the harness run in the container's coupling as its baseline."""
+    """(Result, coupling) of the closed-loop FMU of ``trial``: the compared signals under
+    the harness's names, and the coupling the container computes (the harness run in it
+    is the baseline)."""
     import numpy as np
 
     from ..container import COUPLING, build_closed_loop
     from ..errors import EngineError
     from ..results import Result
     from .compare import COMPARED
-    from .hosts import Observed
 
     loop = trial.loops[COUPLING]
     built = build_closed_loop(loop, trial.workdir / "container", fmu_dir=trial.fmu_dir, path_csv=trial.path_csv)
@@ -48,8 +48,7 @@ def run(trial):
         raise EngineError("container", f"the closed-loop FMU's process exited {proc.returncode}: {tail}")
     rows = np.load(out)
     columns = {name: np.asarray(rows[:, j + 1], dtype=float) for j, name in enumerate(COMPARED)}
-    result = Result(np.asarray(rows[:, 0], dtype=float), columns, engine="container")
-    return Observed(result, baseline=("harness", COUPLING))
+    return Result(np.asarray(rows[:, 0], dtype=float), columns, engine="container"), COUPLING
 
 
 def child(argv: list[str]) -> None:

@@ -253,7 +253,8 @@ def _fmpy_single(trial: Trial) -> Observed:
 def _container(trial: Trial) -> Observed:
     from .container import run
 
-    return run(trial)
+    result, coupling = run(trial)
+    return Observed(result, baseline=("harness", coupling))
 
 
 def _container_available() -> str | None:
