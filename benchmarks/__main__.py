@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from benchmarks.kernel_bench import BASELINE_REF
+
 RESULTS = Path(__file__).resolve().parent / "results.json"
 
 
@@ -24,8 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
     ap.add_argument("--before", type=Path, help="a checkout of an earlier commit with its own .venv: its sweep "
-                    "benchmark runs after ours, on the same samples (samples/s per core before/after), and its "
-                    "reference, master, Ecos and libcosim loops run beside ours")
+                    "benchmark runs after ours, on the same samples (samples/s per core before/after), its "
+                    "reference, master, Ecos and libcosim loops run beside ours, and its kernel is the kernel "
+                    f"benchmark's baseline (default: a worktree of {BASELINE_REF}, made for the run)")
     batch_bench.add_arguments(ap.add_argument_group("batch benchmark"))
     args = ap.parse_args(argv)
     results: dict = {}
@@ -37,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "kernel"):
         from benchmarks import kernel_bench
 
-        results["kernel"] = kernel_bench.run()
+        results["kernel"] = kernel_bench.run(args.before)
         print(kernel_bench.report(results["kernel"]), end="\n\n", flush=True)
     if args.only in (None, "master"):
         from benchmarks import master_bench
