@@ -25,7 +25,7 @@ VENV_PYTHON := $(VENV)/.python
 OUT ?= out/reproduction
 PYTHONS_OUT ?= out/pythons
 
-.PHONY: test test-pythons reproduce bench robustness build clean FORCE
+.PHONY: test test-fast test-pythons reproduce bench robustness build clean FORCE
 
 # Which interpreter, checked on every run; rewritten (so the install reruns) only when X.Y changes.
 $(VENV_PYTHON): FORCE
@@ -58,7 +58,12 @@ test: $(STAMP)
 	@PMARM_TEST_PYTHONS=1 PMARM_PYTHONS_OUT=$(PYTHONS_OUT) $(PY) -m pytest -q -rs; \
 	status=$$?; cat $(PYTHONS_OUT)/pythons.md 2>/dev/null; exit $$status
 
-# Only the quick start on each supported CPython found (issue 15)
+# The inner loop of development: every test that is neither slow nor integration (no FMU is
+# built; about a minute and a half on 2 cores)
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow and not integration"
+
+# Only the quick start on each supported CPython found
 test-pythons: $(STAMP)
 	@rm -f $(PYTHONS_OUT)/pythons.md
 	@PMARM_TEST_PYTHONS=1 PMARM_PYTHONS_OUT=$(PYTHONS_OUT) $(PY) -m pytest -q -rs -p no:cacheprovider tests/test_pythons.py; \

@@ -1,7 +1,15 @@
 """benchmarks/batch_bench.py runs and checks what it measures (no timing asserted)."""
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
+
+
+def numpy_interpreter_peak_mb() -> float:
+    code = "import resource, numpy; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
+    return float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
 
 
 @pytest.mark.integration
@@ -16,7 +24,9 @@ def test_batch_bench_small_run_agrees_with_the_reference():
     assert all(v > 0 for v in s["rate_per_s"].values())
     st = res["study"]
     assert st["workers"]["samples"] == st["workers"]["ok"] == 10 and st["one_worker"]["ok"] == 6
-    assert st["workers"]["peak_rss_mb_per_worker"] > 10
+    # the worker's own peak in MB: at least an interpreter that imported numpy (measured
+    # apart, the same way), at most the benchmark's goal
+    assert numpy_interpreter_peak_mb() <= st["workers"]["peak_rss_mb_per_worker"] <= batch_bench.GOAL_RSS_MB
     c = st["sweep_command"]  # the command, end to end: every sample ok, the cross-check passed
     assert c["samples"] == c["ok"] == 10 and c["workers"] == 2 and c["checked_rows"] == 3
     assert c["check_worst_delta_rad"] <= 1e-9

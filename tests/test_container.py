@@ -264,6 +264,7 @@ def fmpy_only_python(tmp_path_factory) -> Path:
     return py
 
 
+@pytest.mark.timeout(1200)  # the fixture makes a venv and installs fmpy (up to 900 s)
 @pytest.mark.slow
 def test_runs_in_an_fmpy_only_venv(fmpy_only_python, closed_loop_fmu, fmpy_theta, tmp_path):
     script, out = tmp_path / "host.py", tmp_path / "theta.json"

@@ -73,6 +73,7 @@ print(json.dumps(rss_growth_per_call(cycle, n=1000, warmup=300)))
 """
 
 
+@pytest.mark.timeout(900)  # a child of up to 600 s
 @pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("model", MODELS)

@@ -430,7 +430,14 @@ def test_variable_table_lists_every_variable(built_fmus):
         table = variable_table(built_fmus[model])
         assert table.count("\n| `") == len(interface.INTERFACES[model].variables)
         assert "| name | causality | variability | type | unit | default | description |" in table
-    assert "| `P0ts` | parameter | fixed | Real | kPa | 409.5393040110544 |" in variable_table(built_fmus["PMArmPlant"])
+    # P0ts's default: (4.3)-(4.5) written out by hand (tests/test_equilibrium.py), 409.54 kPa
+    from test_equilibrium import paper_numbers_by_hand
+
+    row = next(r for r in variable_table(built_fmus["PMArmPlant"]).splitlines() if r.startswith("| `P0ts` |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1:5] == ["parameter", "fixed", "Real", "kPa"]
+    assert float(cells[5]) == pytest.approx(paper_numbers_by_hand(1.0)[0], rel=1e-12)
+    assert cells[5] == repr(float(cells[5]))  # at full precision
 
 
 @pytest.mark.integration
@@ -705,48 +712,27 @@ def test_fmu_state_get_set_serialize_round_trip(unit, model):
     [(("spline", "set1"), "gauss-seidel"), (("circle", "set2"), "gauss-seidel"), (("spline", "set1"), "jacobi")],
     ids=["spline-set1", "circle-set2", "spline-set1-jacobi"],
 )
-def test_closed_loop_equals_the_reference(unit, case, coupling):
+def test_closed_loop_equals_the_reference(built_fmus, case, coupling, caplog):
+    """The three units under our master (harness.cosim) compute the reference's closed loop:
+    the angles to 1e-12 rad, the command and the pressures to 1e-12 of their scale, and no
+    unit logs a warning. In Jacobi the plant holds the command of the step before: its
+    pressures at row k + 1 are the reference's at row k (computed with the command of k)."""
+    import logging
+
+    from harness.engines import RunRequest, run_request
+
     loop = paper_loop(*case, experiment=Experiment(coupling=coupling))
     want = simulate(loop)
-    sv = start_values.start_values(loop)
-    traj = unit("TrajectorySource", **sv["trajectory"]).exit()
-    ctrl = unit("SlidingModeController", **sv["controller"]).exit()
-    plant = unit("PMArmPlant", **sv["plant"]).exit()
-    refs = [n for n in CONTROLLER_INPUTS if n.endswith("_ref")]
-    states = ["theta1", "theta2", "dtheta1", "dtheta2"]
-    dp = ["dp_s", "dp_e"]
-    exp = loop.experiment
-
-    def transfer_sensors():
-        ctrl.set_reals(refs, traj.reals(refs))
-        ctrl.set_reals(states, plant.reals(states))
-
-    got = {"theta1": [], "theta2": [], "dp_s": [], "P_ts": []}
-    if coupling == "jacobi":  # initial exchange, then each step with the inputs of the step before
-        transfer_sensors()
-        plant.set_reals(dp, ctrl.reals(dp))
-    for k in range(exp.n_steps + 1):
-        t = exp.time(k)
-        if coupling == "gauss-seidel":  # trajectory and plant first, then the controller, then the plant's input
-            transfer_sensors()
-            plant.set_reals(dp, ctrl.reals(dp))
-        for name, value in zip(got, plant.reals(list(got))):  # dp_s: the input the plant applies
-            got[name].append(value)
-        if k == exp.n_steps:
-            break
-        for u in (traj, ctrl, plant):
-            u.step(t, exp.step)
-        if coupling == "jacobi":
-            c_out = ctrl.reals(dp)
-            transfer_sensors()
-            plant.set_reals(dp, c_out)
-    for name in ("theta1", "theta2"):
-        err = max(abs(a - b) for a, b in zip(got[name], want[name]))
-        assert err < 1e-9, (name, err)
-    assert max(abs(a - b) for a, b in zip(got["P_ts"], want["P_ts"])) < 1e-6
-    assert max(abs(a - b) for a, b in zip(got["dp_s"], want["dp_s"])) < 1e-6
-    for u in (traj, ctrl, plant):
-        assert not u.messages(3)
+    with caplog.at_level(logging.WARNING, logger="pmarm.fmu"):
+        got = run_request("harness", RunRequest(loop=loop, fmu_dir=next(iter(built_fmus.values())).parent))
+    assert got.error is None and len(got.time) == loop.experiment.n_steps + 1
+    lag = 1 if coupling == "jacobi" else 0
+    for column, name, shift in [("plant.theta1", "theta1", 0), ("plant.theta2", "theta2", 0),
+                                ("controller.dp_s", "dp_s", 0), ("plant.P_ts", "P_ts", lag)]:
+        scale = max(1.0, max(abs(x) for x in want[name]))
+        err = max(abs(a - b) for a, b in zip(got[column][shift:], want[name]))
+        assert err <= 1e-12 * scale, (column, err)
+    assert not caplog.records, [r.getMessage() for r in caplog.records]
 
 
 @pytest.mark.integration

@@ -68,6 +68,7 @@ def _rows(store: Path) -> list[tuple]:
             return []
 
 
+@pytest.mark.timeout(600)  # waits up to 300 + 120 s on the child
 @pytest.mark.integration
 def test_ctrl_c_in_an_in_process_sweep_stores_no_false_row(tmp_path):
     args = ["sweep", "--samples", "40", "--spread", "0.1", "--engine", "harness", "--workers", "0",

@@ -166,13 +166,10 @@ def test_commands_import_only_what_they_need(argv, allowed, tmp_path):
 
 def test_facts_stated_once_agree():
     """Names that two layers use come from one place (or are tied here)."""
-    from harness.cosim.algorithms import ALGORITHMS
     from harness.engines import ENGINES
     from harness.paper import INSTANCES
     from harness.sweep import SWEEP_ENGINES
     from fmus.build import MODELS
-    from pmarm_models.reference import COUPLINGS
 
-    assert tuple(ALGORITHMS) == COUPLINGS  # the master's strategies are the model layer's couplings
     assert set(SWEEP_ENGINES) <= set(ENGINES) | {"batch"}
     assert set(INSTANCES.values()) == set(MODELS)

@@ -35,6 +35,7 @@ print(rss_growth_per_call(one_row, {n}, warmup={warmup}))
 """
 
 
+@pytest.mark.timeout(1200)  # its child may take 900 s on a loaded machine
 @pytest.mark.slow
 @pytest.mark.integration
 def test_a_sweep_worker_keeps_its_memory_flat(built_fmus):

@@ -44,6 +44,7 @@ NOT_SOURCES = (".git", ".venv", "build", "dist", "out", "__pycache__", "*.egg-in
 pytestmark = [
     pytest.mark.slow,
     pytest.mark.integration,
+    pytest.mark.timeout(len(SUPPORTED) * TIMEOUT),  # the first test's fixture installs every version
     pytest.mark.skipif(
         os.environ.get("PMARM_TEST_PYTHONS") != "1",
         reason="the quick start on each supported Python runs with `make test-pythons`",

@@ -339,6 +339,7 @@ def _rows_of(report) -> list[dict]:
     return _rows(report.out)
 
 
+@pytest.mark.timeout(600)  # waits up to 60 + 300 s on the children
 @pytest.mark.integration
 def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
     out = tmp_path / "out"

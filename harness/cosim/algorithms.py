@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from typing import Callable, Protocol, Sequence
 
+from pmarm_models.reference import COUPLINGS
+
 __all__ = ["Algorithm", "GaussSeidel", "Jacobi", "ALGORITHMS", "algorithm"]
 
 
@@ -44,7 +46,7 @@ class Algorithm(Protocol):
 
 
 class GaussSeidel:
-    name = "gauss-seidel"
+    name = COUPLINGS[0]  # "gauss-seidel"
     split_reads = True  # a unit read and then written: separate connection and record ports
 
     def step(self, units, exchange, t, h, observe, k1) -> None:
@@ -58,7 +60,7 @@ class GaussSeidel:
 
 
 class Jacobi:
-    name = "jacobi"
+    name = COUPLINGS[1]  # "jacobi"
     split_reads = False  # every unit read once per step
 
     def step(self, units, exchange, t, h, observe, k1) -> None:
@@ -77,6 +79,7 @@ def _nothing() -> None:
     pass
 
 
+# one per coupling of the model layer (pmarm_models.reference.COUPLINGS), which names them
 ALGORITHMS: dict[str, type] = {a.name: a for a in (GaussSeidel, Jacobi)}
 
 
