@@ -81,7 +81,7 @@ robustness: $(STAMP)
 	$(VENV)/bin/pmarm sweep --engine batch --samples 2000 --seed 12 --paths spline,line,circle \
 	  --masses 10,12.5,15,17.5,20 --spreads 0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9 \
 	  --workers $(ROBUSTNESS_WORKERS) --out $(ROBUSTNESS_OUT) && \
-	$(PY) -m harness.batch.study $(ROBUSTNESS_OUT) $(ROBUSTNESS_DOCS) \
+	$(VENV)/bin/pmarm study $(ROBUSTNESS_OUT) $(ROBUSTNESS_DOCS) \
 	  --wall-s $$($(PY) -c "import time; print(round(time.time() - $$start, 1))")
 
 build: $(STAMP)

@@ -1,4 +1,4 @@
-"""Test-only faults for sweeps, passed as ``run_sweep(fault=...)`` (never part of a row).
+"""Test-only faults for sweeps, put into a plan with :func:`with_faults` (never part of a row).
 
 Each is applied on the worker before the row runs. They are pickled by value
 (``cloudpickle.register_pickle_by_value``), so Dask workers need not import this module.
@@ -70,6 +70,15 @@ class ExitAlways:
         if spec.sample_id == self.sample:
             os._exit(70)
         return spec
+
+
+
+def with_faults(plan, rows=None, checks=None):
+    """``plan`` with test faults: ``rows`` applied before each row runs (on the worker),
+    ``checks`` to the cross-check runs only (harness.sweep.plan.Faults)."""
+    from harness.sweep.plan import Faults
+
+    return dataclasses.replace(plan, faults=Faults(rows, checks))
 
 
 cloudpickle.register_pickle_by_value(__import__(__name__))

@@ -1,35 +1,57 @@
-"""One sweep chunk: n plants of one (path, mass grid) scenario in one batch simulation.
+"""One chunk of plants in one batch simulation: arrays in, arrays out.
 
-:func:`run_chunk` is what a Dask task of ``pmarm sweep --engine batch`` calls: the
-base scenario (or closed loop), the (n, 16) drawn coefficients in the sweep store's
-column order (shoulder F0 … B1d, then elbow; :data:`COEFFICIENT_COLUMNS`) and the (n,)
-link masses. It returns the outcome columns of a sweep row (those of
-``harness.sweep.worker.simulate_row``) as arrays; :func:`outcome_rows` turns them into the
-per-row dicts the store takes, with the metrics of a failed row left out (NULL).
+:func:`run_chunk` takes a closed loop (or a Scenario: its loop and record interval),
+the (n, 16) muscle coefficients (shoulder F0 … B1d, then the elbow's; MuscleCoefficients
+order, :data:`harness.batch.kernels.COEFFICIENT_NAMES`) and the (n,) link masses, and
+returns a :class:`ChunkOutcome`: per plant ok, the reference engine's error text, the
+metrics as arrays and the wall time. :func:`run_grid_chunk` does the same for plants on
+several paths. What a sweep stores of them is the sweep's business
+(:func:`harness.sweep.store.outcome_rows`).
 """
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 import numpy as np
 
 from pmarm_models.reference import ClosedLoop
 
-from ..sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS  # the store's columns
 from .loop import BatchLoop, simulate_batch
 
-__all__ = [
-    "COEFFICIENT_COLUMNS",
-    "METRIC_COLUMNS",
-    "FLAG_COLUMNS",
-    "OUTCOME_FIELDS",
-    "run_chunk",
-    "run_grid_chunk",
-    "outcome_rows",
-]
+__all__ = ["ChunkOutcome", "run_chunk", "run_grid_chunk"]
 
-OUTCOME_FIELDS = ("status", "error", *METRIC_COLUMNS, *FLAG_COLUMNS, "elapsed_s")
+
+@dataclass
+class ChunkOutcome:
+    """Per plant (first axis): ok, the error (None, or the reference engine's message with
+    the time), late and peak errors (n, 2) [rad] (shoulder, elbow), the pressure range
+    (n,) [kPa], the flags of reference.metrics (bool (n,); nan / False where failed) and
+    elapsed_s (the chunk's wall time shared equally by its plants)."""
+
+    ok: np.ndarray
+    error: list
+    late_error: np.ndarray
+    max_error: np.ndarray
+    pressure_min: np.ndarray
+    pressure_max: np.ndarray
+    flags: dict = field(default_factory=dict)
+    elapsed_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+    def take(self, idx: np.ndarray, into: "ChunkOutcome | None", n: int) -> "ChunkOutcome":
+        """Put this outcome's plants at rows ``idx`` of ``into`` (a new n-row outcome if None)."""
+        if into is None:
+            into = ChunkOutcome(np.zeros(n, bool), [None] * n, np.full((n, 2), np.nan), np.full((n, 2), np.nan),
+                                np.full(n, np.nan), np.full(n, np.nan), {k: np.zeros(n, bool) for k in self.flags},
+                                np.zeros(n))
+        for name in ("ok", "late_error", "max_error", "pressure_min", "pressure_max", "elapsed_s"):
+            getattr(into, name)[idx] = getattr(self, name)
+        for k, v in self.flags.items():
+            into.flags[k][idx] = v
+        for j, i in enumerate(idx):
+            into.error[i] = self.error[j]
+        return into
 
 
 def _loop_of(base) -> tuple[ClosedLoop, int]:
@@ -41,67 +63,39 @@ def _loop_of(base) -> tuple[ClosedLoop, int]:
     raise TypeError(f"run_chunk needs a Scenario or a ClosedLoop, got {type(base).__name__}")
 
 
-def run_chunk(base, coefficients, masses, record_every: int | None = None) -> dict[str, np.ndarray]:
-    """The outcome columns of n sweep rows, computed together.
+def run_chunk(base, coefficients, masses, record_every: int | None = None) -> ChunkOutcome:
+    """n plants computed together.
 
-    base: a harness Scenario (its closed loop and record interval) or a ClosedLoop;
-    its plant's muscle coefficients and masses are replaced per sample, everything else
+    base: a ClosedLoop (or a harness Scenario: its closed loop and record interval);
+    its plant's muscle coefficients and masses are replaced per plant, everything else
     (controller and its model, nominal pressures, path, experiment) is shared.
-    coefficients: (n, 16) in COEFFICIENT_COLUMNS order, in the base's length unit;
-    masses: (n,) link masses m1 = m2 [kg]; record_every overrides the scenario's.
-
-    Returns {field: array (n,)} for OUTCOME_FIELDS: status "ok" / "failed" (object),
-    error (object: None, or the reference engine's message with the time), the six
-    metrics [rad, kPa] (nan where failed), the three flags (int8 0/1, 0 where failed)
-    and elapsed_s (the chunk's wall time shared equally by its rows).
+    coefficients: (n, 16) in the base plant's length unit; masses: (n,) link masses
+    m1 = m2 [kg]; record_every overrides the scenario's.
     """
     loop, every = _loop_of(base)
     t0 = time.perf_counter()
     res = simulate_batch(BatchLoop(loop, coefficients, masses, record_every or every))
     n = res.ok.shape[0]
-    out: dict[str, np.ndarray] = {
-        "status": np.where(res.ok, "ok", "failed").astype(object),
-        "error": np.array(res.error + [None], dtype=object)[:n],
-    }
-    columns = (res.late_error[:, 0], res.late_error[:, 1], res.max_error[:, 0], res.max_error[:, 1],
-               res.pressure_min, res.pressure_max)
-    out.update(zip(METRIC_COLUMNS, columns))
-    out.update((k, res.flags[k].astype(np.int8)) for k in FLAG_COLUMNS)
-    out["elapsed_s"] = np.full(n, (time.perf_counter() - t0) / max(n, 1))
-    return out
+    return ChunkOutcome(
+        ok=np.asarray(res.ok, bool), error=(list(res.error) + [None] * n)[:n], late_error=res.late_error,
+        max_error=res.max_error, pressure_min=res.pressure_min, pressure_max=res.pressure_max,
+        flags={k: np.asarray(v, bool) for k, v in res.flags.items()},
+        elapsed_s=np.full(n, (time.perf_counter() - t0) / max(n, 1)),
+    )
 
 
-def run_grid_chunk(bases: Mapping[str, object], paths: Sequence[str], coefficients, masses) -> dict[str, np.ndarray]:
-    """run_chunk for a chunk whose rows lie on several paths (a sweep grid's rows go
-    sample → path → mass): one batch per distinct path, results back in row order.
-
-    bases: path label → its Scenario or ClosedLoop; paths: (n,) the row's path label.
-    """
+def run_grid_chunk(bases: Mapping[str, object], paths: Sequence[str], coefficients, masses,
+                   record_every: int | None = None) -> ChunkOutcome:
+    """run_chunk for plants on several paths: one batch per distinct path, the outcome
+    back in the plants' order. bases: path label → its ClosedLoop (or Scenario);
+    paths: (n,) each plant's path label."""
     paths = np.asarray(paths, dtype=object)
     C, M = np.asarray(coefficients, dtype=float), np.asarray(masses, dtype=float)
     n = paths.shape[0]
-    out: dict[str, np.ndarray] | None = None
+    out = None
     for label in dict.fromkeys(paths.tolist()):
         idx = np.flatnonzero(paths == label)
-        part = run_chunk(bases[label], C[idx], M[idx])
-        if out is None:
-            out = {k: np.empty(n, dtype=v.dtype) for k, v in part.items()}
-        for k, v in part.items():
-            out[k][idx] = v
+        out = run_chunk(bases[label], C[idx], M[idx], record_every).take(idx, out, n)
     if out is None:
         raise ValueError("an empty chunk")
     return out
-
-
-def outcome_rows(chunk: dict[str, np.ndarray]) -> list[dict]:
-    """The chunk as one outcome dict per row, as harness.sweep.worker.simulate_row returns it:
-    status, error, elapsed_s, and for an ok row the metrics (float) and flags (int)."""
-    rows = []
-    for i in range(len(chunk["status"])):
-        row = {"status": chunk["status"][i], "error": chunk["error"][i]}
-        if row["status"] == "ok":
-            row.update((k, float(chunk[k][i])) for k in METRIC_COLUMNS)
-            row.update((k, int(chunk[k][i])) for k in FLAG_COLUMNS)
-        row["elapsed_s"] = float(chunk["elapsed_s"][i])
-        rows.append(row)
-    return rows

@@ -23,6 +23,7 @@ COMMANDS = {
     "validate": "validate",
     "export-ssp": "export_ssp",
     "sweep": "sweep",
+    "study": "study",
     "examples": "examples",
     "crosscheck": "crosscheck",
 }

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import click
 
-from ..sweep import SWEEP_ENGINES
+from ..sweep import DEFAULT_SAMPLES, DEFAULT_SPREAD, SWEEP_ENGINES
+from ..sweep.chunks import CHECK_TOLERANCE_RAD, DEFAULT_CHECK_EVERY, DEFAULT_CHUNK
+from ..sweep.cluster import CONNECT_TIMEOUT_S
 from ..sweep.store import JOINTS, STORE_NAME
 
 
@@ -80,21 +82,23 @@ class _Progress:
 
 @click.command("sweep")
 @click.argument("scenario", required=False, type=click.Path(path_type=Path, dir_okay=False))
-@click.option("--samples", "-n", type=int, default=100, show_default=True, help="Random plants to draw.")
-@click.option("--spread", type=float, help="Each coefficient uniform within ±spread of its ideal value, in (0, 1).  [default: 0.5]")
+@click.option("--samples", "-n", type=int, default=DEFAULT_SAMPLES, show_default=True, help="Random plants to draw.")
+@click.option("--spread", type=float,
+              help=f"Each coefficient uniform within ±spread of its ideal value, in (0, 1).  [default: {DEFAULT_SPREAD:g}]")
 @click.option("--spreads", help="Comma-separated spreads, a grid (e.g. 0.1,0.2,0.3): every sample at every spread.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Sample i is the plant of (seed, i).")
 @click.option("--paths", help="Comma-separated paths, of spline,line,circle (default: the scenario's).")
 @click.option("--masses", help="Comma-separated link masses m1 = m2 [kg] (default: the scenario's).")
 @click.option("--workers", type=int, help="LocalCluster worker processes (default: the core count; 0: in this process, without Dask).")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on an existing Dask scheduler, e.g. tcp://HOST:8786.")
-@click.option("--timeout", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
+@click.option("--timeout", type=click.FloatRange(min=0, min_open=True), default=CONNECT_TIMEOUT_S, show_default=True,
               help="Seconds to wait for the scheduler's answer and for its first worker.")
 @click.option("--engine", type=click.Choice(SWEEP_ENGINES),
               help="Who runs each sample (default: the scenario's, else harness); batch: a chunk of samples at once (numpy).")
-@click.option("--chunk", type=int, default=2000, show_default=True, help="Batch engine: rows per chunk (one task, one commit).")
-@click.option("--check-every", type=int, default=500, show_default=True,
-              help="Batch engine: every K-th row (and at least 3) also runs over the FMUs; |Δ| > 1e-9 rad fails the sweep (0: off).")
+@click.option("--chunk", type=int, default=DEFAULT_CHUNK, show_default=True, help="Batch engine: rows per chunk (one task, one commit).")
+@click.option("--check-every", type=int, default=DEFAULT_CHECK_EVERY, show_default=True,
+              help=f"Batch engine: every K-th row (and at least 3) also runs over the FMUs; |Δ| > {CHECK_TOLERANCE_RAD:g} rad "
+                   "fails the sweep (0: off).")
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--retry-failed", is_flag=True, help="Compute the rows stored as failed again.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
@@ -111,7 +115,8 @@ def command(scenario, samples, spread, spreads, seed, paths, masses, workers, sc
     from ..errors import RunStopped, SweepError
     from ..scenario import load_scenario
     from ..sweep.analysis import SUMMARY_NAME, check_failure
-    from ..sweep.execute import cap_workers, run_sweep
+    from ..sweep.execute import SweepOptions, run_sweep
+    from ..sweep.executors import cap_workers, executor_for
     from ..sweep.plan import plan_sweep
 
     progress = _Progress(enabled=True)
@@ -121,24 +126,15 @@ def command(scenario, samples, spread, spreads, seed, paths, masses, workers, sc
         sc = load_scenario(scenario)
         if sc.shoulder.set != "ideal" or sc.elbow.set != "ideal":
             click.echo("note: the sweep draws the plant around the ideal coefficients; [shoulder]/[elbow] are ignored", err=True)
-        plan = plan_sweep(sc, samples, 0.5 if spread is None else spread, seed, paths, masses, engine, spreads)
+        plan = plan_sweep(sc, samples, DEFAULT_SPREAD if spread is None else spread, seed, paths, masses, engine, spreads)
+        options = SweepOptions(out, fmu_dir=fmu_dir, progress=progress, plots=not no_plots, retry_failed=retry_failed,
+                               chunk=chunk, check_every=check_every)
         workers, note = cap_workers(workers)
+        executor = executor_for(workers, scheduler, timeout)
         if note:
             click.echo(f"warning: {note}", err=True)
         with _sigterm_as_interrupt():
-            report = run_sweep(
-                plan,
-                out,
-                workers=workers,
-                scheduler=scheduler,
-                fmu_dir=fmu_dir,
-                progress=progress,
-                plots=not no_plots,
-                retry_failed=retry_failed,
-                timeout=timeout,
-                chunk=chunk,
-                check_every=check_every,
-            )
+            report = run_sweep(plan, executor, options)
     except KeyboardInterrupt:
         click.echo(f"interrupted: finished rows are kept in {out / STORE_NAME}; run the same command to resume", err=True)
         raise SystemExit(130) from None

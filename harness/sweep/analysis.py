@@ -1,5 +1,5 @@
 """Analysis of a sweep's rows: claims, worst samples, coefficient sensitivity, the
-robustness map over (path, mass, spread) (harness.batch.maps), the batch engine's
+robustness map over (path, mass, spread) (:mod:`.maps`), the chunked engine's
 cross-check, outputs."""
 from __future__ import annotations
 
@@ -13,8 +13,9 @@ import numpy as np
 
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
 
-from ..batch.maps import map_cells
 from ..results import write_atomic
+from . import sweep_engine
+from .maps import map_cells
 from .store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, JOINTS
 
 if TYPE_CHECKING:
@@ -92,7 +93,7 @@ def analyze(rows: list[dict], plan: SweepPlan) -> dict:
     fraction_within_bound counts over every finished row (a failed simulation is not
     within the bound); the per-claim fractions count over the completed rows.
     """
-    bound = list(plan.scenario.closed_loop().controller.error_bound)
+    bound = list(plan.error_bound)
     ok = [r for r in rows if r["status"] == "ok"]
     failed = [r for r in rows if r["status"] == "failed"]
     lost = [r for r in rows if r["status"] == "lost"]
@@ -164,11 +165,12 @@ def _where(r: dict) -> dict:
 
 
 def _check(rows: list[dict], plan: SweepPlan) -> dict | None:
-    """The batch engine's cross-check over the FMUs: rows checked, the worst |Δ|, the
-    rows beyond the tolerance (None for the other engines)."""
+    """A chunked engine's cross-check over the FMUs: rows checked, the worst |Δ|, the rows
+    beyond the tolerance (None for an engine without a checker)."""
     from .chunks import CHECK_TOLERANCE_RAD
 
-    if plan.engine != "batch":
+    checker = sweep_engine(plan.engine).checked_by
+    if checker is None:
         return None
     checked = [r for r in rows if r.get("check_delta_rad") is not None]
     bad = [r for r in checked if not r["check_delta_rad"] <= CHECK_TOLERANCE_RAD]
@@ -178,7 +180,7 @@ def _check(rows: list[dict], plan: SweepPlan) -> dict | None:
         return r["check_delta_rad"] if math.isfinite(r["check_delta_rad"]) else None
 
     return {
-        "engine": "harness (the three FMUs under the harness master)",
+        "engine": f"{checker} (the three FMUs under the harness master)",
         "what": "max over both joints of |late error (batch) - late error (harness)|; null: one engine failed, the other not",
         "tolerance_rad": CHECK_TOLERANCE_RAD,
         "rows": len(checked),
@@ -259,7 +261,7 @@ def write_outputs(out: Path, summary: dict, rows: list[dict], plan: SweepPlan, p
 
         files += [p.name for p in save_sweep_figures(ok, summary, out)]
         if len(summary["map"]) > 1:
-            from ..batch.map_plots import save_map_figures
+            from .map_plots import save_map_figures
 
             files += [p.name for p in save_map_figures(summary["map"], out, summary["error_bound_rad"])]
     summary["files"] = files

@@ -13,7 +13,7 @@ from contextlib import contextmanager
 
 from ..errors import SweepError
 
-__all__ = ["CONNECT_TIMEOUT_S", "probe_scheduler", "dask_client", "run_windowed"]
+__all__ = ["CONNECT_TIMEOUT_S", "probe_scheduler", "dask_client"]
 
 CONNECT_TIMEOUT_S = 10.0
 
@@ -86,48 +86,3 @@ def dask_client(workers: int, scheduler: str | None, timeout: float = CONNECT_TI
         silence_logs=logging.CRITICAL,
     ) as cluster, distributed.Client(cluster, set_as_default=False) as client:
         yield client
-
-
-
-
-def run_windowed(client, func, items, args, key, window: int, retries: int, done) -> None:
-    """Keep ``window`` tasks ``func(*args, item)`` in flight; ``done(item, result, lost)`` as
-    each completes, ``lost`` the reason when the task itself broke (cancelled, or
-    KilledWorker after the retries), else None.
-
-    Results come with the completions (gathered in the background, in batches), and each
-    batch is replaced by as many new tasks with one call: a few Dask messages per task,
-    not a round trip each. ``key(item)`` names a task.
-    """
-    from concurrent.futures import CancelledError
-    from itertools import islice
-
-    from distributed import as_completed
-
-    pending = iter(items)
-    item_of: dict[str, object] = {}
-    ac = as_completed(loop=client.loop, with_results=True, raise_errors=False)
-
-    def submit(n: int) -> None:
-        todo = list(islice(pending, n))
-        if not todo:
-            return
-        columns = [[a] * len(todo) for a in args]
-        futures = client.map(func, *columns, todo, key=[key(i) for i in todo], retries=retries, pure=False)
-        for f, item in zip(futures, todo):
-            item_of[f.key] = item
-        ac.update(futures)
-
-    submit(window)
-    for batch in ac.batches():
-        for fut, result in batch:
-            item = item_of.pop(fut.key)
-            lost = None
-            if isinstance(result, CancelledError) or fut.status == "cancelled":
-                lost = f"the task was cancelled: {result}"
-            elif fut.status == "error":  # the task broke, not the simulation (KilledWorker, ...)
-                exc = result[1]
-                lost = f"{type(exc).__name__}: {exc}"
-            fut.release()
-            done(item, None if lost else result, lost)
-        submit(len(batch))

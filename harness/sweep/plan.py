@@ -13,28 +13,34 @@ Rows. One row per (sample, path, mass, spread): by default the scenario's path a
 link mass (m1 = m2) and one spread, so N samples are N rows; ``paths``, ``masses`` and
 ``spreads`` multiply them. Sample i at spread s is the plant draw_plant(seed, i, s): the
 same u for every spread, scaled by s.
+
+Closed loops. The plan builds the closed loop of each path once (from the scenario, its
+path replaced); a row's loop is that loop with the row's plant
+(:func:`row_loop`: the batch engine's own statement of sample i's plant), so no row
+goes through a scenario again.
 """
 from __future__ import annotations
 
 import copy
 import hashlib
 import math
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
+from pmarm_models.errors import ModelError
 from pmarm_models.muscle import IDEAL
 from pmarm_models.paths import PATH_KINDS
+from pmarm_models.reference import ClosedLoop
 
 from ..errors import ScenarioError, SweepError
-from ..scenario import Scenario, scenario_from_dict
-from . import SWEEP_ENGINES
-from .store import COEFFICIENT_COLUMNS, COEFFICIENTS, FORMAT, JOINTS
+from ..scenario import Scenario
+from . import DEFAULT_SPREAD, SWEEP_ENGINES, sweep_engine
+from .store import COEFFICIENT_COLUMNS, FORMAT
 
-__all__ = ["SWEEP_ENGINES", "PATH_CSV", "RowSpec", "Job", "SweepPlan", "draw_plant", "plan_sweep", "row_engine", "scenario_data"]
+__all__ = ["SWEEP_ENGINES", "PATH_CSV", "RowSpec", "Faults", "Task", "SweepPlan", "draw_plant", "plan_sweep", "row_loop"]
 
 PATH_CSV = "path.csv"  # the scenario's path samples, as unpacked on a worker
 
@@ -65,7 +71,7 @@ class RowSpec:
     path: str
     mass: float
     coefficients: tuple[float, ...]
-    spread: float = 0.5
+    spread: float = DEFAULT_SPREAD
 
     @property
     def key(self) -> tuple[int, str, float, float]:
@@ -75,43 +81,53 @@ class RowSpec:
         return dict(zip(COEFFICIENT_COLUMNS, self.coefficients))
 
 
-@dataclass(frozen=True)
-class Job:
-    """What every task needs besides its row (small: sent with each task).
+def row_loop(base: ClosedLoop, spec: RowSpec) -> ClosedLoop:
+    """``base`` with the plant of ``spec`` (its coefficients, in the base's length unit,
+    and m1 = m2 = its mass); ValueError or ModelError for a plant that cannot be."""
+    from ..batch.loop import BatchLoop
 
-    fault: a test's hook ``fault(spec) -> spec`` applied on the worker before the row
-    runs (None in production): tests perturb a plant or kill the worker with it.
+    return BatchLoop(base, np.array([spec.coefficients], dtype=float), np.array([spec.mass])).scalar_loop(0)
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Perturbations that only tests make (plan_sweep never does): ``rows(spec) -> spec``
+    is applied on the worker before a row (or a chunk's row) runs, ``checks`` after it to
+    the cross-check runs only. Tests perturb a plant or kill the worker with them
+    (tests/sweep_faults.py)."""
+
+    rows: Callable[[RowSpec], RowSpec] | None = None
+    checks: Callable[[RowSpec], RowSpec] | None = None
+
+    def row(self, spec: RowSpec) -> RowSpec:
+        return self.rows(spec) if self.rows is not None else spec
+
+    def check(self, spec: RowSpec) -> RowSpec:
+        return self.checks(self.row(spec)) if self.checks is not None else self.row(spec)
+
+
+@dataclass(frozen=True)
+class Task:
+    """What every work unit needs besides its rows (sent with each task).
+
+    loops: path label → the closed loop of that path; engine: the run engine of a row
+    (a chunk: whose loop it computes); checker: the run engine of the cross-check runs;
+    csv_label: the path label that means "the scenario's CSV" (a row on it gives the
+    engine the unpacked PATH_CSV); plugin: the worker plugin holding the files, if any.
     """
 
-    scenario: dict  # the base scenario (TOML-shaped), without [shoulder]/[elbow]
+    loops: Mapping[str, ClosedLoop]
     engine: str
-    csv_label: str | None  # the row path label that means "the scenario's CSV"
-    plugin: str | None  # name of the worker plugin holding the files, if any
-    fault: Callable[[RowSpec], RowSpec] | None = None
-
-
-def scenario_data(job: Job, spec: RowSpec) -> dict:
-    """The TOML-shaped scenario of one row."""
-    d = copy.deepcopy(job.scenario)
-    c = spec.coefficient_map()
-    for joint in JOINTS:
-        d[joint] = {"set": "custom", **{k: c[f"{joint}_{k}"] for k in COEFFICIENTS}}
-    path = d.setdefault("path", {})
-    if job.csv_label is not None and spec.path == job.csv_label:
-        path.pop("kind", None)
-        path["csv"] = PATH_CSV
-    else:
-        path.pop("csv", None)
-        path["kind"] = spec.path
-    arm = d.setdefault("arm", {})
-    arm["m1"] = arm["m2"] = spec.mass
-    d.setdefault("experiment", {})["engine"] = job.engine
-    return d
+    record_every: int
+    csv_label: str | None = None
+    checker: str | None = None
+    plugin: str | None = None
+    faults: Faults = Faults()
 
 
 @dataclass(frozen=True)
 class SweepPlan:
-    """A validated sweep: the scenario, the draws and the grid of rows."""
+    """A validated sweep: the scenario, the draws, the grid of rows and each path's loop."""
 
     scenario: Scenario
     samples: int
@@ -121,13 +137,20 @@ class SweepPlan:
     masses: tuple[float, ...]
     engine: str
     base: dict = field(repr=False)  # the scenario, TOML-shaped, without [shoulder]/[elbow]
+    loops: Mapping[str, ClosedLoop] = field(default_factory=dict, repr=False)
     csv_bytes: bytes | None = field(default=None, repr=False)
     csv_label: str | None = None
+    faults: Faults = Faults()
 
     @property
     def spread(self) -> float | None:
         """The sweep's one spread (None for a grid of spreads)."""
         return self.spreads[0] if len(self.spreads) == 1 else None
+
+    @property
+    def error_bound(self) -> tuple[float, float]:
+        """The controller's bound on the late error [rad] (the same on every path)."""
+        return tuple(next(iter(self.loops.values())).controller.error_bound)
 
     def rows(self) -> Iterator[RowSpec]:
         """Every row, spread by spread, then sample by sample (then path, then mass)."""
@@ -145,6 +168,11 @@ class SweepPlan:
 
     def keys(self) -> set[tuple[int, str, float, float]]:
         return {(i, p, m, s) for s in self.spreads for i in range(self.samples) for p in self.paths for m in self.masses}
+
+    def task(self, plugin: str | None = None) -> Task:
+        """The Task of this plan's units (``plugin``: where a worker finds the files)."""
+        e = sweep_engine(self.engine)
+        return Task(self.loops, e.computes, self.scenario.record_every, self.csv_label, e.checked_by, plugin, self.faults)
 
     def identity(self) -> dict:
         """What a store must share with this plan to be resumed by it."""
@@ -176,11 +204,6 @@ def _parse_list(text: str | Sequence | None, flag: str) -> list[str] | None:
     return out
 
 
-def row_engine(engine: str) -> str:
-    """The scenario engine of a row: the batch engine computes the reference's closed loop."""
-    return "reference" if engine == "batch" else engine
-
-
 def _parse_spreads(text: str | Sequence[float]) -> list[float]:
     values = []
     for item in _parse_list(text, "--spreads"):
@@ -194,10 +217,11 @@ def _parse_spreads(text: str | Sequence[float]) -> list[float]:
     return values
 
 
-def _parse_masses(masses, scenario: Scenario) -> list[float]:
+def _parse_masses(masses, loop: ClosedLoop) -> list[float]:
+    """The link masses of the grid (default: the scenario's, ``loop``'s plant's)."""
     mass_list = _parse_list(masses, "--masses")
     if mass_list is None:
-        arm = scenario.closed_loop().plant.arm
+        arm = loop.plant.arm
         if arm.m1 != arm.m2:
             raise SweepError(f"the scenario's link masses differ (m1 = {arm.m1}, m2 = {arm.m2}): give --masses")
         return [float(arm.m1)]
@@ -213,10 +237,25 @@ def _parse_masses(masses, scenario: Scenario) -> list[float]:
     return mass_values
 
 
+def _path_loops(scenario: Scenario, labels: Sequence[str], csv_label: str | None) -> dict[str, ClosedLoop]:
+    """Each path label's closed loop, built once: the scenario's own path (a CSV, or its
+    kind), or the scenario with its path's kind replaced."""
+    loops = {}
+    for label in labels:
+        sc = scenario
+        if label != csv_label and label != scenario.path.kind:
+            sc = scenario.model_copy(update={"path": scenario.path.model_copy(update={"kind": label, "csv": None})})
+        try:
+            loops[label] = sc.closed_loop()
+        except ScenarioError as exc:
+            raise SweepError(str(exc)) from None
+    return loops
+
+
 def plan_sweep(
     scenario: Scenario,
     samples: int,
-    spread: float = 0.5,
+    spread: float = DEFAULT_SPREAD,
     seed: int = 0,
     paths: str | Sequence[str] | None = None,
     masses: str | Sequence[float] | None = None,
@@ -255,40 +294,37 @@ def plan_sweep(
         bad = [p for p in path_list if p not in PATH_KINDS]
         if bad:
             raise SweepError(f"unknown path {bad[0]!r} in --paths: expected {', '.join(PATH_KINDS)}")
-    mass_values = _parse_masses(masses, scenario)
+    path_list = list(dict.fromkeys(path_list))
+    loops = _path_loops(scenario, path_list, csv_label)
+    mass_values = _parse_masses(masses, loops[path_list[0]])
     plan = SweepPlan(
         scenario=scenario,
         samples=samples,
         spreads=tuple(dict.fromkeys(float(v) for v in spread_values)),
         seed=seed,
-        paths=tuple(dict.fromkeys(path_list)),
+        paths=tuple(path_list),
         masses=tuple(dict.fromkeys(mass_values)),
         engine=engine,
         base=base,
+        loops=loops,
         csv_bytes=csv_bytes,
         csv_label=csv_label,
     )
     # validate every (path, mass) once now, with the ideal plant, not mid-sweep
-    job = Job(base, row_engine(engine), csv_label, None)
     nominal = tuple(IDEAL.numbers()[k.split("_", 1)[1]] for k in COEFFICIENT_COLUMNS)
-    with tempfile.TemporaryDirectory(prefix="pmarm-sweep-check-") as tmp:
-        if csv_bytes is not None:
-            (Path(tmp) / PATH_CSV).write_bytes(csv_bytes)
-        for p in plan.paths:
-            for m in plan.masses:
-                data = scenario_data(job, RowSpec(0, p, m, nominal))
-                try:
-                    loop = scenario_from_dict(data, f"sweep ({p}, {m:g} kg)", tmp).closed_loop()
-                except ScenarioError as exc:
-                    raise SweepError(str(exc)) from None
-            _refuse_certain_failure(p, loop)  # the path and the window are the same for every mass
+    for p in plan.paths:
+        for m in plan.masses:
+            try:
+                row_loop(loops[p], RowSpec(0, p, m, nominal))
+            except (ValueError, ModelError) as exc:
+                raise SweepError(f"sweep ({p}, {m:g} kg): {exc}") from None
+        _refuse_certain_failure(p, loops[p])  # the path and the window are the same for every mass
     return plan
 
 
 def _refuse_certain_failure(path_label: str, loop) -> None:
     """SweepError when every sample must fail: no row after the transient, or a path that
     leaves the arm's reach (the reference is the same for every plant)."""
-    from pmarm_models.errors import ModelError
     from pmarm_models.paths import joint_reference
 
     e = loop.experiment

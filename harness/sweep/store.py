@@ -5,6 +5,10 @@ Tables
 ``meta(key, value)``
     The sweep's identity (format, seed, spread, engine, the scenario as canonical JSON)
     as JSON values. A store is only ever resumed by a sweep with the same identity.
+``creator(token, pid, created_at)``
+    The sweep that created the file (a random token), written in the transaction that
+    creates the tables: only that sweep may remove the store again, and only while it
+    holds the store's lock (:mod:`harness.sweep.lock`) and the store has no row.
 ``samples``
     One row per (``sample_id``, ``path``, ``mass``, ``spread``), the primary key: the
     seed, the sixteen drawn coefficients (``shoulder_F0`` … ``elbow_B1d``), the metrics of
@@ -19,21 +23,25 @@ Tables
 Every row is committed as soon as it is put (:meth:`SweepStore.put`), or a batch
 chunk's rows together in one transaction (:meth:`SweepStore.put_many`), so an
 interrupted sweep keeps every finished sample or chunk; a single writer (the sweep's
-client process) owns the connection. Format 2 (``pmarm-sweep/2``) added the spread
+client process, holding the lock) owns the connection. Format 2 (``pmarm-sweep/2``) added the spread
 to the key and ``check_delta_rad``.
 """
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
+import uuid
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Iterable, Iterator, Mapping, Sequence
 
 from pmarm_models.muscle import IDEAL
 from pmarm_models.actuation import JOINTS
 
 from ..errors import StoreMismatch, SweepError
+from .lock import StoreLock
 
 __all__ = [
     "STORE_NAME",
@@ -47,7 +55,10 @@ __all__ = [
     "KEY_COLUMNS",
     "StoreMismatch",
     "SweepStore",
+    "owned_store",
     "remove_store",
+    "metric_columns",
+    "outcome_rows",
 ]
 
 STORE_NAME = "sweep.sqlite"
@@ -113,9 +124,10 @@ def _first_difference(stored, given, where: str = "") -> str | None:
 
 
 class SweepStore:
-    """DIR/sweep.sqlite, opened for one sweep (a context manager)."""
+    """DIR/sweep.sqlite (a context manager). ``creator``: the token of the sweep that
+    creates the file now (recorded with the tables; see :func:`owned_store`)."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, creator: str | None = None):
         self.path = Path(path)
         if self.path.exists() and not self.path.is_file():
             raise SweepError(f"{self.path}: not a file (a sweep store was expected)")
@@ -129,6 +141,10 @@ class SweepStore:
             with self._db:
                 self._db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
                 self._db.execute(f"CREATE TABLE IF NOT EXISTS samples ({cols}, PRIMARY KEY (sample_id, path, mass, spread))")
+                self._db.execute("CREATE TABLE IF NOT EXISTS creator (token TEXT NOT NULL, pid INTEGER, created_at TEXT)")
+                if creator is not None:
+                    now = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                    self._db.execute("INSERT INTO creator VALUES (?, ?, ?)", (creator, os.getpid(), now))
             self.meta()
         except (sqlite3.DatabaseError, ValueError) as exc:  # not a database, or not ours
             self._db.close()
@@ -146,6 +162,11 @@ class SweepStore:
         self.close()
 
     # -- identity ------------------------------------------------------------------
+    def creator(self) -> str | None:
+        """The token of the sweep that created this file (None: made before tokens)."""
+        row = self._db.execute("SELECT token FROM creator LIMIT 1").fetchone()
+        return None if row is None else row[0]
+
     def meta(self) -> dict:
         return {r["key"]: json.loads(r["value"]) for r in self._db.execute("SELECT key, value FROM meta")}
 
@@ -214,3 +235,60 @@ class SweepStore:
             return rows
         wanted = set(keys)
         return [r for r in rows if (r["sample_id"], r["path"], r["mass"], r["spread"]) in wanted]
+
+    def cell_outcomes(self, path: str, mass: float, spread: float) -> list[tuple[str, float | None, float | None]]:
+        """(status, late error shoulder, elbow) of the final rows of one cell of the map."""
+        q = ("SELECT status, late_error_shoulder_rad, late_error_elbow_rad FROM samples "
+             "WHERE path = ? AND mass = ? AND spread = ? AND status IN ('ok', 'failed')")
+        return [tuple(r) for r in self._db.execute(q, (path, mass, spread))]
+
+    def commit_span_s(self) -> float | None:
+        """Seconds from the first to the last committed row (None: no row)."""
+        lo, hi = self._db.execute("SELECT min(finished_at), max(finished_at) FROM samples").fetchone()
+        if lo is None:
+            return None
+        return (datetime.fromisoformat(hi) - datetime.fromisoformat(lo)).total_seconds()
+
+
+@contextmanager
+def owned_store(path: Path) -> Iterator[SweepStore]:
+    """The store at ``path`` opened by its one writer: its lock held throughout (SweepError
+    at once when another sweep holds it). A store this call created (its creator token
+    is this call's) and left without a row is removed on the way out, on every path."""
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        raise SweepError(f"{path}: not a file (a sweep store was expected)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with StoreLock(path):
+        token = None if path.exists() else uuid.uuid4().hex
+        store = SweepStore(path, creator=token)
+        try:
+            yield store
+        finally:
+            unused = token is not None and store.creator() == token and store.count() == 0
+            store.close()
+            if unused:
+                remove_store(path)
+
+
+def metric_columns(late: Sequence[float], peak: Sequence[float], p_min: float, p_max: float,
+                   flags: Mapping[str, object]) -> dict:
+    """A row's metric and flag columns: late and peak errors (shoulder, elbow) [rad], the
+    pressure range [kPa], the flags of :data:`FLAG_COLUMNS` as 0/1."""
+    values = (late[0], late[1], peak[0], peak[1], p_min, p_max)
+    return {**{c: float(v) for c, v in zip(METRIC_COLUMNS, values)}, **{k: int(bool(flags[k])) for k in FLAG_COLUMNS}}
+
+
+def outcome_rows(chunk) -> list[dict]:
+    """The outcome columns of each row of a batch chunk (:class:`harness.batch.ChunkOutcome`):
+    status, error, elapsed_s, and for an ok row its metrics and flags."""
+    rows = []
+    for i in range(len(chunk.ok)):
+        ok = bool(chunk.ok[i])
+        row = {"status": "ok" if ok else "failed", "error": chunk.error[i]}
+        if ok:
+            row.update(metric_columns(chunk.late_error[i], chunk.max_error[i], chunk.pressure_min[i],
+                                      chunk.pressure_max[i], {k: chunk.flags[k][i] for k in FLAG_COLUMNS}))
+        row["elapsed_s"] = float(chunk.elapsed_s[i])
+        rows.append(row)
+    return rows

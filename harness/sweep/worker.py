@@ -1,7 +1,8 @@
 """One row of a sweep, on a Dask worker or in process: its scenario, its run, its outcome.
 
 A simulation that fails (non-finite plant state, a path point out of reach, an FMU
-error) is a result: the row's outcome says ``failed`` with the message. The files a row
+error) is a result: the row's outcome says ``failed`` with the message. The row's closed
+loop is its path's (built once by the plan) with the row's plant. The files a row
 needs (the FMUs, a path CSV) reach each worker through a worker plugin holding their
 bytes (:func:`files_plugin`), unpacked into the worker's local directory.
 """
@@ -14,11 +15,10 @@ import time
 from pathlib import Path
 from typing import Mapping
 
-from ..scenario import scenario_from_dict
-from .plan import Job, RowSpec, scenario_data
-from .store import FLAG_COLUMNS
+from .plan import PATH_CSV, RowSpec, Task, row_loop
+from .store import metric_columns
 
-__all__ = ["simulate_row", "run_on_worker", "files_plugin", "materialize", "warm_up"]
+__all__ = ["simulate_row", "plugin_dir", "files_plugin", "materialize", "warm_up"]
 
 
 def materialize(files: Mapping[str, bytes], dest: Path) -> Path:
@@ -39,53 +39,44 @@ def materialize(files: Mapping[str, bytes], dest: Path) -> Path:
     return dest
 
 
-def simulate_row(job: Job, spec: RowSpec, fmu_dir: Path | None, base_dir: Path | None) -> dict:
-    """Run one row; the outcome columns (status, metrics or error, elapsed_s)."""
-    from ..engines import run_scenario
+def simulate_row(task: Task, spec: RowSpec, files: Path | None, engine: str | None = None) -> dict:
+    """Run one row on ``engine`` (default: the task's) with the unpacked ``files`` (the
+    FMUs, the path CSV); the outcome columns (status, metrics or error, elapsed_s)."""
+    from ..engines import RunRequest, capabilities, run_request
     from ..results import summarize
 
-    if job.fault is not None:
-        spec = job.fault(spec)
     t0 = time.perf_counter()
+    engine = engine or task.engine
     out: dict = {"status": "ok", "error": None}
     try:
-        sc = scenario_from_dict(scenario_data(job, spec), f"sample {spec.sample_id}", base_dir or ".")
-        result = run_scenario(sc, engine=job.engine, fmu_dir=fmu_dir)
+        loop = row_loop(task.loops[spec.path], spec)
+        csv = Path(files) / PATH_CSV if files is not None and spec.path == task.csv_label else None
+        fmu_dir = files if capabilities(engine).uses_fmus else None
+        result = run_request(engine, RunRequest(loop=loop, path_csv=csv, fmu_dir=fmu_dir, record_every=task.record_every))
         if result.error is not None:
             out = {"status": "failed", "error": result.error}
         else:
-            m = summarize(result, sc.closed_loop(), {})
-            late, peak = m["max_error_after_transient_rad"], m["max_error_rad"]
-            out.update(
-                late_error_shoulder_rad=float(late[0]),
-                late_error_elbow_rad=float(late[1]),
-                max_error_shoulder_rad=float(peak[0]),
-                max_error_elbow_rad=float(peak[1]),
-                pressure_min_kPa=float(m["pressure_min_kPa"]),
-                pressure_max_kPa=float(m["pressure_max_kPa"]),
-                **{k: int(bool(m[k])) for k in FLAG_COLUMNS},
-            )
+            m = summarize(result, loop, {})
+            out.update(metric_columns(m["max_error_after_transient_rad"], m["max_error_rad"], m["pressure_min_kPa"],
+                                      m["pressure_max_kPa"], m))
     except Exception as exc:  # a sample's failure, of whatever kind, is data: record it
         out = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
     out["elapsed_s"] = time.perf_counter() - t0
     return out
 
 
-def run_on_worker(job: Job, spec: RowSpec) -> dict:
-    """The Dask task: one row on a worker, with the files its plugin unpacked."""
+def plugin_dir(plugin: str | None) -> Path | None:
+    """On a Dask worker: the folder where the sweep's worker plugin ``plugin`` unpacked
+    its files (None without a plugin)."""
+    if plugin is None:
+        return None
     from distributed import get_worker
 
     worker = get_worker()
-    fmu_dir = base_dir = None
-    if job.plugin is not None:
-        plugin = worker.plugins.get(job.plugin)
-        if plugin is None or getattr(plugin, "dir", None) is None:
-            raise RuntimeError(f"worker {worker.address} lacks the sweep's files (plugin {job.plugin})")
-        base_dir = plugin.dir
-        fmu_dir = plugin.dir if job.engine == "harness" else None
-    out = simulate_row(job, spec, fmu_dir, base_dir)
-    out["worker"] = worker.address
-    return out
+    found = worker.plugins.get(plugin)
+    if found is None or getattr(found, "dir", None) is None:
+        raise RuntimeError(f"worker {worker.address} lacks the sweep's files (plugin {plugin})")
+    return found.dir
 
 
 def files_plugin(name: str, files: dict[str, bytes]):

@@ -1,9 +1,9 @@
 """The robustness study of docs/robustness/: from the output folder of a batch sweep over
 (path, mass, spread) to ``map.json``, the figures and the numbers of its report.
 
-``python -m harness.batch.study OUT DOCS`` (``make robustness`` runs it after the sweep):
+``pmarm study OUT DOCS`` (:mod:`harness.cli.study`; ``make robustness`` runs it after the sweep):
 
-* the map's cells (summary.json's ``map``: harness.batch.maps), the cross-check;
+* the map's cells (summary.json's ``map``: :mod:`harness.sweep.maps`), the cross-check;
 * per path and mass, the largest spread up to which the fraction within the bound is
   ≥ 95 % at that spread and every smaller one (:func:`maps.largest_spread_keeping`),
   from the estimate and from the Wilson interval's lower end;
@@ -17,13 +17,9 @@
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import shutil
-import sqlite3
-import sys
-from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -31,17 +27,12 @@ import numpy as np
 from pmarm_models.muscle import IDEAL, coefficient_set
 
 from .maps import empirical_rank, largest_spread_keeping
+from .store import COEFFICIENT_COLUMNS, STORE_NAME, SweepStore
 
-__all__ = ["PAPER_SETS", "deviations", "paper_set_ranks", "headline", "write_study", "main"]
+__all__ = ["PAPER_SETS", "MAP_NAME", "deviations", "paper_set_ranks", "headline", "write_study"]
 
 PAPER_SETS = ("set1", "set2", "set3")
 MAP_NAME = "map.json"
-
-
-def _columns() -> list[str]:
-    from ..sweep.store import COEFFICIENT_COLUMNS
-
-    return list(COEFFICIENT_COLUMNS)
 
 
 def deviations(name: str) -> dict[str, float]:
@@ -49,56 +40,45 @@ def deviations(name: str) -> dict[str, float]:
     s, e = coefficient_set(name)
     nominal = IDEAL.numbers()
     values = {f"shoulder_{k}": v for k, v in s.numbers().items()} | {f"elbow_{k}": v for k, v in e.numbers().items()}
-    return {col: values[col] / nominal[col.split("_", 1)[1]] - 1.0 for col in _columns()}
+    return {col: values[col] / nominal[col.split("_", 1)[1]] - 1.0 for col in COEFFICIENT_COLUMNS}
 
 
 def _severity(late_s: float, late_e: float, bound) -> float:
     return max(late_s / bound[0], late_e / bound[1])
 
 
-def _cell_severities(db: sqlite3.Connection, path: str, mass: float, spread: float, bound) -> list[float]:
-    q = ("SELECT status, late_error_shoulder_rad, late_error_elbow_rad FROM samples "
-         "WHERE path = ? AND mass = ? AND spread = ? AND status IN ('ok', 'failed')")
-    return [_severity(a, b, bound) if st == "ok" else math.inf for st, a, b in db.execute(q, (path, mass, spread))]
-
-
 def paper_set_ranks(store: Path, summary: dict) -> list[dict]:
     """One entry per (set, path, mass): the set's batch-engine late errors and their rank
     among the drawn plants of the matching spread (see the module docstring)."""
+    from ..batch import run_chunk
     from ..scenario import scenario_from_dict
-    from ..sweep.store import SweepStore
-    from .chunk import run_chunk
 
-    with SweepStore(store) as st:
-        base = st.meta()["scenario"]
     bound = summary["error_bound_rad"]
     spreads = sorted(summary["sweep"]["spreads"])
-    cols = _columns()
+    masses = summary["sweep"]["masses_kg"]
     out = []
-    db = sqlite3.connect(str(store))
-    try:
+    with SweepStore(store) as st:
+        base = st.meta()["scenario"]
         for path in summary["sweep"]["paths"]:
             sc = scenario_from_dict({**base, "path": {**base.get("path", {}), "kind": path}})
-            masses = summary["sweep"]["masses_kg"]
             for name in PAPER_SETS:
                 dev = deviations(name)
                 eff = max(abs(v) for v in dev.values())
                 match = next((s for s in spreads if s >= eff - 1e-12), spreads[-1])
-                C = np.array([[IDEAL.numbers()[c.split("_", 1)[1]] * (1 + dev[c]) for c in cols]] * len(masses))
+                C = np.array([[IDEAL.numbers()[c.split("_", 1)[1]] * (1 + dev[c]) for c in COEFFICIENT_COLUMNS]] * len(masses))
                 res = run_chunk(sc, C, np.array(masses, dtype=float))
                 for i, m in enumerate(masses):
-                    ok = res["status"][i] == "ok"
-                    late = [float(res["late_error_shoulder_rad"][i]), float(res["late_error_elbow_rad"][i])]
+                    ok = bool(res.ok[i])
+                    late = [float(res.late_error[i, 0]), float(res.late_error[i, 1])]
                     sev = _severity(*late, bound) if ok else math.inf
-                    drawn = _cell_severities(db, path, m, match, bound)
+                    drawn = [_severity(a, b, bound) if status == "ok" else math.inf
+                             for status, a, b in st.cell_outcomes(path, m, match)]
                     out.append({
                         "set": name, "path": path, "mass_kg": m, "effective_spread": eff, "ranked_at_spread": match,
-                        "status": res["status"][i], "late_error_rad": late if ok else None,
-                        "within_bound": bool(res["within_bound"][i]), "severity": sev if ok else None,
+                        "status": "ok" if ok else "failed", "late_error_rad": late if ok else None,
+                        "within_bound": bool(res.flags["within_bound"][i]), "severity": sev if ok else None,
                         "rank": empirical_rank(drawn, sev) if drawn else None, "of": len(drawn),
                     })
-    finally:
-        db.close()
     return out
 
 
@@ -120,22 +100,13 @@ def headline(cells: list[dict], masses=(10.0, 20.0)) -> list[dict]:
     return out
 
 
-def _compute_span_s(store: Path) -> float | None:
-    """Seconds from the first to the last committed row (the compute, not the startup)."""
-    db = sqlite3.connect(str(store))
-    try:
-        lo, hi = db.execute("SELECT min(finished_at), max(finished_at) FROM samples").fetchone()
-    finally:
-        db.close()
-    if lo is None:
-        return None
-    return (datetime.fromisoformat(hi) - datetime.fromisoformat(lo)).total_seconds()
+def _commit_span_s(store: Path) -> float | None:
+    with SweepStore(store) as st:
+        return st.commit_span_s()
 
 
 def write_study(out: Path, docs: Path, wall_s: float | None = None) -> dict:
     """docs/map.json and the map's figures, from the sweep folder ``out``."""
-    from ..sweep.store import STORE_NAME
-
     out, docs = Path(out), Path(docs)
     summary = json.loads((out / "summary.json").read_text())
     docs.mkdir(parents=True, exist_ok=True)
@@ -145,7 +116,7 @@ def write_study(out: Path, docs: Path, wall_s: float | None = None) -> dict:
         "planned": summary["planned"], "count": summary["count"], "failed": summary["failed"],
         "error_bound_rad": summary["error_bound_rad"],
         "wall_s": wall_s,
-        "span_first_to_last_commit_s": _compute_span_s(out / STORE_NAME),
+        "span_first_to_last_commit_s": _commit_span_s(out / STORE_NAME),
         "check": summary["check"],
         "headline": headline(summary["map"]),
         "paper_sets": paper_set_ranks(out / STORE_NAME, summary),
@@ -155,25 +126,3 @@ def write_study(out: Path, docs: Path, wall_s: float | None = None) -> dict:
     for png in sorted(out.glob("map_*.png")) + sorted(out.glob("quantiles_*.png")):
         shutil.copyfile(png, docs / png.name)
     return study
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m harness.batch.study", description=__doc__.split("\n\n")[0])
-    ap.add_argument("out", type=Path, help="the sweep's output folder (summary.json, sweep.sqlite, figures)")
-    ap.add_argument("docs", type=Path, help="where map.json and the figures go")
-    ap.add_argument("--wall-s", type=float, help="the sweep's measured wall time [s], recorded in map.json")
-    args = ap.parse_args(argv)
-    study = write_study(args.out, args.docs, args.wall_s)
-    for h in study["headline"]:
-        print(f"{h['path']:>7} {h['mass_kg']:>5g} kg: keeps the bound with >= 95 % up to spread "
-              f"{h['largest_spread_estimate']} (Wilson lower bound: {h['largest_spread_wilson_lower']})")
-    for p in study["paper_sets"]:
-        if p["mass_kg"] == 10.0:
-            print(f"{p['set']} {p['path']:>7} 10 kg: effective spread {p['effective_spread']:.3f}, severity "
-                  f"{p['severity']}, rank {p['rank']} among {p['of']} plants at spread {p['ranked_at_spread']}")
-    print(f"wrote {args.docs / MAP_NAME}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

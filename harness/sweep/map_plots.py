@@ -1,4 +1,4 @@
-"""Figures of a robustness map (:func:`harness.batch.maps.map_cells`): per path, a heat
+"""Figures of a robustness map (:func:`harness.sweep.maps.map_cells`): per path, a heat
 map of the fraction within the bound over spread × mass with its 95 % contour and the
 paper's ±50 % / 10 kg point, and the late-error quantiles against the spread."""
 from __future__ import annotations
