@@ -1,4 +1,5 @@
-"""Test-only faults for sweeps, put into a plan with :func:`with_faults` (never part of a row).
+"""Test-only faults for sweeps, put into a plan with :func:`with_faults` (never part of a row),
+and :func:`sweep`, run_sweep with the executor the command line's flags would pick.
 
 Each is applied on the worker before the row runs. They are pickled by value
 (``cloudpickle.register_pickle_by_value``), so Dask workers need not import this module.
@@ -79,6 +80,15 @@ def with_faults(plan, rows=None, checks=None):
     from harness.sweep.plan import Faults
 
     return dataclasses.replace(plan, faults=Faults(rows, checks))
+
+
+
+def sweep(plan, out, workers=0, scheduler=None, **options):
+    """run_sweep(plan, executor_for(workers, scheduler), SweepOptions(out, **options))."""
+    from harness.sweep.execute import SweepOptions, run_sweep
+    from harness.sweep.executors import executor_for
+
+    return run_sweep(plan, executor_for(None if scheduler else workers, scheduler), SweepOptions(out, **options))
 
 
 cloudpickle.register_pickle_by_value(__import__(__name__))

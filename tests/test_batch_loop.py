@@ -12,13 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from harness.batch import BatchLoop, outcome_rows, run_chunk, simulate_batch
-from harness.batch import chunk as batch_chunk
+from harness.batch import BatchLoop, run_chunk, simulate_batch
 from harness.scenario import scenario_from_dict
-from harness.sweep.execute import run_sweep
 from harness.sweep.plan import draw_plant, plan_sweep
-from sweep_faults import Unstable
-from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
+from sweep_faults import Unstable, sweep, with_faults
+from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore, outcome_rows
 from pmarm_models.errors import ModelError
 from pmarm_models.paths import SampledPath
 from pmarm_models.reference import Experiment, metrics, paper_loop, simulate
@@ -71,9 +69,13 @@ def assert_rows_equal(batch: dict, ref: dict, label) -> None:
         assert batch.get(k) == ref.get(k), (label, k)
 
 
-def test_column_names_are_the_sweep_stores():
-    assert batch_chunk.COEFFICIENT_COLUMNS == COEFFICIENT_COLUMNS
-    assert batch_chunk.METRIC_COLUMNS == METRIC_COLUMNS and batch_chunk.FLAG_COLUMNS == FLAG_COLUMNS
+def columns(o) -> dict:
+    """A ChunkOutcome's arrays under the sweep store's column names (nan / 0 where failed)."""
+    d = {"status": np.where(o.ok, "ok", "failed"), "error": np.array(o.error, dtype=object)}
+    d.update(zip(METRIC_COLUMNS, (o.late_error[:, 0], o.late_error[:, 1], o.max_error[:, 0], o.max_error[:, 1],
+                                  o.pressure_min, o.pressure_max)))
+    d.update((k, o.flags[k].astype(int)) for k in FLAG_COLUMNS)
+    return d
 
 
 @pytest.mark.slow
@@ -82,7 +84,7 @@ def test_batch_rows_equal_the_reference_sweep_rows(tmp_path):
     by the reference-engine sweep; the batch engine recomputes them from the stored
     coefficients and masses in one chunk."""
     plan = plan_sweep(scenario_from_dict({}), 30, 0.9, seed=5, masses="10,20", engine="reference")
-    run_sweep(plan, tmp_path, workers=0, fault=Unstable(4), plots=False)
+    sweep(with_faults(plan, Unstable(4)), tmp_path, workers=0, plots=False)
     with SweepStore(tmp_path / STORE_NAME) as store:
         stored = store.rows()
     assert len(stored) == 60 and {r["mass"] for r in stored} == {10.0, 20.0}
@@ -117,14 +119,14 @@ def test_diverging_samples_are_masked_and_the_others_are_their_single_runs():
     sc = scenario_from_dict({})
     C = draws(3, 8, 0.5)
     M = np.linspace(8.0, 22.0, 8)
-    clean = run_chunk(sc, C, M)
-    faulty = run_chunk(sc, _faulty(C), M)
+    clean = columns(run_chunk(sc, C, M))
+    faulty = columns(run_chunk(sc, _faulty(C), M))
     assert list(faulty["status"]) == ["ok", "failed", "ok", "ok", "failed", "ok", "failed", "ok"]
     assert all(clean["status"] == "ok")
     loop = BatchLoop(sc.closed_loop(), _faulty(C), M)
     res = simulate_batch(loop)
     for i in range(8):
-        alone = run_chunk(sc, _faulty(C)[i: i + 1], M[i: i + 1])
+        alone = columns(run_chunk(sc, _faulty(C)[i: i + 1], M[i: i + 1]))
         for k in (*METRIC_COLUMNS, *FLAG_COLUMNS):
             if faulty["status"][i] == "ok":  # bit for bit: nothing crosses between samples
                 assert faulty[k][i] == clean[k][i] == alone[k][0], (i, k)
@@ -243,7 +245,7 @@ def test_a_transient_beyond_the_run_fails_every_sample_and_a_sweep_refuses_it():
     sc = scenario_from_dict({"experiment": {"transient": 6.0}})
     with pytest.raises(SweepError, match="ends within the transient"):
         plan_sweep(sc, 2, 0.3, seed=1, engine="reference")
-    out = run_chunk(sc, draws(1, 2, 0.3), np.full(2, 10.0))
+    out = columns(run_chunk(sc, draws(1, 2, 0.3), np.full(2, 10.0)))
     assert list(out["status"]) == ["failed", "failed"]
     assert all("leaves no samples" in e for e in out["error"])
 
@@ -256,10 +258,10 @@ def test_a_grid_chunk_over_several_paths_is_each_paths_chunk():
     rows_C = np.repeat(C, 3, axis=0)  # sample → path, as a sweep grid orders its rows
     paths = ["spline", "circle", "line"] * 4
     M = np.array([10.0, 15.0, 20.0] * 4)
-    grid = run_grid_chunk(bases, paths, rows_C, M)
+    grid = columns(run_grid_chunk(bases, paths, rows_C, M))
     for p in bases:
         idx = [i for i, q in enumerate(paths) if q == p]
-        alone = run_chunk(bases[p], rows_C[idx], M[idx])
+        alone = columns(run_chunk(bases[p], rows_C[idx], M[idx]))
         for k in (*METRIC_COLUMNS, *FLAG_COLUMNS, "status", "error"):
             assert list(grid[k][idx]) == list(alone[k]), (p, k)
     assert len(set(grid["late_error_elbow_rad"])) == 12  # the paths differ

@@ -24,10 +24,9 @@ from harness.scenario import scenario_from_dict
 from harness.cli import cli
 from harness.errors import StoreMismatch, SweepError
 from harness.sweep.analysis import spearman
-from harness.sweep.execute import run_sweep
 from harness.sweep.plan import draw_plant, plan_sweep
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
-from sweep_faults import ExitAlways, ExitOnce, Unstable
+from sweep_faults import ExitAlways, ExitOnce, Unstable, sweep, with_faults
 from pmarm_models.muscle import IDEAL
 
 REPO = Path(__file__).resolve().parents[1]
@@ -168,16 +167,15 @@ def test_store_rows_are_committed_one_by_one_in_wal_mode(tmp_path):
 def test_in_process_sweep_resumes_and_records_a_failure(tmp_path):
     plan = _plan(samples=5)
 
-    def stop_after_two(spec, outcome, seen=[]):
-        seen.append(spec.key)
-        if len(seen) == 2:
+    def stop_after_two(done, total, status):
+        if done == 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(plan, tmp_path, workers=0, on_row=stop_after_two, fault=Unstable(3), plots=False)
+        sweep(with_faults(plan, Unstable(3)), tmp_path, workers=0, progress=stop_after_two, plots=False)
     first = _by_key(_rows(tmp_path))
     assert sorted(k[0] for k in first) == [0, 1]
-    report = run_sweep(plan, tmp_path, workers=0, fault=Unstable(3), plots=False)
+    report = sweep(with_faults(plan, Unstable(3)), tmp_path, workers=0, plots=False)
     assert (report.computed, report.skipped) == (3, 2)
     rows = _by_key(_rows(tmp_path))
     assert sorted(k[0] for k in rows) == [0, 1, 2, 3, 4]
@@ -190,13 +188,13 @@ def test_in_process_sweep_resumes_and_records_a_failure(tmp_path):
     assert (s["count"], s["completed"], s["failed"], s["missing"]) == (5, 4, 1, 0)
     assert s["failures"][0]["sample_id"] == 3 and "non-finite" in s["failures"][0]["error"]
     # a failed row is final: the same command computes nothing
-    assert run_sweep(plan, tmp_path, workers=0, fault=Unstable(3), plots=False).computed == 0
+    assert sweep(with_faults(plan, Unstable(3)), tmp_path, workers=0, plots=False).computed == 0
     # unless asked to retry the failures
-    assert run_sweep(plan, tmp_path, workers=0, retry_failed=True, plots=False).computed == 1
+    assert sweep(plan, tmp_path, workers=0, retry_failed=True, plots=False).computed == 1
 
 
 def test_summary_and_figures(tmp_path):
-    report = run_sweep(_plan(samples=6), tmp_path, workers=0)
+    report = sweep(_plan(samples=6), tmp_path, workers=0)
     s = report.summary
     assert s == json.loads((tmp_path / "summary.json").read_text())
     assert s["count"] == 6 and s["fraction_within_bound"] == s["claims"]["within_bound"]["fraction"]
@@ -222,8 +220,8 @@ def test_summary_and_figures(tmp_path):
 # -- on a LocalCluster ----------------------------------------------------------------------
 @pytest.mark.integration
 def test_same_metrics_whatever_the_workers_and_n(tmp_path, no_stray_workers):
-    a = run_sweep(_plan(samples=4), tmp_path / "w1", workers=1, plots=False)
-    b = run_sweep(_plan(samples=8), tmp_path / "w2", workers=2, plots=False)
+    a = sweep(_plan(samples=4), tmp_path / "w1", workers=1, plots=False)
+    b = sweep(_plan(samples=8), tmp_path / "w2", workers=2, plots=False)
     assert (a.workers, b.workers) == (1, 2)
     ra, rb = _by_key(_rows(tmp_path / "w1")), _by_key(_rows(tmp_path / "w2"))
     assert len(ra) == 4 and len(rb) == 8
@@ -237,20 +235,18 @@ def test_same_metrics_whatever_the_workers_and_n(tmp_path, no_stray_workers):
 @pytest.mark.integration
 def test_interrupted_sweep_resumes_with_exactly_n_rows(tmp_path, no_stray_workers):
     plan = _plan(samples=8)
-    stored = []
 
-    def interrupt(spec, outcome):  # Ctrl-C in the client after three committed rows
-        stored.append(spec.key)
-        if len(stored) == 3:
+    def interrupt(done, total, status):  # Ctrl-C in the client after three committed rows
+        if done == 3:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(plan, tmp_path, workers=2, on_row=interrupt, plots=False)
+        sweep(plan, tmp_path, workers=2, progress=interrupt, plots=False)
     no_stray_workers()  # the cluster did not outlive the interruption
     first = _by_key(_rows(tmp_path))
-    assert set(first) == set(stored)
+    assert len(first) == 3
 
-    report = run_sweep(plan, tmp_path, workers=2, plots=False)
+    report = sweep(plan, tmp_path, workers=2, plots=False)
     assert (report.computed, report.skipped) == (5, 3)
     rows = _rows(tmp_path)
     assert len(rows) == 8 and len({(r["sample_id"], r["path"], r["mass"]) for r in rows}) == 8
@@ -264,7 +260,7 @@ def test_interrupted_sweep_resumes_with_exactly_n_rows(tmp_path, no_stray_worker
 @pytest.mark.integration
 def test_failed_sample_is_stored_with_its_message_and_not_retried(tmp_path, no_stray_workers):
     plan = _plan(samples=4)
-    report = run_sweep(plan, tmp_path, workers=2, fault=Unstable(1), plots=False)
+    report = sweep(with_faults(plan, Unstable(1)), tmp_path, workers=2, plots=False)
     rows = _by_key(_rows(tmp_path))
     failed = rows[(1, "spline", 10.0, 0.5)]
     assert failed["status"] == "failed"
@@ -283,7 +279,7 @@ def test_a_dying_worker_has_its_sample_retried(tmp_path, no_stray_workers):
     sc = scenario_from_dict({"path": {"csv": "p.csv"}}, base_dir=tmp_path)
     plan = plan_sweep(sc, 3, 0.5, 7, engine="reference")
     marker = tmp_path / "killed"
-    report = run_sweep(plan, tmp_path / "out", workers=1, fault=ExitOnce(1, str(marker)), plots=False)
+    report = sweep(with_faults(plan, ExitOnce(1, str(marker))), tmp_path / "out", workers=1, plots=False)
     assert marker.exists(), "the fault did not kill the worker"
     rows = _rows(tmp_path / "out")
     assert [(r["path"], r["status"]) for r in rows] == [("csv:p.csv", "ok")] * 3, [r["error"] for r in rows]
@@ -295,12 +291,12 @@ def test_a_dying_worker_has_its_sample_retried(tmp_path, no_stray_workers):
 @pytest.mark.integration
 def test_a_row_that_keeps_killing_workers_is_lost_then_retried_by_the_next_run(tmp_path, no_stray_workers):
     plan = _plan(samples=2)
-    report = run_sweep(plan, tmp_path, workers=2, fault=ExitAlways(1), plots=False)
+    report = sweep(with_faults(plan, ExitAlways(1)), tmp_path, workers=2, plots=False)
     rows = _by_key(_rows(tmp_path))
     assert rows[(1, "spline", 10.0, 0.5)]["status"] == "lost"
     assert "KilledWorker" in rows[(1, "spline", 10.0, 0.5)]["error"]
     assert report.missing >= 1 and report.summary["lost_rows"][-1]["sample_id"] == 1
-    again = run_sweep(plan, tmp_path, workers=2, plots=False)  # the crash is gone: compute what is missing
+    again = sweep(plan, tmp_path, workers=2, plots=False)  # the crash is gone: compute what is missing
     assert again.computed == report.missing and again.missing == 0
     assert [r["status"] for r in _rows(tmp_path)] == ["ok", "ok"]
 
@@ -315,7 +311,7 @@ def test_sweep_on_an_existing_scheduler(tmp_path, no_stray_workers):
     plan = plan_sweep(scenario_from_dict({"path": {"csv": "p.csv"}}, base_dir=tmp_path), 3, 0.5, 7, engine="reference")
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
                       silence_logs=logging.CRITICAL) as cluster:
-        report = run_sweep(plan, tmp_path / "out", scheduler=cluster.scheduler_address, plots=False)
+        report = sweep(plan, tmp_path / "out", scheduler=cluster.scheduler_address, plots=False)
         with Client(cluster) as client:  # the shared cluster keeps no trace of the sweep
             assert not [n for n in client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.worker_plugins))
                         if n.startswith("pmarm-sweep-")]
@@ -324,11 +320,11 @@ def test_sweep_on_an_existing_scheduler(tmp_path, no_stray_workers):
 
 @pytest.mark.integration
 def test_harness_engine_ships_the_fmus_to_the_workers(tmp_path, no_stray_workers):
-    report = run_sweep(_plan(samples=2, engine="harness"), tmp_path / "h", workers=2, plots=False)
+    report = sweep(_plan(samples=2, engine="harness"), tmp_path / "h", workers=2, plots=False)
     rows = _by_key(_rows(tmp_path / "h"))
     assert [r["status"] for r in rows.values()] == ["ok", "ok"], [r["error"] for r in rows.values()]
     assert all(r["engine"] == "harness" and r["worker"].startswith("tcp://127.0.0.1:") for r in rows.values())
-    ref = _by_key(_rows_of(run_sweep(_plan(samples=2), tmp_path / "r", workers=0, plots=False)))
+    ref = _by_key(_rows_of(sweep(_plan(samples=2), tmp_path / "r", workers=0, plots=False)))
     for k, r in rows.items():
         for col in ("late_error_shoulder_rad", "late_error_elbow_rad", "pressure_min_kPa", "pressure_max_kPa"):
             assert r[col] == pytest.approx(ref[k][col], rel=1e-6, abs=1e-9), (k, col)

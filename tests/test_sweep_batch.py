@@ -28,10 +28,9 @@ from harness.errors import SweepError
 from harness.sweep import SWEEP_ENGINES
 from harness.sweep.analysis import check_failure
 from harness.sweep.chunks import CHECK_TOLERANCE_RAD, check_keys, make_chunks
-from harness.sweep.execute import run_sweep
 from harness.sweep.plan import draw_plant, plan_sweep
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
-from sweep_faults import ExitAlways, ExitOnce, Nudge, Unstable
+from sweep_faults import ExitAlways, ExitOnce, Nudge, Unstable, sweep, with_faults
 
 REPO = Path(__file__).resolve().parents[1]
 TOL = 1e-12
@@ -73,12 +72,12 @@ def test_batch_is_a_sweep_engine_and_its_store_is_another_sweeps(tmp_path):
     a, b = _plan().identity(), _plan(engine="reference").identity()
     assert a["engine"] == "batch" and b["engine"] == "reference" and a["format"] == "pmarm-sweep/2"
     assert _plan(spreads="0.2,0.4").identity()["spreads"] == [0.2, 0.4]
-    run_sweep(_plan(samples=2), tmp_path, workers=0, plots=False, check_every=0)
+    sweep(_plan(samples=2), tmp_path, workers=0, plots=False, check_every=0)
     for other, what in ((_plan(samples=2, engine="reference"), "engine 'batch', not 'reference'"),
                         (_plan(samples=2, spreads="0.5,0.6"), "spreads [0.5], not [0.5, 0.6]"),
                         (_plan(samples=2, seed=8), "seed 7, not 8")):
         with pytest.raises(SweepError, match=what.replace("[", r"\[").replace("]", r"\]")):
-            run_sweep(other, tmp_path, workers=0, plots=False, check_every=0)
+            sweep(other, tmp_path, workers=0, plots=False, check_every=0)
     assert len(_rows(tmp_path)) == 2
 
 
@@ -89,7 +88,7 @@ def test_a_store_of_format_1_is_refused(tmp_path):
         db.execute("INSERT INTO meta VALUES ('format', '\"pmarm-sweep/1\"')")
     db.close()
     with pytest.raises(SweepError, match=r"format 'pmarm-sweep/1', not 'pmarm-sweep/2'"):
-        run_sweep(_plan(samples=2), tmp_path, workers=0, plots=False, check_every=0)
+        sweep(_plan(samples=2), tmp_path, workers=0, plots=False, check_every=0)
 
 
 @pytest.mark.slow
@@ -97,8 +96,8 @@ def test_batch_and_reference_stores_of_one_seed_agree_row_by_row(tmp_path):
     """60 random plants of spread 0.9 at 10 and 20 kg (120 rows), sample 4 made to
     diverge in both sweeps; the batch sweep in chunks of 7 rows, cross-checked."""
     kw = dict(samples=60, spread=0.9, seed=21, masses="10,20")
-    ref = run_sweep(_plan(engine="reference", **kw), tmp_path / "r", workers=0, plots=False, fault=Unstable(4))
-    bat = run_sweep(_plan(**kw), tmp_path / "b", workers=0, plots=False, fault=Unstable(4), chunk=7, check_every=40)
+    ref = sweep(with_faults(_plan(engine="reference", **kw), Unstable(4)), tmp_path / "r", workers=0, plots=False)
+    bat = sweep(with_faults(_plan(**kw), Unstable(4)), tmp_path / "b", workers=0, plots=False, chunk=7, check_every=40)
     r, b = _by_key(_rows(tmp_path / "r")), _by_key(_rows(tmp_path / "b"))
     assert set(r) == set(b) and len(r) == 120 and ref.computed == bat.computed == 120
     failed = [k for k, row in r.items() if row["status"] == "failed"]
@@ -125,8 +124,8 @@ def test_batch_and_reference_stores_of_one_seed_agree_row_by_row(tmp_path):
 
 def test_a_diverging_sample_fails_alone_in_its_chunk(tmp_path):
     plan = _plan(samples=8, spread=0.5, seed=3)
-    run_sweep(plan, tmp_path / "clean", workers=0, plots=False, chunk=100, check_every=0)
-    run_sweep(plan, tmp_path / "bad", workers=0, plots=False, chunk=100, check_every=0, fault=Unstable(5))
+    sweep(plan, tmp_path / "clean", workers=0, plots=False, chunk=100, check_every=0)
+    sweep(with_faults(plan, Unstable(5)), tmp_path / "bad", workers=0, plots=False, chunk=100, check_every=0)
     clean, bad = _by_key(_rows(tmp_path / "clean")), _by_key(_rows(tmp_path / "bad"))
     assert [bad[k]["status"] for k in sorted(bad)] == ["ok"] * 5 + ["failed"] + ["ok"] * 2
     k5 = next(k for k in bad if k[0] == 5)
@@ -140,10 +139,10 @@ def test_a_diverging_sample_fails_alone_in_its_chunk(tmp_path):
 def test_each_chunk_is_committed_in_one_transaction(tmp_path):
     seen = []
 
-    def on_row(spec, outcome):
+    def progress(done, total, status):
         seen.append(_count(tmp_path / STORE_NAME))
 
-    report = run_sweep(_plan(samples=10), tmp_path, workers=0, plots=False, chunk=4, check_every=0, on_row=on_row)
+    report = sweep(_plan(samples=10), tmp_path, workers=0, plots=False, chunk=4, check_every=0, progress=progress)
     assert report.computed == 10
     assert seen == [4] * 4 + [8] * 4 + [10] * 2  # every row of a chunk is visible with its first
     with SweepStore(tmp_path / "other.sqlite") as store:
@@ -175,7 +174,7 @@ def test_rows_are_chunked_by_path_and_the_checks_are_every_kth_row():
 def test_a_mismatching_cross_check_fails_the_sweep_with_exit_1_naming_the_sample(tmp_path):
     """The check run of sample 0 gets a plant off by 1e-6 in one coefficient."""
     args = ["--samples", "6", "--seed", "7", "--engine", "batch", "--workers", "0", "--no-plots", "--out", str(tmp_path)]
-    report = run_sweep(_plan(), tmp_path, workers=0, plots=False, check_fault=Nudge(0))
+    report = sweep(with_faults(_plan(), checks=Nudge(0)), tmp_path, workers=0, plots=False)
     check = report.summary["check"]
     assert check["rows"] == 3 and check["mismatched"] == 1
     assert check["mismatches"][0]["sample_id"] == 0 and check["mismatches"][0]["delta_rad"] > CHECK_TOLERANCE_RAD
@@ -204,7 +203,7 @@ def _wilson(k: int, n: int) -> tuple[float, float]:
 @pytest.mark.slow
 def test_the_spreads_grid_summary_is_the_direct_computation(tmp_path):
     plan = _plan(samples=40, seed=11, masses="10,20", spreads="0.3,0.9")
-    report = run_sweep(plan, tmp_path, workers=0, chunk=50, check_every=0)
+    report = sweep(plan, tmp_path, workers=0, chunk=50, check_every=0)
     rows = _rows(tmp_path)
     assert len(rows) == 160
     for r in rows[::17]:  # sample i at spread s is draw_plant(seed, i, s)
@@ -319,8 +318,8 @@ def test_batch_chunks_on_an_existing_scheduler_ship_the_path_csv_and_the_fmus(tm
     plan = plan_sweep(scenario_from_dict({"path": {"csv": "p.csv"}}, base_dir=tmp_path), 10, 0.6, 7, engine="batch")
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
                       silence_logs=logging.CRITICAL) as cluster:
-        report = run_sweep(plan, tmp_path / "d", scheduler=cluster.scheduler_address, plots=False, chunk=4, check_every=2)
-    local = run_sweep(plan, tmp_path / "l", workers=0, plots=False, chunk=4, check_every=2)
+        report = sweep(plan, tmp_path / "d", scheduler=cluster.scheduler_address, plots=False, chunk=4, check_every=2)
+    local = sweep(plan, tmp_path / "l", workers=0, plots=False, chunk=4, check_every=2)
     assert report.workers == 2 and report.summary["completed"] == local.summary["completed"] == 10
     assert report.summary["check"]["rows"] == 5 and report.summary["check"]["mismatched"] == 0
     d, lo = _by_key(_rows(tmp_path / "d")), _by_key(_rows(tmp_path / "l"))
@@ -333,13 +332,13 @@ def test_batch_chunks_on_an_existing_scheduler_ship_the_path_csv_and_the_fmus(tm
 
 
 def test_the_study_report_ranks_the_paper_sets_within_the_drawn_plants(tmp_path):
-    """harness.batch.study over a small grid: Table I's deviations, the headline from the
+    """harness.sweep.study over a small grid: Table I's deviations, the headline from the
     map, and each set's rank recomputed from the store's rows."""
-    from harness.batch.study import deviations, write_study
+    from harness.sweep.study import deviations, write_study
     from pmarm_models.muscle import IDEAL, TABLE_I
 
     plan = _plan(samples=30, seed=4, masses="10,20", spreads="0.3,0.5")
-    run_sweep(plan, tmp_path / "out", workers=0, chunk=40, check_every=0, plots=True)
+    sweep(plan, tmp_path / "out", workers=0, chunk=40, check_every=0, plots=True)
     study = write_study(tmp_path / "out", tmp_path / "docs", wall_s=1.5)
     assert json.loads((tmp_path / "docs" / "map.json").read_text()) == json.loads(json.dumps(study))
     assert (tmp_path / "docs" / "map_spline.png").exists() and study["wall_s"] == 1.5
@@ -366,13 +365,13 @@ def test_a_chunk_that_kills_its_workers_is_lost_alone_then_computed_by_the_next_
     runs it: its 3 rows are stored as lost, the other chunks' rows as ok, and the next run
     computes exactly the lost rows."""
     plan = _plan(samples=9)
-    report = run_sweep(plan, tmp_path, workers=2, fault=ExitAlways(4), plots=False, chunk=3, check_every=0)
+    report = sweep(with_faults(plan, ExitAlways(4)), tmp_path, workers=2, plots=False, chunk=3, check_every=0)
     rows = _by_key(_rows(tmp_path))
     lost = sorted(k[0] for k, r in rows.items() if r["status"] == "lost")
     assert lost == [3, 4, 5] and all("KilledWorker" in rows[k]["error"] for k in rows if k[0] in lost)
     assert all(r["status"] == "ok" for k, r in rows.items() if k[0] not in lost)
     assert report.missing == 3
-    again = run_sweep(plan, tmp_path, workers=2, plots=False, chunk=3, check_every=0)
+    again = sweep(plan, tmp_path, workers=2, plots=False, chunk=3, check_every=0)
     assert (again.computed, again.skipped, again.missing) == (3, 6, 0)
     assert [r["status"] for r in _rows(tmp_path)] == ["ok"] * 9
 
@@ -380,7 +379,7 @@ def test_a_chunk_that_kills_its_workers_is_lost_alone_then_computed_by_the_next_
 @pytest.mark.integration
 def test_a_chunk_whose_worker_died_once_is_retried_whole(tmp_path):
     marker = tmp_path / "killed"
-    report = run_sweep(_plan(samples=6), tmp_path / "out", workers=1, fault=ExitOnce(2, str(marker)), plots=False,
-                       chunk=3, check_every=0)
+    report = sweep(with_faults(_plan(samples=6), ExitOnce(2, str(marker))), tmp_path / "out", workers=1, plots=False,
+                   chunk=3, check_every=0)
     assert marker.exists(), "the fault did not kill the worker"
     assert report.summary["missing"] == 0 and [r["status"] for r in _rows(tmp_path / "out")] == ["ok"] * 6

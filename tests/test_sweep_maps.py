@@ -1,4 +1,4 @@
-"""Robustness maps (harness.batch.maps, map_plots) against direct computations.
+"""Robustness maps (harness.sweep.maps, map_plots) against direct computations.
 
 Wilson intervals against scipy.stats.binomtest(...).proportion_ci("wilson"); cell
 fractions recounted here from the rows; quantiles against the standard library's
@@ -15,8 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import binomtest
 
-from harness.batch.map_plots import grid, save_map_figures
-from harness.batch.maps import Z95, empirical_rank, largest_spread_keeping, map_cells, wilson_interval
+from harness.sweep.map_plots import grid, save_map_figures
+from harness.sweep.maps import Z95, empirical_rank, largest_spread_keeping, map_cells, wilson_interval
 
 
 @settings(max_examples=200, deadline=None)
@@ -137,10 +137,10 @@ def test_map_figures_and_grid(tmp_path):
 def test_a_map_of_batch_rows():
     """Batch chunks of 24 plants at spreads 0.1 and 0.9, 10 kg: every plant of ±10 %
     keeps the bound, not every plant of ±90 %."""
-    from harness.batch import outcome_rows, run_chunk
+    from harness.batch import run_chunk
     from harness.scenario import scenario_from_dict
     from harness.sweep.plan import draw_plant
-    from harness.sweep.store import COEFFICIENT_COLUMNS
+    from harness.sweep.store import COEFFICIENT_COLUMNS, outcome_rows
 
     sc = scenario_from_dict({})
     rows = []

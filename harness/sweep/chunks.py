@@ -23,9 +23,10 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
-from .plan import RowSpec, SweepPlan, Task
+if TYPE_CHECKING:  # the command line reads the defaults below without numpy or the scenario
+    from .plan import RowSpec, SweepPlan, Task
 
 __all__ = [
     "DEFAULT_CHUNK",
