@@ -15,31 +15,17 @@ from pathlib import Path
 
 from .errors import RunStopped
 from .results import RUN_FIGURES, Result, summarize, write_json
+from .writable import check_out_dir
 
 __all__ = ["RUN_FILES", "check_out_dir", "run_ssp", "write_run"]
 
 RUN_FILES = ("results.csv", "summary.json", *RUN_FIGURES)  # what a run owns in OUT
 
 
-def check_out_dir(out: Path) -> None:
-    """UserError unless ``out`` is be a folder we can write (checked before a run)."""
-    import os
-
-    from .errors import UserError
-
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a folder")
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise UserError(f"--out {out}: {probe} is not a writable folder")
-
 _log = logging.getLogger("pmarm.run")
 
 
-def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int = 1):
+def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int = 1, max_steps: int | None = None):
     """(result, loop, described) of the SSP's system run by ``engine``.
 
     Everything comes from the SSP: the units' start values (the closed loop, for the
@@ -47,7 +33,9 @@ def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int
     coupling our master uses and the summary's transient window. ``harness`` runs it with
     our master; ``libcosim`` and ``ecos`` run the file itself (their ``run_ssp``), and every
     output of the three units is in the result as with a scenario
-    (:func:`harness.paper.with_all_outputs`). The reference engine runs no SSPs.
+    (:func:`harness.paper.with_all_outputs`). The reference engine runs no SSPs. A system
+    whose plant would take more than ``max_steps`` RK4 steps (default
+    :data:`harness.scenario.MAX_STEPS`) is refused before it runs.
     """
     from .engines import CAPABILITIES, capabilities, engine_module
     from .engines.harness import run_system
@@ -66,14 +54,16 @@ def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int
     if not Path(ssp).is_dir():
         check_archive(ssp, SSD_NAME, error=SspError)  # a file that is no SSP: a user error before anything runs
     settings = read_pmarm_experiment(ssp)
+    given, ssp = str(ssp), Path(ssp).resolve()  # the foreign engines run it from their own folder
     with tempfile.TemporaryDirectory(prefix="pmarm-ssp-") as tmp:
         system = read_ssp(ssp, Path(tmp))
         loop = loop_from_system(system, Path(tmp), **settings)
+        _check_ssp_work(system, loop, ssp, max_steps)
         if caps.in_process:
             try:
                 result = run_system(system, loop.experiment.coupling, progress=progress, record_every=record_every)
             except Interrupted as exc:
-                exc.loop, exc.described = loop, {"ssp": str(ssp)}  # for the caller's partial results
+                exc.loop, exc.described = loop, {"ssp": given}  # for the caller's partial results
                 raise
         else:
             if loop.experiment.coupling not in caps.couplings:
@@ -89,7 +79,18 @@ def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int
     bad = first_non_finite(result) if result.error is None else None
     if bad is not None:  # an engine that ignores a failed or diverging unit (Ecos does)
         result = dataclasses.replace(result, error=bad)
-    return result, loop, {"ssp": str(ssp)}
+    return result, loop, {"ssp": given}
+
+
+def _check_ssp_work(system, loop, ssp: Path, max_steps: int | None) -> None:
+    """ScenarioError when the SSP's plant would take more than ``max_steps`` RK4 steps."""
+    from fmus import parameters as fp
+
+    from .scenario import MAX_STEPS, check_work
+
+    plant = {**fp.defaults(fp.PLANT_PARAMETERS), **system.component("plant").start_values}
+    check_work(loop.experiment, MAX_STEPS if max_steps is None else max_steps, float(plant["max_internal_step"]),
+               origin=f"--ssp {ssp.name}")
 
 
 def write_run(result: Result, loop, described: dict, title: str, out: Path, plots: bool,

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import stat
 import tomllib
 import typing
 from pathlib import Path
@@ -38,20 +39,21 @@ from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficien
 from pmarm_models.paths import PATH_KINDS, DesiredPath, OffsetPath, make_path
 
 from fmus.path_csv import read_path_csv
-from pmarm_models.plant import PlantModel
+from pmarm_models.plant import MAX_INTERNAL_STEP, PlantModel, rk4_substeps
 from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
 
 from .engines import ENGINES
 from .errors import ScenarioError
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "scenario_from_dict"]
+__all__ = ["ScenarioError", "Scenario", "load_scenario", "scenario_from_dict", "check_work", "MAX_STEPS"]
 
 _ARM = ArmParameters()
 _COEFFICIENT_NAMES = tuple(f.name for f in dataclasses.fields(MuscleCoefficients) if f.name != "length_unit")
 # strict: a Boolean or a string where a number is expected is an error (TOML true is not 1 kg);
 # no inf/nan (TOML allows them)
 _STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+MAX_TEXT_BYTES = 64 << 20  # the largest scenario or path CSV read (a device or a huge file is refused unread)
 MAX_STEPS = 1_000_000  # default limit of RK4 steps in one run (communication steps × substeps)
 
 
@@ -185,7 +187,9 @@ class Scenario(BaseModel):
         if self.path.csv and self.path.kind:
             raise ScenarioError("[path]: give either kind or csv, not both")
         if self.path.csv:
-            return read_path_csv(Path(self.base_dir) / self.path.csv)
+            csv = Path(self.base_dir) / self.path.csv
+            _check_text_file(csv, "sampled path")
+            return read_path_csv(csv)
         return make_path(self.path.kind or "spline")
 
     def closed_loop(self) -> ClosedLoop:
@@ -216,7 +220,8 @@ class Scenario(BaseModel):
             for key in ("engine", "record_interval", "max_steps"):
                 e.pop(key, None)
             exp = Experiment(**e)
-            _check_work(exp, self.experiment.max_steps)
+            check_work(exp, self.experiment.max_steps)
+            _check_offset(self.path.time_offset, exp)
             path = self.model_path()
             if self.path.time_offset:
                 path = OffsetPath(path, self.path.time_offset)
@@ -252,16 +257,33 @@ def _check_nominal(nominal: NominalPressures, theta_eq: tuple[float, float]) -> 
             )
 
 
-def _check_work(exp: Experiment, max_steps: int) -> None:
-    """Refuse a run whose RK4 steps (communication steps × substeps) exceed ``max_steps``."""
+def check_work(exp: Experiment, max_steps: int = MAX_STEPS, max_internal_step: float = MAX_INTERNAL_STEP,
+               origin: str = "experiment") -> None:
+    """Refuse a run whose RK4 steps exceed ``max_steps``: the communication steps × the RK4
+    steps the plant takes in each (``substeps``, or more so that none is longer than
+    ``max_internal_step``: pmarm_models.plant.rk4_substeps); and a transient that leaves
+    no step to evaluate."""
     if max_steps < 1:
-        raise ScenarioError(f"experiment.max_steps must be >= 1, got {max_steps}")
-    work = exp.n_steps * exp.substeps
+        raise ScenarioError(f"{origin}.max_steps must be >= 1, got {max_steps}")
+    if not exp.transient < exp.stop_time:
+        raise ScenarioError(f"{origin}.transient = {exp.transient:g} s is not shorter than stop_time = "
+                            f"{exp.stop_time:g} s: no step would be evaluated")
+    per_step = rk4_substeps(exp.step, exp.substeps, max_internal_step)
+    work = exp.n_steps * per_step
     if work > max_steps:
         raise ScenarioError(
-            f"experiment: {exp.n_steps} steps × {exp.substeps} substeps = {work:.3g} RK4 steps exceed the limit of "
+            f"{origin}: {exp.n_steps} steps × {per_step} RK4 steps each = {work:.3g} RK4 steps exceed the limit of "
             f"{max_steps} (raise it with --max-steps or [experiment] max_steps)"
         )
+
+
+def _check_offset(offset: float, exp: Experiment) -> None:
+    """A path time offset that still resolves the communication step (t + offset ≠ t + offset + h)."""
+    for t in (exp.start_time, exp.stop_time):
+        shifted = t + offset
+        if not math.isfinite(shifted) or abs((shifted + exp.step) - shifted - exp.step) > 1e-6 * exp.step:
+            raise ScenarioError(f"[path] time_offset = {offset:g} s: the path's time t + time_offset no longer "
+                                f"resolves the step {exp.step:g} s")
 
 
 def _format_validation(exc: ValidationError, origin: str) -> str:
@@ -283,7 +305,21 @@ def scenario_from_dict(data: dict, origin: str = "scenario", base_dir: Path | st
     return sc
 
 
+def _check_text_file(path: Path, what: str) -> None:
+    """ScenarioError for a path that is no regular file of at most MAX_TEXT_BYTES (a device,
+    a FIFO, a huge file): refused before it is read. A missing file is left to the reader."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return
+    if not stat.S_ISREG(st.st_mode):
+        raise ScenarioError(f"{what} {path}: not a regular file")
+    if st.st_size > MAX_TEXT_BYTES:
+        raise ScenarioError(f"{what} {path}: {st.st_size} bytes, more than the limit of {MAX_TEXT_BYTES}")
+
+
 def _read_toml(path: Path) -> dict:
+    _check_text_file(path, "scenario")
     try:
         text = Path(path).read_text()
     except OSError as exc:

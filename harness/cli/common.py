@@ -141,6 +141,9 @@ class Output:
         stderr.setFormatter(_Format())
         self._handlers.append(stderr)
         if log_file is not None:
+            from ..writable import check_out_file
+
+            check_out_file(log_file, "--log-file")
             file = _FileHandler(log_file, mode="w", encoding="utf-8", delay=True)
             file.setLevel(level)
             file.setFormatter(_Format(wall_time=True))

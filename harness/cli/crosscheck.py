@@ -27,8 +27,11 @@ def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, keep_wor
     from ..crosscheck import plan, run_crosscheck, write_report
     from ..errors import CrosscheckError
 
+    from ..writable import check_out_dir
+
     if out.exists() and not out.is_dir():
         raise CrosscheckError(f"--out {out} is not a folder")
+    check_out_dir(out)
     p = plan(scenarios, examples, paper, hosts=hosts, fmu_dir=fmu_dir, tolerance=tolerance)
 
     def show(check) -> None:

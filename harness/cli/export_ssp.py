@@ -21,9 +21,11 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     from ..fmu_cache import ensure_fmus
     from ..paper import paper_system
     from ..ssp import write_ssp
+    from ..writable import check_out_file
 
     sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling,
                                max_steps=max_steps)
+    check_out_file(out, "--out")
     csv_path = sc.path_csv_file
     fmus = ensure_fmus(fmu_dir, path_csv=csv_path)
     loop = sc.closed_loop()

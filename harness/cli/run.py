@@ -30,7 +30,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     loop = described = None  # an SSP's loop is known once it is read
     with Output(log_level, log_file, quiet, progress) as output:
         if ssp is not None:
-            _refuse_with_ssp({**flags, "fmu_dir": fmu_dir})
+            _refuse_with_ssp({**{k: v for k, v in flags.items() if k != "max_steps"}, "fmu_dir": fmu_dir})
             sc = None
         else:
             sc = scenario_from_options(**flags, engine=engine)
@@ -39,7 +39,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
         cb, close = output.progress_bar("run")
         try:
             if sc is None:
-                result, loop, described = run_ssp(ssp, engine or "harness", cb)
+                result, loop, described = run_ssp(ssp, engine or "harness", cb, max_steps=max_steps)
                 label = f"{ssp.name}, m = {loop.plant.arm.m1:g} kg"
             else:
                 result = run_scenario(sc, fmu_dir=fmu_dir, progress=cb)

@@ -68,15 +68,17 @@ def format_value(vtype: str, value: Any, where: str) -> str:
     raise SspError(f"{where}: variables of type {vtype} are not supported in SSP export")
 
 
-def parse_value(vtype: str, text: str) -> float | int | bool | str:
-    if vtype == "Real":
-        return float(text)
-    if vtype == "Integer":
-        return int(text)
+def parse_value(vtype: str, text: str | None, what: str = "value") -> float | int | bool | str:
+    """The value of an ssv typed element (``what`` names it in the SspError of a bad one)."""
+    if vtype in ("Real", "Integer"):
+        try:
+            return float(text) if vtype == "Real" else int(text)
+        except (TypeError, ValueError):
+            raise SspError(f"{what}: {text!r} is not an xs:{'double' if vtype == 'Real' else 'int'}") from None
     if vtype == "Boolean":
-        t = text.strip().lower()
+        t = (text or "").strip().lower()
         if t not in ("true", "false", "1", "0"):
-            raise SspError(f"bad xs:boolean {text!r}")
+            raise SspError(f"{what}: bad xs:boolean {text!r}")
         return t in ("true", "1")
     if vtype == "String":
         return text

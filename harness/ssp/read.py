@@ -59,16 +59,19 @@ def _experiment(root) -> ExperimentSetup:
     de = root.find(q(NS_SSD, "DefaultExperiment"))
     if de is None:
         return default
-    start = float(de.get("startTime", default.start_time))
-    stop = float(de.get("stopTime", default.stop_time))
+    start = parse_value("Real", de.get("startTime", default.start_time), "DefaultExperiment startTime")
+    stop = parse_value("Real", de.get("stopTime", default.stop_time), "DefaultExperiment stopTime")
     step = default.step
     for ann in de.iterfind(f"{q(NS_SSD, 'Annotations')}/{q(NS_SSC, 'Annotation')}"):
         if ann.get("type") != OSP_ANNOTATION_TYPE:
             continue
         fs = ann.find(f"{q(NS_OSP, 'Algorithm')}/{q(NS_OSP, 'FixedStepAlgorithm')}")
         if fs is not None and fs.get("baseStepSize") is not None:
-            step = float(fs.get("baseStepSize"))
-    return ExperimentSetup(start_time=start, stop_time=stop, step=step)
+            step = parse_value("Real", fs.get("baseStepSize"), "FixedStepAlgorithm baseStepSize")
+    try:
+        return ExperimentSetup(start_time=start, stop_time=stop, step=step)
+    except ValueError as exc:
+        raise SspError(f"DefaultExperiment: {exc}") from None
 
 
 def read_pmarm_experiment(path: Path) -> dict[str, str | float]:
@@ -232,7 +235,10 @@ def _components(system, base: Path) -> tuple[Component, ...]:
                 if len(typed) != 1:
                     raise SspError(f"{name}: parameter {p.get('name')!r} has no single type element")
                 vtype = etree.QName(typed[0]).localname
-                start_values[prefix + p.get("name")] = parse_value(vtype, typed[0].get("value"))
+                start_values[prefix + p.get("name")] = parse_value(
+                    vtype, typed[0].get("value"), f"{name}: parameter {p.get('name')!r}")
+        if any(c.name == name for c in components):
+            raise SspError(f"component name {name!r} is given twice (instance names must be unique)")
         components.append(Component(name=name, fmu=fmu, start_values=start_values))
     return tuple(components)
 

@@ -28,7 +28,7 @@ from itertools import islice
 from pathlib import Path
 from typing import Callable
 
-from ..errors import StoreMismatch, SweepError
+from ..errors import RunStopped, StoreMismatch, SweepError
 from . import sweep_engine
 from .analysis import analyze, write_outputs
 from .chunks import DEFAULT_CHECK_EVERY, DEFAULT_CHUNK
@@ -113,6 +113,7 @@ def run_sweep(plan: SweepPlan, executor, options: SweepOptions) -> SweepReport:
         todo = [s for s in plan.rows() if s.key not in finished]
         report.skipped = plan.n_rows - len(todo)
         if todo:
+            store.check_writable()
             check_every = options.check_every if sweep_engine(plan.engine).checked_by else 0
             units = units_of(plan, todo, options.chunk, check_every)
 
@@ -127,7 +128,11 @@ def run_sweep(plan: SweepPlan, executor, options: SweepOptions) -> SweepReport:
             _execute(executor, plan, units, files, report, done)
         rows = store.rows(plan.keys())
     report.summary = analyze(rows, plan)
-    write_outputs(options.out, report.summary, rows, plan, options.plots)
+    try:
+        write_outputs(options.out, report.summary, rows, plan, options.plots)
+    except OSError as exc:  # a full disk: the rows are committed, the summary is not
+        raise RunStopped(f"{options.out}: cannot write the summary ({exc.strerror or exc}); the rows are kept in "
+                         f"{options.out / STORE_NAME}") from None
     return report
 
 

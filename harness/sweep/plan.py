@@ -43,6 +43,8 @@ from .store import COEFFICIENT_COLUMNS, FORMAT
 __all__ = ["SWEEP_ENGINES", "PATH_CSV", "RowSpec", "Faults", "Task", "SweepPlan", "draw_plant", "plan_sweep", "row_loop"]
 
 PATH_CSV = "path.csv"  # the scenario's path samples, as unpacked on a worker
+MAX_ROWS = 1_000_000  # the most rows one sweep plans (samples × paths × masses × spreads)
+MAX_SEED = 2**63 - 1  # the store keeps the seed as an SQLite INTEGER
 
 
 def draw_plant(seed: int, sample_id: int, spread: float) -> dict[str, float]:
@@ -271,8 +273,8 @@ def plan_sweep(
     spread_values = _parse_spreads(spreads) if spreads is not None else [spread]
     if spreads is None and not (isinstance(spread, (int, float)) and 0.0 < spread < 1.0):
         raise SweepError(f"--spread must lie in (0, 1) (a fraction of each nominal coefficient), got {spread!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise SweepError(f"--seed must be a whole number >= 0, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise SweepError(f"--seed must be a whole number in [0, 2**63 - 1], got {seed!r}")
     engine = engine or scenario.engine
     if engine not in SWEEP_ENGINES:
         raise SweepError(f"a sweep runs on the engine {', '.join(SWEEP_ENGINES[:-1])} or {SWEEP_ENGINES[-1]}, got {engine!r}")
@@ -295,6 +297,7 @@ def plan_sweep(
         if bad:
             raise SweepError(f"unknown path {bad[0]!r} in --paths: expected {', '.join(PATH_KINDS)}")
     path_list = list(dict.fromkeys(path_list))
+    _refuse_too_many_rows(samples, len(spread_values), len(path_list), masses)
     loops = _path_loops(scenario, path_list, csv_label)
     mass_values = _parse_masses(masses, loops[path_list[0]])
     plan = SweepPlan(
@@ -320,6 +323,15 @@ def plan_sweep(
                 raise SweepError(f"sweep ({p}, {m:g} kg): {exc}") from None
         _refuse_certain_failure(p, loops[p])  # the path and the window are the same for every mass
     return plan
+
+
+def _refuse_too_many_rows(samples: int, n_spreads: int, n_paths: int, masses) -> None:
+    """SweepError for a grid of more than MAX_ROWS rows, before anything is built or written."""
+    n_masses = len(_parse_list(masses, "--masses") or [None])
+    rows = samples * n_spreads * n_paths * n_masses
+    if rows > MAX_ROWS:
+        raise SweepError(f"--samples {samples}: {rows} rows ({samples} samples × {n_spreads} spread(s) × {n_paths} "
+                         f"path(s) × {n_masses} mass(es)) exceed the limit of {MAX_ROWS} rows per sweep")
 
 
 def _refuse_certain_failure(path_label: str, loop) -> None:

@@ -40,7 +40,7 @@ from typing import Iterable, Iterator, Mapping, Sequence
 from pmarm_models.muscle import IDEAL
 from pmarm_models.actuation import JOINTS
 
-from ..errors import StoreMismatch, SweepError
+from ..errors import RunStopped, StoreMismatch, SweepError
 from .lock import StoreLock
 
 __all__ = [
@@ -54,6 +54,7 @@ __all__ = [
     "STATUSES",
     "KEY_COLUMNS",
     "StoreMismatch",
+    "StoreWriteError",
     "SweepStore",
     "owned_store",
     "remove_store",
@@ -97,6 +98,14 @@ _COLUMNS = (
 )
 KEY_COLUMNS = ("sample_id", "path", "mass", "spread")
 COLUMN_NAMES = tuple(n for n, _ in _COLUMNS)
+
+
+class _Probed(Exception):
+    """Rolls back a probing write."""
+
+
+class StoreWriteError(RunStopped):
+    """Rows could not be committed during a sweep (a full disk); the earlier rows are kept."""
 
 
 def remove_store(path: Path) -> None:
@@ -195,6 +204,18 @@ class SweepStore:
                     f"{self.path} was made by another sweep ({what}): use the same parameters to resume, or another --out"
                 )
 
+    def check_writable(self) -> None:
+        """SweepError when rows cannot be stored (a read-only file or folder), found by a
+        write that is rolled back."""
+        try:
+            with self._db:
+                self._db.execute("DELETE FROM meta WHERE 0")
+                raise _Probed
+        except _Probed:
+            return
+        except sqlite3.OperationalError as exc:
+            raise SweepError(f"{self.path}: rows cannot be stored ({exc}); give another --out") from None
+
     # -- rows ----------------------------------------------------------------------
     def put(self, row: Mapping) -> None:
         """Insert or replace one row and commit it (``finished_at`` is set now)."""
@@ -215,8 +236,11 @@ class SweepStore:
             if unknown:
                 raise KeyError(f"unknown sample column(s): {', '.join(sorted(unknown))}")
         sql = f"INSERT OR REPLACE INTO samples ({', '.join(names)}) VALUES ({', '.join('?' * len(names))})"
-        with self._db:
-            self._db.executemany(sql, [[values.get(n) for n in names] for values in rows])
+        try:
+            with self._db:
+                self._db.executemany(sql, [[values.get(n) for n in names] for values in rows])
+        except sqlite3.OperationalError as exc:  # a full disk, a store made read-only meanwhile
+            raise StoreWriteError(f"{self.path}: cannot store rows ({exc}); the committed rows are kept") from None
 
     def finished_keys(self, statuses: tuple[str, ...] = FINAL_STATUSES) -> set[tuple[int, str, float, float]]:
         """(sample_id, path, mass, spread) of the rows whose status is one of ``statuses``
