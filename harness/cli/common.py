@@ -163,6 +163,11 @@ class Output:
             h.close()
         self._logger.setLevel(self._old_level)
 
+    def note(self, message: str) -> None:
+        """A note or warning line on stderr (not with --quiet)."""
+        if not self.quiet:
+            click.echo(message, err=True)
+
     def echo(self, message: str) -> None:
         """A result line on stdout (not with --quiet)."""
         if not self.quiet:

@@ -13,6 +13,7 @@ from ..sweep import DEFAULT_SAMPLES, DEFAULT_SPREAD, SWEEP_ENGINES
 from ..sweep.chunks import CHECK_TOLERANCE_RAD, DEFAULT_CHECK_EVERY, DEFAULT_CHUNK
 from ..sweep.cluster import CONNECT_TIMEOUT_S
 from ..sweep.store import JOINTS, STORE_NAME
+from .common import Output, output_options
 
 
 @contextmanager
@@ -32,7 +33,7 @@ def _sigterm_as_interrupt():
         signal.signal(signal.SIGTERM, previous)
 
 
-def _echo_summary(out: Path, summary: dict) -> None:
+def _echo_summary(out: Path, summary: dict, echo=click.echo) -> None:
     f = summary["fraction_within_bound"]
     late = summary["late_error_rad"]
     line = (
@@ -41,21 +42,21 @@ def _echo_summary(out: Path, summary: dict) -> None:
     )
     if late["shoulder"]:
         line += f", worst late error shoulder {late['shoulder']['max']:.4f} rad, elbow {late['elbow']['max']:.4f} rad"
-    click.echo(line)
+    echo(line)
     check = summary.get("check")
     if check and check["rows"]:
         worst = "n/a (an engine failed alone)" if check["worst_delta_rad"] is None else f"{check['worst_delta_rad']:.3g} rad"
-        click.echo(f"  cross-check over the FMUs: {check['rows']} row(s), worst |Δ| of the late errors {worst}")
+        echo(f"  cross-check over the FMUs: {check['rows']} row(s), worst |Δ| of the late errors {worst}")
     if summary["failures"]:
         first = summary["failures"][0]
-        click.echo(f"  {summary['failed']} failed, e.g. sample {first['sample_id']} ({first['path']}, {first['mass_kg']:g} kg): {first['error']}")
+        echo(f"  {summary['failed']} failed, e.g. sample {first['sample_id']} ({first['path']}, {first['mass_kg']:g} kg): {first['error']}")
     sens = summary.get("sensitivity")
     if sens:
         for joint in JOINTS:
             top = ", ".join(
                 f"{d['coefficient']} ({d['rho']:+.2f})" for d in sens[joint][:3] if d["rho"] is not None
             )
-            click.echo(f"  {joint} late error, most influential: {top}")
+            echo(f"  {joint} late error, most influential: {top}")
 
 
 class _Progress:
@@ -92,7 +93,7 @@ class _Progress:
 @click.option("--workers", type=int, help="LocalCluster worker processes (default: the core count; 0: in this process, without Dask).")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on an existing Dask scheduler, e.g. tcp://HOST:8786.")
 @click.option("--timeout", type=click.FloatRange(min=0, min_open=True), default=CONNECT_TIMEOUT_S, show_default=True,
-              help="Seconds to wait for the scheduler's answer and for its first worker.")
+              help="Seconds to wait for the scheduler's answer and for its first worker; a sweep without any worker for this long stops.")
 @click.option("--engine", type=click.Choice(SWEEP_ENGINES),
               help="Who runs each sample (default: the scenario's, else harness); batch: a chunk of samples at once (numpy).")
 @click.option("--chunk", type=int, default=DEFAULT_CHUNK, show_default=True, help="Batch engine: rows per chunk (one task, one commit).")
@@ -103,8 +104,9 @@ class _Progress:
 @click.option("--retry-failed", is_flag=True, help="Compute the rows stored as failed again.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/sweep"), show_default=True)
+@output_options
 def command(scenario, samples, spread, spreads, seed, paths, masses, workers, scheduler, timeout, engine, chunk, check_every,
-            fmu_dir, retry_failed, no_plots, out) -> None:
+            fmu_dir, retry_failed, no_plots, out, log_level, log_file, quiet, progress) -> None:
     """Robustness sweep: random plants around the ideal muscle, each a full co-simulation
     (harness, reference) or a chunk of them at once (batch, cross-checked over the FMUs).
 
@@ -112,27 +114,36 @@ def command(scenario, samples, spread, spreads, seed, paths, masses, workers, sc
     interrupted sweep. Ends with OUT/summary.json (with the map over path × mass ×
     spread) and figures.
     """
+    with Output(log_level, log_file, quiet, progress) as output:
+        _sweep(output, scenario, samples, spread, spreads, seed, paths, masses, workers, scheduler, timeout, engine, chunk,
+               check_every, fmu_dir, retry_failed, no_plots, out)
+
+
+def _sweep(output, scenario, samples, spread, spreads, seed, paths, masses, workers, scheduler, timeout, engine, chunk,
+           check_every, fmu_dir, retry_failed, no_plots, out) -> None:
     from ..errors import RunStopped, SweepError
     from ..scenario import load_scenario
     from ..sweep.analysis import SUMMARY_NAME, check_failure
     from ..sweep.execute import SweepOptions, run_sweep
     from ..sweep.executors import cap_workers, executor_for
     from ..sweep.plan import plan_sweep
+    from ..writable import check_out_dir
 
-    progress = _Progress(enabled=True)
+    progress = _Progress(enabled=output.progress)
     try:
         if spread is not None and spreads is not None:
             raise SweepError("give either --spread or --spreads, not both")
         sc = load_scenario(scenario)
         if sc.shoulder.set != "ideal" or sc.elbow.set != "ideal":
-            click.echo("note: the sweep draws the plant around the ideal coefficients; [shoulder]/[elbow] are ignored", err=True)
+            output.note("note: the sweep draws the plant around the ideal coefficients; [shoulder]/[elbow] are ignored")
         plan = plan_sweep(sc, samples, DEFAULT_SPREAD if spread is None else spread, seed, paths, masses, engine, spreads)
+        check_out_dir(out)
         options = SweepOptions(out, fmu_dir=fmu_dir, progress=progress, plots=not no_plots, retry_failed=retry_failed,
                                chunk=chunk, check_every=check_every)
         workers, note = cap_workers(workers)
         executor = executor_for(workers, scheduler, timeout)
         if note:
-            click.echo(f"warning: {note}", err=True)
+            output.note(f"warning: {note}")
         with _sigterm_as_interrupt():
             report = run_sweep(plan, executor, options)
     except KeyboardInterrupt:
@@ -140,7 +151,7 @@ def command(scenario, samples, spread, spreads, seed, paths, masses, workers, sc
         raise SystemExit(130) from None
     finally:
         progress.close()
-    _echo_summary(out, report.summary)
+    _echo_summary(out, report.summary, output.echo)
     failed_check = check_failure(report.summary)
     if failed_check:
         raise RunStopped(f"{failed_check} (see check in {out / SUMMARY_NAME})")

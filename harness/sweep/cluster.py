@@ -73,6 +73,8 @@ def dask_client(workers: int, scheduler: str | None, timeout: float = CONNECT_TI
                 raise SweepError(f"the Dask scheduler at {scheduler} has no worker within {timeout:g} s") from None
             yield client
         return
+    from .worker import quiet_interrupts_plugin
+
     with dask.config.set(_QUIET_WORKERS), distributed.LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
@@ -85,4 +87,5 @@ def dask_client(workers: int, scheduler: str | None, timeout: float = CONNECT_TI
         # #7105, #9032); every failure that matters reaches us through the futures
         silence_logs=logging.CRITICAL,
     ) as cluster, distributed.Client(cluster, set_as_default=False) as client:
+        client.register_plugin(quiet_interrupts_plugin())  # a Ctrl-C reaches this process only
         yield client

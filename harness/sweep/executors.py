@@ -29,9 +29,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator, Mapping, Protocol
 
-from ..errors import SweepError
+from ..errors import RunStopped, SweepError
 from .cluster import CONNECT_TIMEOUT_S, dask_client, probe_scheduler
 from .units import run_unit
+from .watch import WorkerWatch
 from .worker import files_plugin, materialize, plugin_dir, warm_up
 
 __all__ = ["Session", "Executor", "InProcess", "Dask", "executor_for", "default_workers", "cap_workers",
@@ -87,30 +88,46 @@ def _on_worker(task, unit) -> list[dict]:
 
 
 class _DaskSession:
-    def __init__(self, client, task, token: str):
+    """Units as futures; a watchdog (:class:`WorkerWatch`) cancels them when the cluster has
+    had no worker for ``timeout`` seconds, and ``completed()`` then ends with RunStopped."""
+
+    def __init__(self, client, task, token: str, timeout: float = CONNECT_TIMEOUT_S):
         from distributed import as_completed
 
         self.client, self.task, self.token = client, task, token
         self.workers = sum(client.nthreads().values())
         self.unit_of: dict[str, object] = {}
+        self.futures: dict[str, object] = {}
         self.ac = as_completed(loop=client.loop, with_results=True, raise_errors=False)
+        self.watch = WorkerWatch(lambda: len(client.nthreads()), timeout, self._cancel_all)
 
     def submit(self, units: list) -> None:
-        if not units:
+        if not units or self.watch.gone is not None:  # no worker left: nothing more is sent
             return
         futures = self.client.map(_on_worker, [self.task] * len(units), units, key=[u.name(self.token) for u in units],
                                   retries=TASK_RETRIES, pure=False)
         for f, unit in zip(futures, units):
             self.unit_of[f.key] = unit
+            self.futures[f.key] = f
         self.ac.update(futures)
+
+    def _cancel_all(self) -> None:
+        self.client.cancel(list(self.futures.values()))
 
     def completed(self):
         from concurrent.futures import CancelledError
 
+        with self.watch:
+            yield from self._batches(CancelledError)
+        if self.watch.gone is not None:
+            raise RunStopped(self.watch.gone)
+
+    def _batches(self, CancelledError):
         for batch in self.ac.batches():
             out = []
             for fut, result in batch:
                 unit, lost = self.unit_of.pop(fut.key), None
+                self.futures.pop(fut.key, None)
                 if isinstance(result, CancelledError) or fut.status == "cancelled":
                     lost = f"the task was cancelled: {result}"
                 elif fut.status == "error":  # the task broke, not the simulation (KilledWorker, ...)
@@ -125,7 +142,7 @@ class Dask:
     """Units as Dask tasks: on a fresh LocalCluster of ``workers`` processes, or on the
     workers of ``scheduler`` (probed now: a silent or absent one raises SweepError
     before any file is written). timeout: seconds to wait for the scheduler's answer
-    and for its first worker."""
+    and for its first worker, and the longest time without any worker before a sweep stops."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None, timeout: float = CONNECT_TIMEOUT_S):
         if not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and timeout > 0):
@@ -147,7 +164,7 @@ class Dask:
                     client.register_plugin(files_plugin(plugin, dict(files)), name=plugin)
                     registered = True
                 client.run(warm_up)
-                yield _DaskSession(client, dataclasses.replace(task, plugin=plugin), token)
+                yield _DaskSession(client, dataclasses.replace(task, plugin=plugin), token, self.timeout)
             finally:
                 if registered and self.scheduler:  # a shared cluster keeps no trace of this sweep
                     try:

@@ -98,6 +98,25 @@ def files_plugin(name: str, files: dict[str, bytes]):
     return SweepFiles()
 
 
+def quiet_interrupts_plugin():
+    """A worker plugin that makes a local worker ignore SIGINT (main thread, at setup, on every
+    worker and every restart): a Ctrl-C at the terminal reaches the whole process group, and
+    the sweep's own process closes the cluster."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class QuietInterrupts(WorkerPlugin):
+        name = "pmarm-quiet-interrupts"
+
+        def setup(self, worker) -> None:
+            import signal
+            import threading
+
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return QuietInterrupts()
+
+
 def warm_up() -> None:
     """Import the harness on a worker before the clock starts (startup, not compute)."""
     import harness.engines.harness  # noqa: F401
