@@ -9,20 +9,44 @@ pass through; ``--only startup``, ``kernel``, ``master``, ``fmi``, ``loops``, ``
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 from pathlib import Path
 
+from benchmarks import BenchmarkError
 from benchmarks.kernel_bench import BASELINE_REF
 
 RESULTS = Path(__file__).resolve().parent / "results.json"
+
+
+# the benchmarks that print one report: name -> how benchmarks.<name>_bench runs
+ALONE = {
+    "startup": lambda m, args: m.run(),
+    "kernel": lambda m, args: m.run(args.before),
+    "master": lambda m, args: m.run(),
+    "fmi": lambda m, args: m.run(),
+    "loops": lambda m, args: m.run(args.before),
+}
+
+
+def _sweep(args, results: dict) -> None:
+    from benchmarks import sweep_bench
+
+    results["sweep"] = sweep_bench.run_from_args(args)
+    print(sweep_bench.table(results["sweep"]), flush=True)
+    if args.before is not None:
+        results["sweep_before"] = sweep_bench.run_before(args.before, results["sweep"], args.engine)
+        print("\nbefore (" + results["sweep_before"]["commit"] + "):\n" + sweep_bench.table(results["sweep_before"]))
+        print("\n" + sweep_bench.per_core(results["sweep_before"], results["sweep"]), flush=True)
+    print(flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     from benchmarks import batch_bench, sweep_bench
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", choices=("startup", "kernel", "master", "fmi", "loops", "sweep", "batch"))
+    ap.add_argument("--only", choices=(*ALONE, "sweep", "batch"))
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
     ap.add_argument("--before", type=Path, help="a checkout of an earlier commit with its own .venv: its sweep "
@@ -32,47 +56,17 @@ def main(argv: list[str] | None = None) -> int:
     batch_bench.add_arguments(ap.add_argument_group("batch benchmark"))
     args = ap.parse_args(argv)
     results: dict = {}
-    if args.only in (None, "startup"):
-        from benchmarks import startup_bench
-
-        results["startup"] = startup_bench.run()
-        print(startup_bench.report(results["startup"]), end="\n\n", flush=True)
-    if args.only in (None, "kernel"):
-        from benchmarks import kernel_bench
-
-        results["kernel"] = kernel_bench.run(args.before)
-        print(kernel_bench.report(results["kernel"]), end="\n\n", flush=True)
-    if args.only in (None, "master"):
-        from benchmarks import master_bench
-
-        results["master"] = master_bench.run()
-        print(master_bench.report(results["master"]), end="\n\n", flush=True)
-    if args.only in (None, "fmi"):
-        from benchmarks import fmi_bench
-
-        results["fmi"] = fmi_bench.run()
-        print(fmi_bench.report(results["fmi"]), end="\n\n", flush=True)
-    if args.only in (None, "loops"):
-        from benchmarks import loops_bench
-
-        results["loops"] = loops_bench.run(args.before)
-        print(loops_bench.report(results["loops"]), end="\n\n", flush=True)
-    if args.only in (None, "sweep"):
-        try:
-            results["sweep"] = sweep_bench.run_from_args(args)
-        except sweep_bench.BenchmarkError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 1
-        print(sweep_bench.table(results["sweep"]), flush=True)
-        if args.before is not None:
-            try:
-                results["sweep_before"] = sweep_bench.run_before(args.before, results["sweep"], args.engine)
-            except sweep_bench.BenchmarkError as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 1
-            print("\nbefore (" + results["sweep_before"]["commit"] + "):\n" + sweep_bench.table(results["sweep_before"]))
-            print("\n" + sweep_bench.per_core(results["sweep_before"], results["sweep"]), flush=True)
-        print(flush=True)
+    try:
+        for name, run in ALONE.items():
+            if args.only in (None, name):
+                module = importlib.import_module(f"benchmarks.{name}_bench")
+                results[name] = run(module, args)
+                print(module.report(results[name]), end="\n\n", flush=True)
+        if args.only in (None, "sweep"):
+            _sweep(args, results)
+    except BenchmarkError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     if args.only in (None, "batch"):
         results["batch"] = batch_bench.run_from_args(args)
         print(batch_bench.table(results["batch"]), flush=True)

@@ -42,6 +42,7 @@ from pmarm_models.reference import simulate
 import harness.cosim.execution as execution
 
 from benchmarks.master_bench import _harness, _loop, _slaves
+from benchmarks.tables import median_rows
 
 _CPU_CLOCK = types.SimpleNamespace(perf_counter=time.process_time)
 
@@ -224,9 +225,7 @@ def report(res: dict) -> str:
     lines = [f"FMI layer per step ({res['experiment']}, {res['steps']} steps, median of {res['repeats']} "
              f"interleaved rounds, {res['cores']} cores)", "",
              f"{'loop':16s} {'CPU us/step':>11s}  {'spread':16s} {'wall us/step':>12s}"]
-    for k, v in res["us_per_step"].items():
-        lo, hi = res["spread_us_per_step"][k]
-        lines.append(f"{k:16s} {v:11.1f}  [{lo:6.1f}, {hi:6.1f}] {res['wall_us_per_step'][k]:12.1f}")
+    lines += median_rows(res["us_per_step"], res["spread_us_per_step"], res["wall_us_per_step"], (16, 11, 12), 1)
     lines += ["", f"harness / reference         = {res['harness_over_reference']:.2f} "
                   f"(goal <= {res['goal_harness_over_reference']})",
               f"harness-generic / reference = {res['generic_over_reference']:.2f}",

@@ -28,6 +28,8 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from benchmarks import BenchmarkError
+
 REPO = Path(__file__).resolve().parents[1]
 BASELINE_REF = "5f6725f"
 ROUNDS = 11
@@ -51,10 +53,6 @@ for line in sys.stdin:
         out = {name: simulate(paper_loop(*args)) for name, args in experiments.items()}
     print(json.dumps(out), flush=True)
 """
-
-
-class BenchmarkError(RuntimeError):
-    """The baseline cannot be made or run."""
 
 
 def experiments() -> dict[str, tuple[str, str, float]]:

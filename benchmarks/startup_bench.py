@@ -34,6 +34,8 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from benchmarks.tables import median_rows
+
 REPEATS = 7
 GOAL_RUN_OVER_ECOS = 1.2
 BUDGET_CLI_MS = 60.0  # import harness.cli (click and the command table; no command loaded)
@@ -163,9 +165,7 @@ def report(res: dict) -> str:
     lines = [f"start-up, whole processes (median of {res['repeats']} interleaved rounds after a warm-up, "
              f"{res['cores']} cores; environment without {res['env_without']})", "",
              f"{'process':8s} {'wall s':>7s}  {'spread':16s} {'CPU s':>6s}"]
-    for k, v in res["wall_s"].items():
-        lo, hi = res["wall_spread_s"][k]
-        lines.append(f"{k:8s} {v:7.3f}  [{lo:6.3f}, {hi:6.3f}] {res['cpu_s'][k]:6.3f}")
+    lines += median_rows(res["wall_s"], res["wall_spread_s"], res["cpu_s"], (8, 7, 6), 3)
     im = res["imports"]
     lines += ["", f"pmarm run / ecos process = {res['run_over_ecos']:.2f} wall, {res['run_over_ecos_cpu']:.2f} CPU "
                   f"(goal <= {res['goal_run_over_ecos']})", "",

@@ -25,12 +25,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks import BenchmarkError
+
 GOAL_EFFICIENCY = 0.85
 CONFIGS = (("plain loop", 0), ("dask, 1 worker", 1), ("dask, 2 workers", 2))
 
 
-class BenchmarkError(RuntimeError):
-    """The benchmark cannot measure (no FMUs, failing samples)."""
 
 
 def _plan(engine: str, samples: int, seed: int):
