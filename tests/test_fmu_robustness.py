@@ -12,35 +12,18 @@ import gc
 import sys
 
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from memory import fmu_life_cycle, fmu_slave
+
 MODELS = ("PMArmPlant", "SlidingModeController", "TrajectorySource")
-
-
-def _slave(fmu, tmp_path) -> FMU2Slave:
-    md = read_model_description(str(fmu))
-    unpacked = extract(str(fmu), str(tmp_path / md.modelName))
-    return FMU2Slave(guid=md.guid, unzipDirectory=unpacked, modelIdentifier=md.coSimulation.modelIdentifier,
-                     instanceName="leak")
-
-
-def _life_cycle(fmu: FMU2Slave):
-    def cycle() -> None:
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        fmu.doStep(0.0, 0.01)
-        fmu.terminate()
-        fmu.freeInstance()
-    return cycle
 
 
 @pytest.mark.integration
 @pytest.mark.parametrize("model", MODELS)
 def test_an_instance_leaves_no_class_copy_and_no_sys_path_entry(built_fmus, tmp_path, model):
-    cycle = _life_cycle(_slave(built_fmus[model], tmp_path))
+    cycle = fmu_life_cycle(built_fmus[model], tmp_path / model)
     cycle()
     path_length = len(sys.path)
     for _ in range(20):
@@ -53,22 +36,10 @@ def test_an_instance_leaves_no_class_copy_and_no_sys_path_entry(built_fmus, tmp_
 
 
 _LEAK_SCRIPT = r"""
-import json, sys
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+import json, sys, tempfile
 sys.path.insert(0, sys.argv[2])
-from tests.memory import rss_growth_per_call
-md = read_model_description(sys.argv[1])
-fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName="leak")
-def cycle():
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    fmu.doStep(0.0, 0.01)
-    fmu.terminate()
-    fmu.freeInstance()
+from tests.memory import fmu_life_cycle, rss_growth_per_call
+cycle = fmu_life_cycle(sys.argv[1], tempfile.mkdtemp())
 print(json.dumps(rss_growth_per_call(cycle, n=1000, warmup=300)))
 """
 
@@ -120,7 +91,7 @@ def test_one_long_plant_step_equals_the_short_steps_and_the_converged_answer(bui
 
     start = {"theta1_0": 0.2, "theta2_0": 1.3, "dp_s": 30.0, "dp_e": -20.0}  # substeps = 1 (default)
     md = read_model_description(str(built_fmus["PMArmPlant"]))
-    fmu = _slave(built_fmus["PMArmPlant"], tmp_path)
+    fmu = fmu_slave(built_fmus["PMArmPlant"], tmp_path / md.modelName)
     one = _plant_theta_after(fmu, md, [1.0], start)
     hundred = _plant_theta_after(fmu, md, [0.01] * 100, start)
     assert one == pytest.approx(hundred, abs=1e-6)
@@ -140,7 +111,7 @@ def _logged_unit(fmu_path, tmp_path, model):
                            fmi2CallbackLoggerTYPE)
 
     md = read_model_description(str(fmu_path))
-    fmu = _slave(fmu_path, tmp_path)
+    fmu = fmu_slave(fmu_path, tmp_path / md.modelName)
     log: list[str] = []
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: log.append((status, msg.decode())))

@@ -250,15 +250,21 @@ def test_nothing_found_fails_with_one_clear_message(host_exe, plant, hidden, emp
     assert "fmi2Instantiate returned NULL" in proc.stderr
 
 
-def test_a_libpython_without_its_standard_library_is_refused(host_exe, plant, hidden, empty, tmp_path):
-    """A libpython copied away from its prefix: the shim does not guess a home that does
-    not exist (the embedded interpreter would die with a Fatal Python error); it says so."""
+def _stray_libpython(hidden, tmp_path) -> tuple[str, Path]:
+    """(a libpython the hidden folders leave visible, its copy in tmp_path/lib/, away from its prefix)."""
     lib = next((p for p in LIBPYTHONS.values() if not any(p.startswith(h + "/") for h in hidden)), None)
     if lib is None:
         pytest.skip("no libpython besides the build's")
     stray = tmp_path / "lib" / Path(lib).name
     stray.parent.mkdir()
     shutil.copy2(lib, stray)
+    return lib, stray
+
+
+def test_a_libpython_without_its_standard_library_is_refused(host_exe, plant, hidden, empty, tmp_path):
+    """A libpython copied away from its prefix: the shim does not guess a home that does
+    not exist (the embedded interpreter would die with a Fatal Python error); it says so."""
+    lib, stray = _stray_libpython(hidden, tmp_path)
     proc, _ = run_hidden(host_exe, plant, hidden, {"PMARM_LIBPYTHON": str(stray)}, empty)
     assert proc.returncode != 0
     assert "Fatal Python error" not in proc.stderr
@@ -268,12 +274,7 @@ def test_a_libpython_without_its_standard_library_is_refused(host_exe, plant, hi
 
 def test_a_pythonhome_the_user_set_is_kept(host_exe, plant, hidden, reference, empty, tmp_path):
     """The same stray libpython runs once the user points PYTHONHOME at its prefix."""
-    lib = next((p for p in LIBPYTHONS.values() if not any(p.startswith(h + "/") for h in hidden)), None)
-    if lib is None:
-        pytest.skip("no libpython besides the build's")
-    stray = tmp_path / "lib" / Path(lib).name
-    stray.parent.mkdir()
-    shutil.copy2(lib, stray)
+    lib, stray = _stray_libpython(hidden, tmp_path)
     proc, loaded = run_hidden(host_exe, plant, hidden, {"PMARM_LIBPYTHON": str(stray),
                                                          "PYTHONHOME": _prefix_of(lib)}, empty)
     _check(proc, loaded, reference, str(stray))
