@@ -11,7 +11,7 @@ the machine's load hits all three alike:
 Rates are samples per second of wall time and of this process's CPU time (the best
 round counts for each engine; on a loaded machine the CPU ratio is the steadier one);
 the batch rows of the measured samples are checked against the reference rows.
-Then the study of the issue: ``--study`` samples (default 10⁵) in chunks on a process
+Then the study: ``--study`` samples (default 10⁵) in chunks on a process
 pool of 1 and of W (default 2) workers, drawing included, with the wall time and each
 worker's peak resident memory (ru_maxrss); and the same ``--study`` samples as the
 command runs them, ``pmarm sweep --engine batch`` (:func:`harness.sweep.execute.run_sweep`:

@@ -1,4 +1,4 @@
-"""The FMI layer's cost per step: the harness against the in-process reference (issue 11, item 2).
+"""The FMI layer's cost per step: the harness against the in-process reference.
 
 circle/set1, 500 steps of 0.01 s, loading and initialization excluded, three cases
 interleaved round by round (median and spread of ``REPEATS`` rounds):

@@ -1,4 +1,4 @@
-"""Four loops on circle/set1, 500 steps of 0.01 s, side by side (issue 11, item 4):
+"""Four loops on circle/set1, 500 steps of 0.01 s, side by side:
 
 * ``reference``: ``pmarm_models.reference.simulate`` in-process (no FMI);
 * ``harness``: our master over the three FMUs (the stepping loop, recording every output);
@@ -135,7 +135,8 @@ def child(case: str, ssp: str) -> None:
     print(json.dumps({"wall": wall, "cpu": cpu, "steps": n}))
 
 
-# The reference and the master of an earlier checkout (the layout before issue 10), run by its
+# The reference and the master of an earlier checkout (the layout of 5f6725f: harness.master,
+# harness.experiments, harness.run), run by its
 # own interpreter in its own folder: the same two loops, timed the same way.
 BEFORE_CHILD = """
 import json, sys, time, types

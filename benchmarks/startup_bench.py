@@ -1,4 +1,4 @@
-"""Start-up: whole processes, measured side by side (issue 11, item 1).
+"""Start-up: whole processes, measured side by side.
 
 Cases, interleaved round by round (median and spread of ``REPEATS`` rounds after one
 warm-up round that is not counted):

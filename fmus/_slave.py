@@ -82,7 +82,7 @@ def pythonfmu_entry(namespace: dict[str, Any], module: str, name: str) -> None:
     class bound in those locals leaks ``list(cls.__mro__)`` and the reprs of its items;
     it then drops one reference to the module's globals that it never took. A module
     that defines its classes so loses a copy of every class it binds per instance (the
-    ~20 KiB per cycle of issue 13). The entry is therefore one expression statement that
+    13-23 KiB per life cycle, tests/test_fmu_robustness.py). The entry is therefore one expression statement that
     binds nothing in its locals: this function puts the class into the globals, answers
     pythonfmu's look-up of the class found in the locals (the name "", none was found)
     through a module ``__getattr__``, and keeps one reference to the globals for each

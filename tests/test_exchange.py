@@ -1,4 +1,4 @@
-"""Issue 5 on the real system: the three shimmed FMUs leave pmarm and give the same
+"""FMU exchange on the real system: the three shimmed FMUs leave pmarm and give the same
 trajectories elsewhere.
 
 1. `pmarm export-ssp` writes a schema-valid SSP 1.0 package with the FMUs, the

@@ -1,4 +1,4 @@
-"""The built FMUs under stress: no memory kept per instance (issue 13, item 1).
+"""The built FMUs under stress: no memory kept per instance, any step integrated, refused calls.
 
 pythonfmu 0.7 executes the unit's entry module again at every fmi2Instantiate, keeps
 every class that execution binds (with its MRO list) and inserts the resources folder
@@ -50,8 +50,8 @@ print(json.dumps(rss_growth_per_call(cycle, n=1000, warmup=300)))
 @pytest.mark.parametrize("model", MODELS)
 def test_a_thousand_life_cycles_keep_the_memory_flat(built_fmus, model):
     """In a fresh interpreter (the test session's own allocations would blur the slope).
-    Before the fix: 23 (plant), 16 (controller), 13 (trajectory) KiB per cycle; after,
-    measured 0.1-0.2 KiB."""
+    A unit that kept a copy of its class per instance (fmus._slave.pythonfmu_entry) grows
+    by 13-23 KiB per cycle; measured here: 0.1-0.2 KiB."""
     import json
     import subprocess
     from pathlib import Path
@@ -64,7 +64,7 @@ def test_a_thousand_life_cycles_keep_the_memory_flat(built_fmus, model):
     assert per_cycle <= 1024, f"{model}: {per_cycle / 1024:.2f} KiB per life cycle"
 
 
-# -- issue 13, item 5: the plant integrates any communication step accurately -------------------
+# -- the plant integrates any communication step accurately ----------------------------------
 
 def _plant_theta_after(fmu: FMU2Slave, md, steps: list[float], start: dict) -> list[float]:
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -103,7 +103,7 @@ def test_one_long_plant_step_equals_the_short_steps_and_the_converged_answer(bui
     assert one == pytest.approx(converged[:2], abs=1e-5)
 
 
-# -- issue 13, item 6: a refused call answers fmi2Error and the instance stays usable ----------
+# -- a refused call answers fmi2Error and the instance stays usable ---------------------------
 
 def _logged_unit(fmu_path, tmp_path, model):
     from fmpy.fmi1 import calloc, free
@@ -211,7 +211,7 @@ def test_a_state_of_the_wrong_shape_is_refused_and_the_unit_is_unchanged(built_f
         fmu.freeInstance()
 
 
-# -- issue 11, item 2: the fast value access answers what pythonfmu's generic one does ---------
+# -- the fast value access answers what pythonfmu's generic one does -------------------------
 
 @pytest.mark.parametrize("model", MODELS)
 def test_fast_value_access_equals_pythonfmu_generic_access(model):

@@ -1,4 +1,4 @@
-"""The quick start on each supported CPython (issue 15): 3.11, 3.12 and 3.13, end to end.
+"""The quick start on each supported CPython: 3.11, 3.12 and 3.13, end to end.
 
 For each version found on this machine: a fresh venv made by that interpreter; the project's
 wheel installed into it (``pip install pmarm-*.whl``, not editable, so what is tested is the

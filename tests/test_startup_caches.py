@@ -1,4 +1,4 @@
-"""What `pmarm run` no longer redoes at every start: the build key is remembered against
+"""What `pmarm run` does not redo at every start: the build key is remembered against
 its inputs' file status (fmus.cache_key), and the cached units are unpacked once
 (harness.unpack_cache.unpacked). Both must never serve something stale."""
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Observers of an execution: the recorder that becomes the Result, and progress.
+"""The observer of an execution: the recorder that becomes the Result (progress is the
+``progress(k, n)`` callback of :meth:`harness.cosim.execution.Master.run`).
 
 The :class:`Recorder` takes every recorded variable from one port per unit and type (a
 NumPy view of the unit's ctypes buffer where it has one; the ports of the execution's

@@ -1,12 +1,12 @@
 """``pmarm crosscheck``: the same system in every FMI host on the machine, each compared
-with its baseline (issue 14, docs/CI.md).
+with its baseline (docs/CI.md).
 
-* :mod:`.hosts`: the host rows (harness Gauss–Seidel and Jacobi, reference, libcosim,
-  ecos, ecos-cli, c-host, fmpy-single, container), what each is compared with, its
-  default tolerance and ``available()``;
+* :mod:`.hosts`: the host rows (``HOSTS``), what each is compared with, its default
+  tolerance and ``available()``, and their table for the docs;
 * :mod:`.native`: the plain C host (``host.c``, compiled with ``cc``) and the ``ecos``
   binary, run without Python variables in their environment;
 * :mod:`.replay`: each FMU alone, driven by the inputs recorded from the harness run;
+* :mod:`.container`: the closed loop as one FMU, run in a child process;
 * :mod:`.compare`: per signal, max |Δ| over all rows against a tolerance;
 * :mod:`.matrix`: the plan (checked before any run) and the run of the matrix;
 * :mod:`.report`: crosscheck.json, junit.xml, crosscheck.md.
