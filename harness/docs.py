@@ -5,8 +5,9 @@
 
 A generated block is the text between ``<!-- generated: NAME -->`` and
 ``<!-- end generated: NAME -->``; :data:`TABLES` maps NAME to the function that renders
-it: ``hosts`` (:data:`harness.crosscheck.hosts.HOSTS`), ``engines``
-(:data:`harness.engines.ENGINES`). tests/test_docs.py checks the committed files.
+it: ``hosts`` (:data:`harness.crosscheck.hosts.HOSTS`), ``engines`` (the engine
+registry, :data:`harness.engines.CAPABILITIES`) and ``engine-choices`` (each command's
+``--engine`` choices, read off its click options). tests/test_docs.py checks the committed files.
 """
 from __future__ import annotations
 
@@ -52,7 +53,28 @@ def _engines() -> str:
     return "\n".join(lines) + "\n"
 
 
-TABLES: dict[str, Callable[[], str]] = {"hosts": _hosts, "engines": _engines}
+def _engine_choices() -> str:
+    """The ``--engine`` choices of every command that has one, read off the click commands."""
+    import importlib
+
+    import click
+
+    from .cli import COMMANDS
+    from .engines import CAPABILITIES
+
+    lines = ["| command | `--engine` |", "|---|---|"]
+    for name, module in COMMANDS.items():
+        command = importlib.import_module(f"harness.cli.{module}").command
+        for p in command.params:
+            if p.name == "engine" and isinstance(p.type, click.Choice):
+                lines.append(f"| `pmarm {name}` | {', '.join(f'`{c}`' for c in p.type.choices)} |")
+                if name == "run":
+                    ssp = [e for e, (_, c) in CAPABILITIES.items() if c.runs_ssp]
+                    lines.append(f"| `pmarm run --ssp` | {', '.join(f'`{e}`' for e in ssp)} (the engines that run an SSP) |")
+    return "\n".join(lines) + "\n"
+
+
+TABLES: dict[str, Callable[[], str]] = {"hosts": _hosts, "engines": _engines, "engine-choices": _engine_choices}
 
 
 def render(text: str, where: str = "text") -> str:

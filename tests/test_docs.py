@@ -48,3 +48,42 @@ def test_check_reports_a_stale_file(tmp_path, monkeypatch, capsys):
     assert "README.md: differs from the code" in capsys.readouterr().out
     assert docs.main([]) == 0 and docs.main(["--check"]) == 0
     assert "| `container` |" in (tmp_path / "README.md").read_text()
+
+
+def _ownership_rows() -> list[tuple[str, str]]:
+    """(first cell, whole row) of docs/ARCHITECTURE.md's ownership table."""
+    text = (docs.ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    return [(line.split("|")[1], line) for line in text.splitlines() if line.startswith("| `")]
+
+
+def unowned_modules(rows: list[tuple[str, str]]) -> list[str]:
+    """The modules of pmarm_models, fmus, harness and benchmarks that no row names."""
+    missing = []
+    for package in ("pmarm_models", "fmus", "harness", "benchmarks"):
+        for path in sorted((docs.ROOT / package).rglob("*.py")):
+            rel = path.relative_to(docs.ROOT).as_posix()
+            if path.stem in ("__init__", "__main__") or "/examples/" in rel:
+                continue
+            stem = path.stem
+            folder = rel.rsplit("/", 1)[0] + "/"
+            named = False
+            while folder and not named:
+                for head, row in rows:
+                    here = f"`{folder}" in head or f"`{rel}`" in head or (folder == "harness/" and f"`{stem}.py`" in head)
+                    if here and any(f"`{n}`" in row or f"`{n}." in row or f" {n}.py" in row
+                                    for n in (stem, f"{stem}.py", rel)):
+                        named = True
+                folder = folder[: folder.rstrip("/").rfind("/") + 1]
+            if not named:
+                missing.append(rel)
+    return missing
+
+
+def test_every_module_is_in_the_ownership_table():
+    assert unowned_modules(_ownership_rows()) == []
+
+
+def test_a_module_missing_from_the_table_is_found():
+    rows = [(head, row.replace("`unpack_cache.py`", "unpack-cache").replace("`fmi.py`", "the binding"))
+            for head, row in _ownership_rows() if "`harness/unpack_cache.py`" not in head]
+    assert unowned_modules(rows) == ["harness/cosim/fmi.py", "harness/unpack_cache.py"]
