@@ -57,8 +57,6 @@ def _engine_choices() -> str:
     """The ``--engine`` choices of every command that has one, read off the click commands."""
     import importlib
 
-    import click
-
     from .cli import COMMANDS
     from .engines import CAPABILITIES
 
@@ -66,7 +64,7 @@ def _engine_choices() -> str:
     for name, module in COMMANDS.items():
         command = importlib.import_module(f"harness.cli.{module}").command
         for p in command.params:
-            if p.name == "engine" and isinstance(p.type, click.Choice):
+            if p.name == "engine" and getattr(p.type, "choices", None):
                 lines.append(f"| `pmarm {name}` | {', '.join(f'`{c}`' for c in p.type.choices)} |")
                 if name == "run":
                     ssp = [e for e, (_, c) in CAPABILITIES.items() if c.runs_ssp]

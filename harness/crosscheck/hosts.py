@@ -28,6 +28,7 @@ from typing import Callable
 
 from pmarm_models.reference import COUPLINGS
 
+from ..engines import ORACLE
 from ..errors import EngineError
 from ..results import Result
 from .compare import COMPARED
@@ -86,7 +87,7 @@ class Trial:
         return paper_system(self.loops[coupling], self.fmus, sampled_path_file="path.csv" if self.path_csv else None)
 
     def run(self, engine: str, coupling: str) -> Result:
-        """The run of ``engine`` ("harness" or "reference") in ``coupling`` (made once);
+        """The run of the in-process ``engine`` (our master, or :data:`ORACLE`) in ``coupling`` (made once);
         EngineError when it stopped."""
         from ..engines import RunRequest, run_request
 
@@ -155,7 +156,7 @@ def _harness(coupling: str):
 
 
 def _reference(trial: Trial) -> Observed:
-    return Observed(trial.run("reference", "gauss-seidel"))
+    return Observed(trial.run(ORACLE, "gauss-seidel"))
 
 
 def _engine_available(name: str):
@@ -264,11 +265,11 @@ def _container_available() -> str | None:
 
 
 HOSTS = [
-    Host("harness", "harness (gauss-seidel)", "in-process", ("reference", "gauss-seidel"), IN_PROCESS_TOL,
+    Host("harness", "harness (gauss-seidel)", "in-process", (ORACLE, "gauss-seidel"), IN_PROCESS_TOL,
          _harness("gauss-seidel"), what="our master over the three FMUs (fmpy), Gauss–Seidel"),
-    Host("harness", "harness (jacobi)", "in-process", ("reference", "jacobi"), IN_PROCESS_TOL,
+    Host("harness", "harness (jacobi)", "in-process", (ORACLE, "jacobi"), IN_PROCESS_TOL,
          _harness("jacobi"), what="our master over the three FMUs (fmpy), Jacobi"),
-    Host("reference", "reference", "in-process", None, None, _reference,
+    Host(ORACLE, ORACLE, "in-process", None, None, _reference,
          what="pmarm_models' monolithic closed loop, in process (the baseline)"),
     Host("libcosim", "libcosim", "binary", ("harness", "jacobi"), BINARY_TOL, _libcosim,
          _engine_available("libcosim"), "the exported SSP in libcosim (libcosimpy), child process"),
