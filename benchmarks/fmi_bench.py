@@ -35,7 +35,8 @@ from pythonfmu import Fmi2Slave
 
 from fmus._slave import PmarmSlave
 from harness.fmu_cache import ensure_fmus
-from harness.paper import experiment_data, paper_system
+from harness.experiments import experiment_data
+from harness.paper import paper_system
 from harness.scenario import scenario_from_dict
 from pmarm_models.reference import simulate
 

@@ -42,7 +42,7 @@ GOALS = {"libcosim_over_harness": 5.0, "harness_over_ecos": 0.8}
 
 
 def _loop():
-    from harness.paper import experiment_data
+    from harness.experiments import experiment_data
     from harness.scenario import scenario_from_dict
 
     return scenario_from_dict(experiment_data("circle_set1")).closed_loop()

@@ -18,7 +18,7 @@ import time
 
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-from harness.paper import experiment_data
+from harness.experiments import experiment_data
 from harness.cosim.fmi import FMUSlave
 from harness.cosim.checks import plan_system
 from harness.cosim.execution import Master

@@ -17,7 +17,8 @@ from fmpy import simulate_fmu
 
 from harness.container import build_closed_loop
 from harness.engines import run_scenario
-from harness.paper import PAPER_EXPERIMENTS, example_path
+from harness.examples import example_path
+from harness.experiments import PAPER_EXPERIMENTS
 from harness.scenario import load_scenario
 
 THETA = ["plant.theta1", "plant.theta2"]

@@ -3,7 +3,7 @@
 :func:`build_closed_loop` writes ``PMArmClosedLoop.fmu``, an FMI 2.0 co-simulation FMU
 whose binary is the toolbox's native container (linux64 and win64): it embeds
 TrajectorySource, SlidingModeController and PMArmPlant, wires them as
-:func:`harness.paper.paper_system` does, and exposes as outputs, named
+:data:`harness.paper.CONNECTIONS` say, and exposes as outputs, named
 ``instance.variable`` like the harness's result columns:
 
 * every output of the plant (``plant.theta1`` … ``plant.pressure_in_band``),
@@ -41,7 +41,7 @@ from pathlib import Path
 from pmarm_models import signals
 
 from .errors import FmuError
-from .paper import INSTANCES
+from .paper import CONNECTIONS, FMU_FILES, INSTANCES
 
 __all__ = [
     "FMU_NAME",
@@ -59,7 +59,7 @@ FMU_NAME = "PMArmClosedLoop.fmu"
 COUPLING = "jacobi"  # what the container's parallel mode computes (measured)
 INSTALL_HINT = "pip install 'pmarm[container]' (fmu-manipulation-toolbox)"
 _IDENTIFIER = Path(FMU_NAME).stem
-_FILES = {inst: f"{model}.fmu" for inst, model in INSTANCES.items()}
+_FILES = FMU_FILES
 # exposed outputs: instance -> the unit's outputs it exposes (the rest are dropped)
 _EXPOSED = {
     "trajectory": tuple(signals.TRAJECTORY_OUTPUTS),
@@ -95,11 +95,7 @@ def exposed_outputs() -> list[str]:
 
 
 def _links() -> list[list[str]]:
-    f = _FILES
-    links = [[f["trajectory"], n, f["controller"], n] for n in signals.CONTROLLER_INPUTS if n.endswith("_ref")]
-    links += [[f["plant"], n, f["controller"], n] for n in signals.PLANT_STATE_OUTPUTS]
-    links += [[f["controller"], n, f["plant"], n] for n in signals.PLANT_INPUTS]
-    return links
+    return [[_FILES[src], out, _FILES[dst], inp] for src, out, dst, inp in CONNECTIONS]
 
 
 def _text(value) -> str:
@@ -196,7 +192,7 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
     units = ensure_fmus(fmu_dir, path_csv=path_csv)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    desc = description(loop, sampled_path_file="path.csv" if path_csv else None, sequential=sequential)
+    desc = description(loop, sequential=sequential)
     logger = logging.getLogger("fmu_manipulation_toolbox")
     collect = _Collect()
     saved = (logger.level, logger.propagate)

@@ -83,19 +83,19 @@ class SlaveError(PmarmError):
 
 
 class EngineError(PmarmError):
-    """A failure reported by an engine (or its loader, or its process).
+    """A failure of an engine that keeps a run from starting or from returning (its
+    loader, its process). A run that stops returns its rows with the reason instead
+    (:class:`harness.results.Result`).
 
-    engine: its name; message: the engine's message; result: the partial Result
-    (``error`` set) when the run failed after it started, else None.
+    engine: its name; message: the engine's message.
     """
 
     exit_code = 1
 
-    def __init__(self, engine: str, message: str, result=None):
+    def __init__(self, engine: str, message: str):
         super().__init__(f"{engine}: {message}")
         self.engine = engine
         self.message = message
-        self.result = result
 
 
 class RunStopped(PmarmError):

@@ -19,11 +19,11 @@ _state = {"pending": False, "depth": 0}
 
 
 class Interrupted(KeyboardInterrupt):
-    """Ctrl-C (or SIGTERM) during a run; ``result``: the partial Result, when there is one."""
+    """Ctrl-C (or SIGTERM) during a run (a run that was interrupted returns its rows,
+    :attr:`harness.results.Result.interrupted`; this is raised where none are kept)."""
 
-    def __init__(self, message: str = "interrupted", result=None):
+    def __init__(self, message: str = "interrupted"):
         super().__init__(message)
-        self.result = result
 
 
 def _handler(signum, frame) -> None:

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RUN_FIGURES", "Result", "current_umask", "write_atomic", "write_json", "summarize", "subsample", "first_non_finite"]
+__all__ = ["RUN_FIGURES", "METRIC_COLUMNS", "Result", "current_umask", "write_atomic", "write_json", "summarize", "subsample",
+           "first_non_finite", "metric_row", "reduce_metrics"]
 
 
 RUN_FIGURES = ("path.png", "effort.png", "errors.png")  # the figures of one run (harness.plots)
@@ -27,6 +28,7 @@ class Result:
     engine: which engine produced it.
     error: None for a completed run, else the message that stopped it (the columns
         then hold what was computed until the stop).
+    interrupted: the stop was Ctrl-C / SIGTERM (``error`` says when).
     """
 
     time: np.ndarray
@@ -34,6 +36,7 @@ class Result:
     units: dict[str, str] = field(default_factory=dict)
     engine: str = ""
     error: str | None = None
+    interrupted: bool = False
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -137,7 +140,7 @@ def subsample(r: Result, every: int) -> Result:
     idx = list(range(0, len(r.time), every))
     if idx[-1] != len(r.time) - 1:
         idx.append(len(r.time) - 1)
-    return Result(r.time[idx], {k: v[idx] for k, v in r.columns.items()}, r.units, r.engine, r.error)
+    return Result(r.time[idx], {k: v[idx] for k, v in r.columns.items()}, r.units, r.engine, r.error, r.interrupted)
 
 
 def first_non_finite(result: Result) -> str | None:
@@ -149,26 +152,38 @@ def first_non_finite(result: Result) -> str | None:
     return None
 
 
-def summarize(result: Result, loop, described: dict) -> dict:
+# the columns the metrics read: the joint angles, their references, the four muscle pressures
+METRIC_COLUMNS = ("plant.theta1", "trajectory.theta1_ref", "plant.theta2", "trajectory.theta2_ref",
+                  "plant.P_bs", "plant.P_ts", "plant.P_be", "plant.P_te")
+
+
+def metric_row(row) -> tuple:
+    """(e1, e2, pressures) of one row of :data:`METRIC_COLUMNS` (indexable, in that order)."""
+    return row[0] - row[1], row[2] - row[3], (row[4], row[5], row[6], row[7])
+
+
+def reduce_metrics(result: Result, metrics):
+    """Feed every row of ``result`` to ``metrics`` (a pmarm_models.metrics.StepMetrics); it."""
+    cols = [result[n].tolist() for n in METRIC_COLUMNS]
+    for k, t in enumerate(result.time.tolist()):
+        metrics.add(t, *metric_row([c[k] for c in cols]))
+    return metrics
+
+
+def summarize(result: Result, loop, described: dict, metrics=None) -> dict:
     """summary.json of ``result``, a run of the closed loop ``loop`` (a pmarm_models
-    ClosedLoop); ``described``: what ran (the scenario, or the SSP).
+    ClosedLoop); ``described``: what ran (the scenario, or the SSP); ``metrics``: the
+    StepMetrics of every communication step (None: of ``result``'s rows).
 
     Complete also for a run that stopped: the metrics that need rows it does not have
     (the late errors of a run that ended in the transient) are null, as are non-finite values.
     """
-    from pmarm_models.errors import ModelError
-    from pmarm_models.reference import metrics
+    from pmarm_models.metrics import StepMetrics
 
-    e1 = result["plant.theta1"] - result["trajectory.theta1_ref"]
-    e2 = result["plant.theta2"] - result["trajectory.theta2_ref"]
-    P = [result[f"plant.{n}"] for n in ("P_bs", "P_ts", "P_be", "P_te")]
-    args = (list(result.time), list(e1), list(e2), [list(p) for p in P])
-    try:
-        m = metrics(*args, loop.experiment.transient, loop.controller.error_bound)
-    except (ModelError, ValueError):  # no row after the transient (or none at all)
-        m = _partial_metrics(e1, e2, P, loop)
+    if metrics is None:
+        metrics = reduce_metrics(result, StepMetrics(loop.experiment.transient, loop.controller.error_bound))
     summary = {
-        **m,
+        **metrics.summary(),
         "nominal_pressures_kPa": list(loop.plant.nominal.as_tuple()),
         "engine": result.engine,
         "completed": result.error is None,
@@ -177,22 +192,6 @@ def summarize(result: Result, loop, described: dict) -> dict:
         "scenario": described,
     }
     return _finite_or_none(summary)
-
-
-def _partial_metrics(e1, e2, P, loop) -> dict:
-    """The metrics of a run too short for the late errors: what its rows allow, else null."""
-    have = len(e1) > 0
-    return {
-        "max_error_after_transient_rad": [None, None],
-        "max_error_rad": [float(np.max(np.abs(e1))), float(np.max(np.abs(e2)))] if have else [None, None],
-        "transient_s": loop.experiment.transient,
-        "error_bound_rad": list(loop.controller.error_bound),
-        "pressure_min_kPa": float(min(np.min(p) for p in P)) if have else None,
-        "pressure_max_kPa": float(max(np.max(p) for p in P)) if have else None,
-        "within_bound": None,
-        "elbow_error_exceeds_shoulder": None,
-        "pressures_in_band": None,
-    }
 
 
 def _finite_or_none(value):

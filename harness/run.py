@@ -1,24 +1,109 @@
-"""One run into an output folder: the scenario's or an SSP's system, its summary and files.
+"""One run: :func:`execute` a scenario or an SSP on an engine into an :class:`Outcome`,
+and :func:`write_run` it into an output folder.
 
-:func:`run_ssp` runs an SSP's system on an engine and reads back the closed loop it
-describes (for the summary); :func:`write_run` writes OUT/results.csv, OUT/summary.json
-and the figures, and raises RunStopped (after writing the partial results) when the run
-stopped early.
+Every caller that runs the system once — ``pmarm run`` (with or without ``--ssp``), the
+reproduction, the crosscheck — goes through :func:`execute`; a run that stops or is
+interrupted is an outcome too (its rows until then and why), never an exception
+carrying data.
 """
 from __future__ import annotations
 
-import dataclasses
-
-import logging
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from .errors import RunStopped
 from .results import RUN_FIGURES, Result, summarize, write_json
 
-__all__ = ["RUN_FILES", "check_out_dir", "run_ssp", "write_run"]
+__all__ = ["RUN_FILES", "STOPS", "Outcome", "check_out_dir", "execute", "write_run"]
 
 RUN_FILES = ("results.csv", "summary.json", *RUN_FIGURES)  # what a run owns in OUT
+STOPS = ("completed", "stopped", "interrupted")  # why a run ended
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What one run gave.
+
+    result: the recorded rows (every record_every-th step, and the last) until the end;
+    loop: the closed loop that ran (pmarm_models.reference.ClosedLoop);
+    described: what ran, for summary.json (the scenario's data, or ``{"ssp": path}``);
+    metrics: the pmarm_models.metrics.StepMetrics of every communication step.
+    """
+
+    result: Result
+    loop: object
+    described: dict
+    metrics: object
+
+    @property
+    def stop(self) -> str:
+        """Why it ended: one of :data:`STOPS`."""
+        if self.result.interrupted:
+            return "interrupted"
+        return "stopped" if self.result.error is not None else "completed"
+
+    @property
+    def error(self) -> str | None:
+        """What stopped it (None when it completed)."""
+        return self.result.error
+
+    def summary(self) -> dict:
+        """summary.json of the run."""
+        summary = summarize(self.result, self.loop, self.described, self.metrics)
+        summary["interrupted"] = self.stop == "interrupted"
+        return summary
+
+
+def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | None = None,
+            progress: Callable[[int, int], None] | None = None, record_every: int | None = None) -> Outcome:
+    """Run ``source`` — a :class:`harness.scenario.Scenario` or the path of an SSP file —
+    on ``engine`` (default: the scenario's, for an SSP harness).
+
+    loop: the scenario's closed loop when the caller built it already (a sweep's path);
+    fmu_dir: prebuilt FMUs (scenarios only; default the build cache); record_every: steps
+    between recorded rows (default: the scenario's record_interval; an SSP's: 1). What the engine
+    cannot do (an SSP, a coupling the user gave) is refused before anything runs.
+
+    For an SSP everything comes from the file: the units' start values (the closed loop,
+    for the summary), the time grid, and — from its pmarm annotation (``export-ssp``) —
+    the coupling our master uses and the summary's transient window; an engine that
+    couples otherwise runs its own coupling (logged).
+    """
+    from .engines import RunRequest, check_coupling, run_engine
+
+    if isinstance(source, (str, Path)):
+        return _execute_ssp(Path(source), engine or "harness", progress, record_every or 1)
+    engine = engine or source.engine
+    check_coupling(engine, source.experiment.coupling)
+    loop = loop or source.closed_loop()
+    request = RunRequest(loop=loop, path_csv=source.path_csv_file, fmu_dir=fmu_dir,
+                         record_every=record_every or source.record_every, progress=progress)
+    result, metrics = run_engine(engine, request)
+    return Outcome(result, loop, source.model_dump(exclude={"base_dir"}), metrics)
+
+
+def _execute_ssp(ssp: Path, engine: str, progress, record_every: int) -> Outcome:
+    import logging
+
+    from .engines import CAPABILITIES, RunRequest, capabilities, engine_module, run_engine
+    from .errors import ScenarioError
+    from .ssp.loop import read_loop
+
+    caps = capabilities(engine)
+    if not caps.runs_ssp:
+        can = [name for name, (_, c) in CAPABILITIES.items() if c.runs_ssp]
+        raise ScenarioError(f"--ssp: the {engine} engine runs scenarios, not SSPs (use {', '.join(can[:-1])} or {can[-1]})")
+    engine_module(engine)  # EngineUnavailable before the SSP is unpacked
+    with tempfile.TemporaryDirectory(prefix="pmarm-ssp-") as tmp:
+        system, loop = read_loop(ssp, Path(tmp))
+        if loop.experiment.coupling not in caps.couplings:
+            logging.getLogger("pmarm.run").info("%s couples %s: the SSP's coupling %r is the harness's", engine,
+                                                "/".join(caps.couplings), loop.experiment.coupling)
+        request = RunRequest(loop=loop, progress=progress, ssp=ssp, system=system, record_every=record_every)
+        result, metrics = run_engine(engine, request)
+    return Outcome(result, loop, {"ssp": str(ssp)}, metrics)
 
 
 def check_out_dir(out: Path) -> None:
@@ -36,79 +121,23 @@ def check_out_dir(out: Path) -> None:
     if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
         raise UserError(f"--out {out}: {probe} is not a writable folder")
 
-_log = logging.getLogger("pmarm.run")
 
-
-def run_ssp(ssp: Path, engine: str = "harness", progress=None, record_every: int = 1):
-    """(result, loop, described) of the SSP's system run by ``engine``.
-
-    Everything comes from the SSP: the units' start values (the closed loop, for the
-    summary), the time grid, and — from its pmarm annotation (``export-ssp``) — the
-    coupling our master uses and the summary's transient window. ``harness`` runs it with
-    our master; ``libcosim`` and ``ecos`` run the file itself (their ``run_ssp``), and every
-    output of the three units is in the result as with a scenario
-    (:func:`harness.paper.with_all_outputs`). The reference engine runs no SSPs.
-    """
-    from .engines import CAPABILITIES, capabilities, engine_module
-    from .engines.harness import run_system
-    from .archives import check_archive
-    from .errors import EngineError, ScenarioError, SspError
-    from .paper import loop_from_system, recording_plan, with_all_outputs
-    from .interrupts import Interrupted
-    from .results import first_non_finite, subsample
-    from .ssp import SSD_NAME, read_pmarm_experiment, read_ssp
-
-    caps = capabilities(engine)
-    if not caps.runs_ssp:
-        can = [name for name, (_, c) in CAPABILITIES.items() if c.runs_ssp]
-        raise ScenarioError(f"--ssp: the {engine} engine runs scenarios, not SSPs (use {', '.join(can[:-1])} or {can[-1]})")
-    module = engine_module(engine)
-    if not Path(ssp).is_dir():
-        check_archive(ssp, SSD_NAME, error=SspError)  # a file that is no SSP: a user error before anything runs
-    settings = read_pmarm_experiment(ssp)
-    with tempfile.TemporaryDirectory(prefix="pmarm-ssp-") as tmp:
-        system = read_ssp(ssp, Path(tmp))
-        loop = loop_from_system(system, Path(tmp), **settings)
-        if caps.in_process:
-            try:
-                result = run_system(system, loop.experiment.coupling, progress=progress, record_every=record_every)
-            except Interrupted as exc:
-                exc.loop, exc.described = loop, {"ssp": str(ssp)}  # for the caller's partial results
-                raise
-        else:
-            if loop.experiment.coupling not in caps.couplings:
-                _log.info("%s couples %s: the SSP's coupling %r is the harness's", engine, "/".join(caps.couplings),
-                          loop.experiment.coupling)
-            try:
-                result = module.run_ssp(Path(ssp), recording_plan(caps.record_types))
-            except EngineError as exc:
-                if exc.result is None:
-                    raise
-                result = exc.result  # partial, with .error set
-            result = subsample(with_all_outputs(result, loop), record_every)
-    bad = first_non_finite(result) if result.error is None else None
-    if bad is not None:  # an engine that ignores a failed or diverging unit (Ecos does)
-        result = dataclasses.replace(result, error=bad)
-    return result, loop, {"ssp": str(ssp)}
-
-
-def write_run(result: Result, loop, described: dict, title: str, out: Path, plots: bool,
-              interrupted: bool = False) -> dict:
+def write_run(outcome: Outcome, title: str, out: Path, plots: bool) -> dict:
     """Write the run's files into ``out``; its summary. RunStopped when it stopped early
-    (not when ``interrupted``: the caller goes on with the interruption)."""
+    (not when it was interrupted: the caller goes on with the interruption)."""
+    result = outcome.result
     out.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:  # a folder never mixes two runs: the files of an older one go first
         (out / name).unlink(missing_ok=True)
     result.to_csv(out / "results.csv")
-    summary = summarize(result, loop, described)
-    summary["interrupted"] = interrupted
+    summary = outcome.summary()
     write_json(out / "summary.json", summary)
-    if interrupted:
+    if outcome.stop == "interrupted":
         return summary
-    if result.error is None and plots:
+    if outcome.stop == "completed" and plots:
         from .plots import save_run_figures
 
-        save_run_figures(result, loop.controller.error_bound, title, out)
-    if result.error is not None:
+        save_run_figures(result, outcome.loop.controller.error_bound, title, out)
+    if outcome.stop == "stopped":
         raise RunStopped(f"run stopped: {result.error} (partial results in {out})")
     return summary

@@ -28,7 +28,7 @@ import typing
 from pathlib import Path
 from typing import Any, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, create_model
 
 from pmarm_models.actuation import ActuatorParameters, NominalPressures
 from pmarm_models.arm import THETA1_RANGE, THETA2_RANGE, ArmParameters
@@ -134,6 +134,7 @@ class Scenario(BaseModel):
     path: _PathSection = Field(default_factory=_PathSection)
     experiment: _Experiment = Field(default_factory=_Experiment)  # type: ignore[valid-type]
     base_dir: str = Field(default=".", exclude=True)
+    _loop: Optional[ClosedLoop] = PrivateAttr(default=None)  # built once, by the first closed_loop()
 
     # -- to pmarm_models -----------------------------------------------------------
     def _given(self, section: BaseModel) -> dict:
@@ -189,7 +190,13 @@ class Scenario(BaseModel):
         return make_path(self.path.kind or "spline")
 
     def closed_loop(self) -> ClosedLoop:
-        """The pmarm_models closed loop this scenario describes."""
+        """The pmarm_models closed loop this scenario describes (built on the first call,
+        when the scenario is validated; the same object after)."""
+        if self._loop is None:
+            self._loop = self._build_loop()
+        return self._loop
+
+    def _build_loop(self) -> ClosedLoop:
         try:
             lu = self.actuator.length_unit
             act_kw = {k: v for k, v in self._given(self.actuator).items() if k != "length_unit"}

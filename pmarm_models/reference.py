@@ -1,4 +1,4 @@
-"""The monolithic closed loop (the oracle for FMU exchange) and its metrics.
+"""The monolithic closed loop (the oracle for FMU exchange); its metrics are :mod:`pmarm_models.metrics`.
 
 Semantics, identical to the co-simulation of the three FMUs (harness.cosim.execution):
 at each communication point t_k = t0 + k h the trajectory gives the reference at t_k,
@@ -26,13 +26,15 @@ from .actuation import INITIAL_DIRECTION, ActuatorParameters, update_direction
 from .arm import ArmParameters
 from .equilibrium import THETA_EQ, nominal_pressures
 from .errors import ModelError, NonFiniteStateError, ParameterError
-from .muscle import P_MAX_KPA, P_MIN_KPA, coefficient_set
+from . import signals
+from .metrics import metrics
+from .muscle import coefficient_set
 from .paths import DesiredPath, joint_reference, make_path
 from .plant import PlantModel, State, rk4_substeps
 from .sliding_mode import ControllerModel, SlidingModeParameters, control_values
 from .timegrid import grid_steps
 
-__all__ = ["COUPLINGS", "COLUMNS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "metrics"]
+__all__ = ["COUPLINGS", "COLUMNS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "simulate_until_stop", "metrics"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 
@@ -108,23 +110,28 @@ def paper_loop(
     )
 
 
-COLUMNS = tuple(
-    "time theta1_ref theta2_ref dtheta1_ref dtheta2_ref ddtheta1_ref ddtheta2_ref x_ref y_ref "
-    "theta1 theta2 dtheta1 dtheta2 x y P_bs P_ts P_be P_te tau_s tau_e dp_s dp_e sigma1 sigma2 k1 k2 e1 e2".split()
-)  # the columns of simulate(), in order
+# the columns of simulate(), in order: time, every output of the three units, the errors θ − θ*
+COLUMNS = ("time", *signals.TRAJECTORY_OUTPUTS, *signals.PLANT_OUTPUTS, *signals.CONTROLLER_OUTPUTS, "e1", "e2")
 
 
 def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
-    """Run the closed loop; columns: time, the signals of ``pmarm_models.signals``,
-    and e1, e2 (θ − θ*). Raises WorkspaceError / NonFiniteStateError with the time; the
-    error's ``partial`` holds the columns of the rows computed before it."""
+    """Run the closed loop; columns: :data:`COLUMNS`. Raises WorkspaceError /
+    NonFiniteStateError with the time (:func:`simulate_until_stop` keeps the rows before it)."""
+    columns, error = simulate_until_stop(loop)
+    if error is not None:
+        raise error
+    return columns
+
+
+def simulate_until_stop(loop: ClosedLoop) -> tuple[dict[str, list[float]], ModelError | None]:
+    """The columns of the rows computed (:data:`COLUMNS`) and the ModelError that stopped
+    the run before its end (None when it completed)."""
     rows: list[tuple[float, ...]] = []  # one per t_k, in the order of COLUMNS
     try:
         _simulate(loop, rows.append)
     except ModelError as exc:
-        exc.partial = _columns(rows)
-        raise
-    return _columns(rows)
+        return _columns(rows), exc
+    return _columns(rows), None
 
 
 def _columns(rows: list[tuple[float, ...]]) -> dict[str, list[float]]:
@@ -181,39 +188,3 @@ def _simulate(loop: ClosedLoop, record) -> None:
             s = plant.step(s, applied, p_dir, h, substeps, held)
         except NonFiniteStateError as exc:
             raise NonFiniteStateError(f"{exc} during the step from t = {t:.6g} s") from None
-
-
-def metrics(
-    time,
-    e1,
-    e2,
-    pressures: dict[str, list[float]] | list,
-    transient: float,
-    bound: tuple[float, float],
-) -> dict:
-    """Section VI metrics from error and pressure series.
-
-    pressures: the four pressure series (any iterable of series). Returns
-    max_error_after_transient_rad, max_error_rad, transient_s, pressure_min_kPa,
-    pressure_max_kPa, within_bound (late error ≤ bound for both joints),
-    elbow_error_exceeds_shoulder, pressures_in_band.
-    """
-    series = list(pressures.values()) if isinstance(pressures, dict) else list(pressures)
-    late = [i for i, t in enumerate(time) if t >= transient - 1e-9]
-    if not late:
-        raise ParameterError(f"transient {transient} s leaves no samples (run ends at {time[-1]} s)")
-    late1 = max(abs(e1[i]) for i in late)
-    late2 = max(abs(e2[i]) for i in late)
-    pmin = min(min(s) for s in series)
-    pmax = max(max(s) for s in series)
-    return {
-        "max_error_after_transient_rad": [late1, late2],
-        "max_error_rad": [max(abs(v) for v in e1), max(abs(v) for v in e2)],
-        "transient_s": transient,
-        "error_bound_rad": list(bound),
-        "pressure_min_kPa": pmin,
-        "pressure_max_kPa": pmax,
-        "within_bound": bool(late1 <= bound[0] and late2 <= bound[1]),
-        "elbow_error_exceeds_shoulder": bool(late2 > late1),
-        "pressures_in_band": bool(pmin >= P_MIN_KPA and pmax <= P_MAX_KPA),
-    }

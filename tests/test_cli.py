@@ -10,7 +10,8 @@ import pytest
 from click.testing import CliRunner
 
 from harness.cli import cli
-from harness.paper import PAPER_EXPERIMENTS, example_toml, experiment_data
+from harness.examples import example_toml
+from harness.experiments import PAPER_EXPERIMENTS, experiment_data
 from harness.results import Result
 from harness.scenario import ScenarioError, load_scenario, scenario_from_dict
 from pmarm_models.reference import paper_loop, simulate
@@ -22,7 +23,7 @@ EXAMPLES = ROOT / "harness" / "examples"
 @pytest.mark.parametrize("name", [e[0] for e in PAPER_EXPERIMENTS])
 def test_examples_are_the_paper_experiments(name):
     path = EXAMPLES / f"{name}.toml"
-    assert path.read_text() == example_toml(name), "regenerate with python -m harness.paper"
+    assert path.read_text() == example_toml(name), "regenerate with python -m harness.examples"
     sc = load_scenario(path)
     _, _, kind, cset, mass = next(e for e in PAPER_EXPERIMENTS if e[0] == name)
     loop = sc.closed_loop()

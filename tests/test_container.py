@@ -28,7 +28,8 @@ from lxml import etree
 
 from harness.cli import cli
 from harness.container import FMU_NAME, build_closed_loop, description, exposed_outputs
-from harness.paper import INSTANCES, example_path
+from harness.examples import example_path
+from harness.paper import INSTANCES
 from harness.scenario import load_scenario
 from pmarm_models import signals
 

@@ -31,7 +31,7 @@ from harness.cli import cli
 from harness.crosscheck.compare import COMPARED, STATES, max_abs
 from harness.crosscheck.hosts import ECOS_COLUMNS
 from harness.engines import ecos as ecos_engine, libcosim as libcosim_engine
-from harness.paper import experiment_data
+from harness.experiments import experiment_data
 from harness.results import Result
 from harness.scenario import Scenario, scenario_from_dict
 from harness.ssp import NS_OSP, NS_SSC, NS_SSD, NS_SSV, PARAMETER_SET_NAME, read_ssp

@@ -11,7 +11,7 @@ import tomli_w
 from click.testing import CliRunner
 
 from harness.cli import cli
-from harness.paper import PAPER_EXPERIMENTS, experiment_data
+from harness.experiments import PAPER_EXPERIMENTS, experiment_data
 from harness.results import Result
 from harness.engines import run_scenario
 from harness.scenario import scenario_from_dict

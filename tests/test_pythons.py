@@ -253,7 +253,7 @@ def test_the_quick_start_installs_builds_and_runs(runs, version):
 def test_installed_wheel_gives_exactly_the_in_tree_results(runs):
     """The wheel, installed without extras and run outside the tree, equals the in-tree run exactly."""
     from harness.engines import run_scenario
-    from harness.paper import example_path
+    from harness.examples import example_path
     from harness.results import summarize
     from harness.scenario import load_scenario
 

@@ -135,7 +135,7 @@ def test_results_csv_has_a_column_for_every_output_of_every_unit(engine, runs_20
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
 def test_foreign_pressure_in_band_agrees_with_harness_jacobi(engine, runs_20kg):
     """libcosim cannot record Booleans: its column is derived from the plant's held Δp
-    (harness.paper.DERIVED_OUTPUTS) and equals the unit's own flag, as harness-Jacobi records it."""
+    (harness.engines.outputs.DERIVED_OUTPUTS) and equals the unit's own flag, as harness-Jacobi records it."""
     a, b = runs_20kg(engine)["plant.pressure_in_band"], runs_20kg("harness", "--coupling", "jacobi")["plant.pressure_in_band"]
     changed = np.flatnonzero(a != b)
     if engine == "libcosim":
@@ -191,7 +191,7 @@ def test_units_messages_go_through_logging_not_print(caplog, capfd):
     import logging
 
     from harness.engines import run_scenario
-    from harness.paper import example_path
+    from harness.examples import example_path
     from harness.scenario import load_scenario
 
     with caplog.at_level(logging.INFO, logger="pmarm"):

@@ -44,7 +44,7 @@ def scenario_from_options(scenario, example=None, path_kind=None, path_csv=None,
                           length_unit=None, coupling=None, engine=None, max_steps=None):
     """The validated Scenario of SCENARIO and the flags."""
     from ..errors import ScenarioError
-    from ..paper import example_path
+    from ..examples import example_path
     from ..scenario import load_scenario
 
     if example is not None:

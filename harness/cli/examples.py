@@ -8,7 +8,7 @@ import click
 @click.option("--path", "show_path", is_flag=True, help="Print each example's file instead of its description.")
 def command(show_path: bool) -> None:
     """List the example scenarios (the experiments of Section VI and a sampled path)."""
-    from ..paper import example_path, examples
+    from ..examples import example_path, examples
 
     for name, description in examples().items():
         click.echo(f"{name}\t{example_path(name)}" if show_path else f"{name:20s} {description}")

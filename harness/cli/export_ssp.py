@@ -18,15 +18,13 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     The coupling (--coupling or the scenario's) and the transient window go into the SSP
     as a pmarm annotation that `pmarm run --ssp` reads back; other tools skip it.
     """
-    from ..fmu_cache import ensure_fmus
-    from ..paper import paper_system
+    from ..engines import RunRequest
+    from ..paper import paper_system_of
     from ..ssp import write_ssp
 
     sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling,
                                max_steps=max_steps)
-    csv_path = sc.path_csv_file
-    fmus = ensure_fmus(fmu_dir, path_csv=csv_path)
     loop = sc.closed_loop()
-    system = paper_system(loop, fmus, sampled_path_file="path.csv" if csv_path else None)
+    system = paper_system_of(RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir))
     write_ssp(system, out, experiment={"coupling": loop.experiment.coupling, "transient": loop.experiment.transient})
     click.echo(str(out))

@@ -21,38 +21,29 @@ from .common import SCENARIO_FLAGS, Output, output_options, scenario_from_option
 def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, engine, ssp,
             fmu_dir, no_plots, out, log_level, log_file, quiet, progress) -> None:
     """Run one scenario: OUT/results.csv, OUT/summary.json, OUT/*.png."""
-    from ..engines import run_scenario
     from ..interrupts import Interrupted
-    from ..run import check_out_dir, run_ssp, write_run
+    from ..run import check_out_dir, execute, write_run
 
     flags = dict(scenario=scenario, example=example, path_kind=path_kind, path_csv=path_csv, coefficients=coefficients,
                  mass=mass, length_unit=length_unit, coupling=coupling, max_steps=max_steps)
-    loop = described = None  # an SSP's loop is known once it is read
     with Output(log_level, log_file, quiet, progress) as output:
         if ssp is not None:
             _refuse_with_ssp({**flags, "fmu_dir": fmu_dir})
-            sc = None
+            source = ssp
         else:
-            sc = scenario_from_options(**flags, engine=engine)
-            loop, described = sc.closed_loop(), sc.model_dump(exclude={"base_dir"})
+            source = scenario_from_options(**flags, engine=engine)
         check_out_dir(out)
         cb, close = output.progress_bar("run")
         try:
-            if sc is None:
-                result, loop, described = run_ssp(ssp, engine or "harness", cb)
-                label = f"{ssp.name}, m = {loop.plant.arm.m1:g} kg"
-            else:
-                result = run_scenario(sc, fmu_dir=fmu_dir, progress=cb)
-                label = f"{sc.path_label}, {sc.shoulder.set}/{sc.elbow.set}, m = {loop.plant.arm.m1:g} kg"
-        except Interrupted as exc:
-            if exc.result is not None:
-                loop, described = getattr(exc, "loop", None) or loop, getattr(exc, "described", None) or described
-                write_run(exc.result, loop, described, "", out, plots=False, interrupted=True)
-                exc.args = (f"{exc.args[0]} (partial results in {out})",)
-            raise
+            outcome = execute(source, engine, fmu_dir=fmu_dir, progress=cb)
         finally:
             close()
-        summary = write_run(result, loop, described, f"{label}, {result.engine}", out, plots=not no_plots)
+        if outcome.stop == "interrupted":
+            write_run(outcome, "", out, plots=False)
+            raise Interrupted(f"{outcome.error} (partial results in {out})")
+        arm = outcome.loop.plant.arm
+        what = ssp.name if ssp is not None else f"{source.path_label}, {source.shoulder.set}/{source.elbow.set}"
+        summary = write_run(outcome, f"{what}, m = {arm.m1:g} kg, {outcome.result.engine}", out, plots=not no_plots)
         e = summary["max_error_after_transient_rad"]
         output.echo(
             f"{out}: late error shoulder {e[0]:.4f} rad, elbow {e[1]:.4f} rad "

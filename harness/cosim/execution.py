@@ -29,8 +29,7 @@ Coupling semantics (proved by tests/test_master.py with mock slaves):
   keeps the rows computed until then and names the unit, the function, the status,
   the time and the unit's last log message.
 * Ctrl-C (under :func:`harness.interrupts.deferred`) is taken between steps, never inside
-  a unit: the run stops with :class:`harness.interrupts.Interrupted` carrying the rows
-  computed until then.
+  a unit: the run stops and returns the rows computed until then, marked ``interrupted``.
 """
 from __future__ import annotations
 
@@ -98,14 +97,15 @@ class Master:
     order: connections in dependency order (harness.cosim.checks.plan_system).
     record: "instance.variable" names of the variables to record (numbers: Real, Integer,
         Boolean, Enumeration).
-    algorithm: a name of :data:`ALGORITHMS`; record_every: steps between recorded rows.
+    algorithm: a name of :data:`ALGORITHMS`; record_every: steps between recorded rows;
+    on_step(k, values): sees the recorded variables at every step (Recorder).
     """
 
     def __init__(self, system: System, slaves: dict[str, Slave], order, record: list[str],
-                 algorithm: str = "gauss-seidel", record_every: int = 1):
+                 algorithm: str = "gauss-seidel", record_every: int = 1, on_step=None):
         self._algorithm = _algorithm(algorithm)
         self.system, self.slaves, self.algorithm = system, slaves, algorithm
-        self.recorder = Recorder(slaves, list(record), system.experiment.n_steps, record_every)
+        self.recorder = Recorder(slaves, list(record), system.experiment.n_steps, record_every, on_step)
         self.loop_seconds: float | None = None  # wall time of the stepping loop, after a run
         self._order = list(order)
 
@@ -173,8 +173,7 @@ class Master:
             for s in self.slaves.values():
                 s.free()
         if interrupted:
-            at = f"interrupted at t = {t_now:.6g} s"
-            raise interrupts.Interrupted(at, result=rec.result(t0, h, "harness", at))
+            return rec.result(t0, h, "harness", f"interrupted at t = {t_now:.6g} s", interrupted=True)
         return rec.result(t0, h, "harness", error)
 
 

@@ -1,9 +1,10 @@
-"""Observers of an execution: the recorder that becomes the Result, and progress.
+"""The observer of an execution: the recorder that becomes the Result.
 
 The :class:`Recorder` takes every recorded variable from one port per unit and type (a
 NumPy view of the unit's ctypes buffer where it has one; the ports of the execution's
 :class:`harness.cosim.exchange.Exchange`, which also serve the connections, or its own)
-into a preallocated float array, at the steps of its schedule (every ``every``-th step, and the last). A record
+into a preallocated float array, at the steps of its schedule (every ``every``-th step, and
+the last); ``on_step`` sees the values of every step, recorded or not (the metrics). A record
 larger than :data:`IN_MEMORY_BYTES` is held in an unlinked temporary file (a memory map)
 instead of memory, so a long run streams to disk and leaves nothing behind.
 """
@@ -41,8 +42,9 @@ class Recorder:
     read with one fmi2GetBoolean; the columns keep the order of ``names``.
     """
 
-    def __init__(self, slaves: dict, names: list[str], n_steps: int, every: int = 1):
+    def __init__(self, slaves: dict, names: list[str], n_steps: int, every: int = 1, on_step=None):
         self.rows = record_schedule(n_steps, every)
+        self._on_step = on_step  # on_step(k, values in the order of names), at every step
         self._row_of = {k: i for i, k in enumerate(self.rows)}
         self.names = list(dict.fromkeys(names))
         groups: dict[tuple[str, str], list[tuple[int, str]]] = {}
@@ -58,6 +60,7 @@ class Recorder:
         self._slaves = slaves
         self._ports: list = []
         self.data = _array((len(self.rows), len(self.names)))
+        self._between = np.full(len(self.names), np.nan)  # the values of a step between two rows
         self.done = 0  # rows recorded
 
     def groups(self) -> dict[tuple[str, str], list[str]]:
@@ -90,23 +93,27 @@ class Recorder:
         """Make the ports current before a row (set by the owner of the ports, see open)."""
 
     def observe(self, k: int) -> None:
-        """Record the row of step ``k`` if it is on the schedule."""
+        """Record the row of step ``k`` if it is on the schedule (and pass it to ``on_step``)."""
         i = self._row_of.get(k)
-        if i is None:
+        if i is None and self._on_step is None:
             return
         self.refresh()
-        row = self.data[i]
+        row = self.data[i] if i is not None else self._between
         for port, view, where, m in self._ports:
             row[where] = view if view is not None else port.values[:m]
-        self.done = i + 1
+        if i is not None:
+            self.done = i + 1
+        if self._on_step is not None:
+            self._on_step(k, row)
 
-    def result(self, t0: float, h: float, engine: str, error: str | None) -> Result:
+    def result(self, t0: float, h: float, engine: str, error: str | None, interrupted: bool = False) -> Result:
         """The rows recorded so far as a Result (time first)."""
         d = self.done
         times = t0 + np.asarray(self.rows[:d], dtype=float) * h
         mapped = isinstance(self.data, np.memmap)  # views of the file, not copies in memory
         columns = {name: self.data[:d, i] if mapped else self.data[:d, i].copy() for i, name in enumerate(self.names)}
-        return Result(time=times, columns=columns, units=dict(self.units), engine=engine, error=error)
+        return Result(time=times, columns=columns, units=dict(self.units), engine=engine, error=error,
+                      interrupted=interrupted)
 
 
 def _array(shape: tuple[int, int]) -> np.ndarray:

@@ -91,21 +91,18 @@ class Trial:
     def system(self, coupling: str = "jacobi"):
         from ..paper import paper_system
 
-        return paper_system(self.loops[coupling], self.fmus, sampled_path_file="path.csv" if self.path_csv else None)
+        return paper_system(self.loops[coupling], self.fmus)
 
     def run(self, engine: str, coupling: str) -> Result:
-        """The run of ``engine`` ("harness" or "reference") in ``coupling`` (made once);
-        EngineError when it stopped."""
-        from ..engines import RunRequest, run_request
+        """The run of ``engine`` ("harness" or "reference") in ``coupling``, every step
+        recorded (made once); EngineError when it stopped."""
+        from ..run import execute
 
         key = (engine, coupling)
         if key not in self._runs:
-            request = RunRequest(loop=self.loops[coupling], path_csv=self.path_csv, fmu_dir=self.fmu_dir)
-            self._runs[key] = run_request(engine, request)
-        result = self._runs[key]
-        if result.error is not None:
-            raise EngineError(engine, f"run stopped: {result.error}")
-        return result
+            self._runs[key] = execute(self.scenario, engine, loop=self.loops[coupling], fmu_dir=self.fmu_dir,
+                                      record_every=1).result
+        return _completed(self._runs[key])
 
     @cached_property
     def ssp(self) -> Path:
@@ -174,10 +171,21 @@ def _engine_available(name: str):
     return available
 
 
+def _completed(result: Result) -> Result:
+    """``result``, or EngineError when its run stopped (Interrupted when it was)."""
+    if result.interrupted:
+        from ..interrupts import Interrupted
+
+        raise Interrupted(result.error)
+    if result.error is not None:
+        raise EngineError(result.engine, f"run stopped: {result.error}")
+    return result
+
+
 def _libcosim(trial: Trial) -> Observed:
     from ..engines import libcosim
 
-    return Observed(libcosim.run_ssp(trial.ssp, COMPARED))
+    return Observed(_completed(libcosim.run_ssp(trial.ssp, COMPARED)))
 
 
 ECOS_COLUMNS = {n: n.replace("controller.", "plant.") if n.startswith("controller.dp") else n for n in COMPARED}
@@ -192,7 +200,7 @@ def _rename(result: Result, columns: dict[str, str], engine: str) -> Result:
 def _ecos(trial: Trial) -> Observed:
     from ..engines import ecos
 
-    r = ecos.run_ssp(trial.ssp, sorted(set(ECOS_COLUMNS.values())))
+    r = _completed(ecos.run_ssp(trial.ssp, sorted(set(ECOS_COLUMNS.values()))))
     return Observed(_rename(r, ECOS_COLUMNS, "ecos"))
 
 

@@ -69,7 +69,8 @@ def select_hosts(names: str | None) -> list[Host]:
 def load_experiments(scenarios, examples=(), paper: bool = False) -> list:
     """(name, Scenario) of every SCENARIO file, --example and (paper) Section VI experiment;
     the default scenario when none is given. ScenarioError for a bad one."""
-    from ..paper import PAPER_EXPERIMENTS, example_path
+    from ..examples import example_path
+    from ..experiments import PAPER_EXPERIMENTS
     from ..scenario import load_scenario
 
     paths = [Path(p) for p in scenarios] + [example_path(e) for e in examples]

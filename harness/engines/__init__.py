@@ -34,8 +34,8 @@ from typing import Callable
 
 from ..errors import EngineUnavailable, ScenarioError
 
-__all__ = ["ENGINES", "CAPABILITIES", "ORACLE", "Capabilities", "capabilities", "RunRequest", "engine_module",
-           "run_scenario", "run_request"]
+__all__ = ["ENGINES", "CAPABILITIES", "ORACLE", "Capabilities", "capabilities", "check_coupling", "RunRequest",
+           "engine_module", "run_engine", "run_request", "run_scenario"]
 
 
 @dataclass(frozen=True)
@@ -91,12 +91,17 @@ def capabilities(name: str) -> Capabilities:
 
 @dataclass(frozen=True)
 class RunRequest:
-    """One run of the paper's system.
+    """One run of the paper's system, or of an SSP's.
 
     loop: the closed loop (pmarm_models.reference.ClosedLoop) with its experiment;
     path_csv: the sampled path file embedded into TrajectorySource, if any;
-    fmu_dir: prebuilt FMUs (default: the build cache); record_every: steps between rows;
-    progress(k, n): called after each step by engines that can.
+    fmu_dir: prebuilt FMUs (default: the build cache); record_every: steps between rows
+    (for an engine that ``records_every``; the others return every step);
+    progress(k, n): called after each step by engines that can;
+    metrics: a ``pmarm_models.metrics.StepMetrics`` an engine that records every K-th
+    step feeds at every step (None: the caller reduces the rows it gets);
+    ssp, system: run this SSP file (an engine that ``runs_ssp``) whose System was read
+    with its FMUs unpacked, instead of the paper's system.
     """
 
     loop: object
@@ -104,6 +109,9 @@ class RunRequest:
     fmu_dir: Path | None = None
     record_every: int = 1
     progress: Callable[[int, int], None] | None = None
+    metrics: object | None = None
+    ssp: Path | None = None
+    system: object | None = None
 
 
 def engine_module(name: str):
@@ -117,26 +125,57 @@ def engine_module(name: str):
     return module
 
 
-def run_request(engine: str, request: RunRequest):
-    """Run ``request`` on ``engine``; its Result, rows every ``request.record_every`` steps."""
-    from ..results import first_non_finite, subsample
+def check_coupling(engine: str, coupling: str | None) -> None:
+    """ScenarioError when ``engine`` cannot run the ``coupling`` the user gave (None: none given)."""
+    can = capabilities(engine).couplings
+    if coupling is not None and coupling not in can:
+        raise ScenarioError(f"coupling {coupling!r}: the {engine} engine couples {' or '.join(can)} only")
 
-    result = engine_module(engine).run(request)
+
+def run_engine(engine: str, request: RunRequest):
+    """Run ``request`` on ``engine``: (its Result, rows every ``request.record_every``
+    steps, ``error`` set when it stopped; the StepMetrics of every step). The one place
+    a run's values are checked for non-finite numbers and reduced to metrics."""
+    from pmarm_models.metrics import StepMetrics
+
+    from ..results import first_non_finite, reduce_metrics, subsample
+
+    caps = capabilities(engine)
+    loop = request.loop
+    metrics = StepMetrics(loop.experiment.transient, loop.controller.error_bound)
+    feeds = caps.records_every and request.record_every > 1  # the engine reduces at every step
+    result = engine_module(engine).run(dataclasses.replace(request, metrics=metrics if feeds else None))
     if result.error is None:  # an engine that ignores a failed or diverging unit (Ecos does)
         bad = first_non_finite(result)
         if bad is not None:
             result = dataclasses.replace(result, error=bad)
-    return result if capabilities(engine).records_every else subsample(result, request.record_every)
+    if not feeds:
+        reduce_metrics(result, metrics)
+    return (result if caps.records_every else subsample(result, request.record_every)), metrics
+
+
+def run_request(engine: str, request: RunRequest):
+    """Run ``request`` on ``engine``; its Result, rows every ``request.record_every`` steps.
+    Interrupted when the run was (its rows are kept only by :func:`harness.run.execute`)."""
+    from ..interrupts import Interrupted
+
+    result, _ = run_engine(engine, request)
+    if result.interrupted:
+        raise Interrupted(result.error)
+    return result
 
 
 def run_scenario(scenario, engine: str | None = None, fmu_dir: Path | None = None,
-                 progress: Callable[[int, int], None] | None = None):
-    """Run a :class:`harness.scenario.Scenario` on ``engine`` (default: the scenario's)."""
+                 progress: Callable[[int, int], None] | None = None, loop=None):
+    """Run a :class:`harness.scenario.Scenario` on ``engine`` (default: the scenario's);
+    ``loop``: its closed loop, when the caller has built it."""
+    engine = engine or scenario.engine
+    check_coupling(engine, scenario.experiment.coupling)
     request = RunRequest(
-        loop=scenario.closed_loop(),
+        loop=loop or scenario.closed_loop(),
         path_csv=scenario.path_csv_file,
         fmu_dir=fmu_dir,
         record_every=scenario.record_every,
         progress=progress,
     )
-    return run_request(engine or scenario.engine, request)
+    return run_request(engine, request)

@@ -119,7 +119,7 @@ def run_ssp(
     Returns a Result (time from t = start, one row per communication point, engine
     "ecos", units from the FMUs). Raises SspError for unknown or unsupported
     variables and EngineError for anything Ecos reports; on a failure during the run
-    the EngineError carries the partial Result (``.result``, with ``error`` set).
+    the Result holds the rows until then, ``error`` set.
 
     in_process: run in this process instead of a child process (see
         :mod:`harness.engines.foreign` for why the child is the default).
@@ -156,7 +156,6 @@ def run_ssp(
         {column: data[:, j].copy() for j, (column, _, _) in enumerate(readers)},
         {column: unit_of(v) for column, _, _, v in table},
         error,
-        f"step from t={float(times[-1])!r}" if times else "the start",
     )
 
 

@@ -95,8 +95,8 @@ def _describe_returncode(rc: int) -> str:
 def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None = None):
     """Run ``module``'s ``run_ssp(**kwargs, in_process=True)`` in a child process.
 
-    Returns its Result; re-raises its SspError / EngineError (with partial
-    result); a crash, a timeout or a missing response becomes EngineError.
+    Returns its Result (with ``error`` set when the run stopped); re-raises its SspError /
+    EngineError; a crash, a timeout or a missing response becomes EngineError.
     """
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ)
@@ -122,22 +122,19 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
     forward_log(engine, (proc.stdout or "") + (proc.stderr or ""))
     if "result" in answer:
         return answer["result"]
-    kind, message, result = answer["error"]
+    kind, message = answer["error"]
     if kind == "SspError":
         raise SspError(message)
-    raise EngineError(engine, message, result=result)
+    raise EngineError(engine, message)
 
 
-def finish(engine: str, time, columns: dict, units: dict, error: str | None, where: str):
-    """The engines' Result; a run stopped by ``error`` raises EngineError carrying it."""
+def finish(engine: str, time, columns: dict, units: dict, error: str | None):
+    """The engines' Result: the rows until the stop, ``error`` what stopped it (None: completed)."""
     import numpy as np
 
     from ..results import Result
 
-    result = Result(time=np.asarray(time, dtype=float), columns=columns, units=units, engine=engine, error=error)
-    if error is not None:
-        raise EngineError(engine, f"{where} failed: {error.strip()}", result=result)
-    return result
+    return Result(time=np.asarray(time, dtype=float), columns=columns, units=units, engine=engine, error=error)
 
 
 def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, step, timeout):
@@ -160,11 +157,11 @@ def child_main(run, engine: str, argv: list[str]) -> None:
     try:
         answer = {"result": run(**kwargs, in_process=True)}
     except EngineError as e:
-        answer = {"error": ("EngineError", e.message, e.result)}
+        answer = {"error": ("EngineError", e.message)}
     except SspError as e:
-        answer = {"error": ("SspError", str(e), None)}
+        answer = {"error": ("SspError", str(e))}
     except Exception as e:  # anything else the engine bindings throw
-        answer = {"error": ("EngineError", f"{type(e).__name__}: {e}", None)}
+        answer = {"error": ("EngineError", f"{type(e).__name__}: {e}")}
     tmp = response.with_suffix(".tmp")
     tmp.write_bytes(pickle.dumps(answer))
     os.replace(tmp, response)
@@ -208,26 +205,22 @@ def prepare(engine: str, ssp_path, variables, stop_time, step, types: tuple[str,
 
 
 def run_paper_system(run_ssp, engine: str, request, types: tuple[str, ...]):
-    """The paper's system of ``request`` as an SSP in a temporary folder, run by ``run_ssp``.
+    """The request's SSP, or its paper's system as an SSP in a temporary folder, run by ``run_ssp``.
 
     types: what the engine can record. Every output of the three units is in the
-    Result (:func:`harness.paper.with_all_outputs`: one of another type is derived from
+    Result (:func:`harness.engines.outputs.with_all_outputs`: one of another type is derived from
     recorded inputs where it can be); a run that stops returns the partial Result
     (``error`` set), one that cannot start raises EngineError.
     """
-    from ..fmu_cache import ensure_fmus
-    from ..paper import paper_system, recording_plan, with_all_outputs
+    from ..paper import paper_system_of
     from ..ssp import write_ssp
+    from .outputs import recording_plan, with_all_outputs
 
-    fmus = ensure_fmus(request.fmu_dir, path_csv=request.path_csv)
-    system = paper_system(request.loop, fmus, sampled_path_file="path.csv" if request.path_csv else None)
+    if request.ssp is not None:  # the SSP's own system
+        return with_all_outputs(run_ssp(Path(request.ssp), recording_plan(types)), request.loop)
+    system = paper_system_of(request)
     with tempfile.TemporaryDirectory(prefix=f"pmarm-{engine}-ssp-") as tmp:
         ssp = Path(tmp) / "system.ssp"
         write_ssp(system, ssp)
-        try:
-            result = run_ssp(ssp, recording_plan(types), stop_time=system.experiment.stop_time, step=system.experiment.step)
-        except EngineError as exc:
-            if exc.result is None:
-                raise
-            result = exc.result  # what was computed until the stop, with .error set
+        result = run_ssp(ssp, recording_plan(types), stop_time=system.experiment.stop_time, step=system.experiment.step)
     return with_all_outputs(result, request.loop)

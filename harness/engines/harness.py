@@ -40,13 +40,27 @@ def run_system(
     record: list[str] | None = None,
     progress: Callable[[int, int], None] | None = None,
     record_every: int = 1,
+    metrics=None,
 ) -> Result:
-    """Check and run ``system`` with our master (fmpy)."""
+    """Check and run ``system`` with our master (fmpy); ``metrics``: a StepMetrics fed at
+    every step (the system records :data:`harness.results.METRIC_COLUMNS`)."""
     with interrupts.deferred():  # Ctrl-C from here on is taken between steps, never inside a unit
-        return _run(system, algorithm, record, progress, record_every)
+        return _run(system, algorithm, record, progress, record_every, metrics)
 
 
-def _run(system, algorithm, record, progress, record_every) -> Result:
+def _metrics_feed(metrics, names: list[str], t0: float, h: float):
+    """on_step(k, values) that feeds ``metrics`` the row of step k (values in ``names``' order)."""
+    from ..results import METRIC_COLUMNS, metric_row
+
+    at = [names.index(n) for n in METRIC_COLUMNS]
+
+    def on_step(k: int, values) -> None:
+        metrics.add(t0 + k * h, *metric_row(values[at].tolist()))
+
+    return on_step
+
+
+def _run(system, algorithm, record, progress, record_every, metrics) -> Result:
     from ..cosim.fmi import FMUSlave
 
     slaves = {}
@@ -58,7 +72,9 @@ def _run(system, algorithm, record, progress, record_every) -> Result:
         order = plan_system(system, variables)
         e = system.experiment
         _log.debug("%s master, %d steps of %g s from t = %g s", algorithm, e.n_steps, e.step, e.start_time)
-        master = Master(system, slaves, order, record or record_list(variables), algorithm, record_every)
+        names = list(dict.fromkeys(record or record_list(variables)))
+        on_step = None if metrics is None else _metrics_feed(metrics, names, e.start_time, e.step)
+        master = Master(system, slaves, order, names, algorithm, record_every, on_step)
     except BaseException:
         for s in slaves.values():
             s.free()
@@ -67,11 +83,10 @@ def _run(system, algorithm, record, progress, record_every) -> Result:
 
 
 def run(request) -> Result:
-    """The paper's system with the request's loop, from the cache or ``request.fmu_dir``."""
-    from ..fmu_cache import ensure_fmus
-    from ..paper import paper_system
+    """The request's system (an SSP's, or the paper's with the request's loop, from the
+    cache or ``request.fmu_dir``), coupled as the loop says."""
+    from ..paper import paper_system_of
 
-    loop = request.loop
-    fmus = ensure_fmus(request.fmu_dir, path_csv=request.path_csv)
-    system = paper_system(loop, fmus, sampled_path_file="path.csv" if request.path_csv else None)
-    return run_system(system, loop.experiment.coupling, progress=request.progress, record_every=request.record_every)
+    system = request.system if request.system is not None else paper_system_of(request)
+    return run_system(system, request.loop.experiment.coupling, progress=request.progress,
+                      record_every=request.record_every, metrics=request.metrics)

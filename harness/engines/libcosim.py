@@ -135,7 +135,7 @@ def run_ssp(
     Returns a Result (time from t = start, one row per communication point, engine
     "libcosim", units from the FMUs). Raises SspError for unknown or unsupported
     variables and EngineError for anything libcosim reports; on a failure during the
-    run the EngineError carries the partial Result (``.result``, with ``error`` set).
+    run the Result holds the rows until then, ``error`` set.
 
     in_process: run in this process instead of a child process (see
         :mod:`harness.engines.foreign` for why the child is the default).
@@ -173,9 +173,7 @@ def run_ssp(
         columns, units, times_ns, error = _run_and_record(execution, req.table, n_steps)
         del execution
 
-    time = np.array(times_ns, dtype=float) / _NS
-    where = f"step {len(times_ns)} from t={float(time[-1])!r}" if len(time) else "the start"
-    return finish(ENGINE, time, columns, units, error, where)
+    return finish(ENGINE, np.array(times_ns, dtype=float) / _NS, columns, units, error)
 
 
 def _run_and_record(execution, table, n_steps: int):

@@ -4,11 +4,10 @@ from __future__ import annotations
 import numpy as np
 
 from pmarm_models import signals
-from pmarm_models.errors import ModelError
-from pmarm_models.reference import simulate
+from pmarm_models.reference import simulate_until_stop
 
-from ..errors import ScenarioError
-from ..paper import output_names, pressure_in_band
+from ..paper import output_names
+from .outputs import pressure_in_band
 from ..results import Result
 
 __all__ = ["NAME", "available", "run"]
@@ -32,13 +31,8 @@ def run(request) -> Result:
     for the Δp the plant applies (the reference's dp_s, dp_e), as the plant FMU reports it.
     A run that fails (out of reach, non-finite) returns its rows until then, ``error`` set.
     """
-    error = None
-    try:
-        out = simulate(request.loop)
-    except ModelError as exc:
-        out, error = getattr(exc, "partial", None), str(exc)
-        if out is None:
-            raise ScenarioError(error) from None
+    out, stop = simulate_until_stop(request.loop)
+    error = None if stop is None else str(stop)
     columns, units = {}, {}
     for inst, table in _TABLES:
         for name, (unit, _) in table.items():

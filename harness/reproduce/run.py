@@ -18,10 +18,12 @@ from pmarm_models.assumptions import SERIES as ASSUMPTION_SERIES, measure_assump
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
 from pmarm_models.sliding_mode import SlidingModeParameters
 
-from ..engines import ORACLE, run_scenario
+from ..engines import ORACLE
+from ..interrupts import Interrupted
 from ..errors import RunStopped
-from ..paper import FIGURES, PAPER_EXPERIMENTS, experiment_data
+from ..experiments import FIGURES, PAPER_EXPERIMENTS, experiment_data
 from ..results import Result, summarize, write_atomic, write_json
+from ..run import execute
 from ..scenario import scenario_from_dict
 from .report import markdown
 
@@ -75,6 +77,15 @@ def _series(r: Result) -> dict[str, list[float]]:
     return {"time": list(r.time), **{n: list(r[f"{i}.{n}"]) for n, i in inst.items()}}
 
 
+def _completed(outcome, what: str):
+    """``outcome``, or Interrupted / RunStopped when its run did not complete."""
+    if outcome.stop == "interrupted":
+        raise Interrupted(outcome.error)
+    if outcome.stop == "stopped":
+        raise RunStopped(f"{what}: {outcome.error}")
+    return outcome
+
+
 def _held(s: dict) -> dict[str, bool]:
     return {"bound": s["within_bound"], "elbow_larger": s["elbow_error_exceeds_shoulder"], "pressures": s["pressures_in_band"]}
 
@@ -89,14 +100,12 @@ def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, e
         results: dict[str, Result] = {}
         for name, section, path, cset, mass in PAPER_EXPERIMENTS:
             sc = scenario_from_dict(experiment_data(name, lu), name)
-            r = run_scenario(sc, engine=engine, fmu_dir=fmu_dir)
-            if r.error is not None:
-                raise RunStopped(f"{name} ({lu}): {r.error}")
+            outcome = _completed(execute(sc, engine, fmu_dir=fmu_dir), f"{name} ({lu})")
+            r, loop = outcome.result, outcome.loop
             by_engine = {engine: r}
-            ref = by_engine[ORACLE] if ORACLE in by_engine else run_scenario(sc, engine=ORACLE)
-            s = summarize(r, sc.closed_loop(), {})
+            ref = by_engine[ORACLE] if ORACLE in by_engine else _completed(execute(sc, ORACLE, loop=loop), name).result
+            s = summarize(r, loop, {}, outcome.metrics)
             s.pop("scenario")
-            loop = sc.closed_loop()
             a = measure_assumptions(loop, _series(r))
             diff = max(float(np.max(np.abs(r[f"plant.theta{j}"] - ref[f"plant.theta{j}"]))) for j in (1, 2))
             held = _held(s)
