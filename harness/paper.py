@@ -17,7 +17,7 @@ from fmus.interface import CONTROLLER, PLANT, TRAJECTORY
 
 from .cosim.system import Component, Connection, ExperimentSetup, System
 
-__all__ = ["INSTANCES", "FMU_FILES", "CONNECTIONS", "paper_system", "paper_system_of", "output_names", "output_type"]
+__all__ = ["INSTANCES", "FMU_FILES", "CONNECTIONS", "paper_system", "output_names", "output_type"]
 
 # instance name -> model name (the FMU file is <model>.fmu), in the order the units run
 INSTANCES = {"trajectory": TRAJECTORY.model_name, "controller": CONTROLLER.model_name, "plant": PLANT.model_name}
@@ -54,11 +54,3 @@ def paper_system(loop: ClosedLoop, fmus: dict[str, Path]) -> System:
     conns = tuple(Connection(*c) for c in CONNECTIONS)
     e = loop.experiment
     return System(comps, conns, ExperimentSetup(e.start_time, e.stop_time, e.step))
-
-
-def paper_system_of(request) -> System:
-    """The paper's system of an engine's RunRequest: its loop over the FMUs of
-    ``request.fmu_dir`` (default: the build cache, with the request's sampled path)."""
-    from .fmu_cache import ensure_fmus
-
-    return paper_system(request.loop, ensure_fmus(request.fmu_dir, path_csv=request.path_csv))

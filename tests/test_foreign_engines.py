@@ -149,16 +149,14 @@ def test_boolean_recording(chain_ssp):
         libcosim_engine.run_ssp(chain_ssp, ["src.enabled"])
 
 
-def test_libcosim_step_failure_is_an_engine_error(toy_fmus, tmp_path):
+def test_a_libcosim_step_failure_returns_the_rows_until_then_and_why(toy_fmus, tmp_path):
     path = make_ssp(toy_fmus, tmp_path / "fail.ssp", fail_at=3)
-    with pytest.raises(EngineError, match="Step not complete") as info:
-        libcosim_engine.run_ssp(path, ["src.y", "hold.y"])
-    err = info.value
-    assert err.engine == "libcosim"
+    r = libcosim_engine.run_ssp(path, ["src.y", "hold.y"])
+    assert r.engine == "libcosim" and not r.interrupted
     # the partial result holds the two completed steps
-    exact(err.result.time, [0.0, 0.25, 0.5])
-    exact(err.result["src.y"], SRC_Y[:3])
-    assert err.result.error and "Step not complete" in err.result.error
+    exact(r.time, [0.0, 0.25, 0.5])
+    exact(r["src.y"], SRC_Y[:3])
+    assert r.error and "Step not complete" in r.error
 
 
 def test_ecos_ignores_fmi2error_from_dostep(toy_fmus, tmp_path):
@@ -174,15 +172,17 @@ def test_ecos_ignores_fmi2error_from_dostep(toy_fmus, tmp_path):
     exact(r["src.y"], [1.0, 1.5, 2.0, 2.0, 2.0])
 
 
-def test_fatal_fmu_error_is_an_engine_error(engine, toy_fmus, tmp_path):
-    """An exception inside the FMU (fmi2Fatal) ends the run with EngineError.
-
-    Ecos crashes (SIGSEGV) on it; the child process keeps that from killing us.
+def test_fatal_fmu_error_stops_the_run(engine, toy_fmus, tmp_path):
+    """An exception inside the FMU (fmi2Fatal) stops the run: libcosim returns the rows
+    until then and the unit's message; Ecos crashes (SIGSEGV) on it, which the child
+    process turns into an EngineError instead of killing us.
     """
     path = make_ssp(toy_fmus, tmp_path / "fatal.ssp", fail_at=3, fail_raises=True)
-    with pytest.raises(EngineError) as info:
-        ENGINES[engine].run_ssp(path, ["src.y"])
-    assert info.value.engine == engine
     if engine == "libcosim":
-        assert "toy failure" in info.value.message
-        exact(info.value.result["src.y"], SRC_Y[:3])
+        r = ENGINES[engine].run_ssp(path, ["src.y"])
+        assert r.error and "toy failure" in r.error
+        exact(r["src.y"], SRC_Y[:3])
+    else:
+        with pytest.raises(EngineError) as info:
+            ENGINES[engine].run_ssp(path, ["src.y"])
+        assert info.value.engine == engine

@@ -19,12 +19,11 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     as a pmarm annotation that `pmarm run --ssp` reads back; other tools skip it.
     """
     from ..engines import RunRequest
-    from ..paper import paper_system_of
     from ..ssp import write_ssp
 
     sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling,
                                max_steps=max_steps)
     loop = sc.closed_loop()
-    system = paper_system_of(RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir))
+    system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir).paper_system()
     write_ssp(system, out, experiment={"coupling": loop.experiment.coupling, "transient": loop.experiment.transient})
     click.echo(str(out))

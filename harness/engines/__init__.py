@@ -113,6 +113,14 @@ class RunRequest:
     ssp: Path | None = None
     system: object | None = None
 
+    def paper_system(self):
+        """The paper's system of this request: its loop over the FMUs of ``fmu_dir``
+        (default: the build cache, with the request's sampled path)."""
+        from ..fmu_cache import ensure_fmus
+        from ..paper import paper_system
+
+        return paper_system(self.loop, ensure_fmus(self.fmu_dir, path_csv=self.path_csv))
+
 
 def engine_module(name: str):
     """The module of engine ``name``; ScenarioError for an unknown one, EngineUnavailable

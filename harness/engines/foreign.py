@@ -212,13 +212,12 @@ def run_paper_system(run_ssp, engine: str, request, types: tuple[str, ...]):
     recorded inputs where it can be); a run that stops returns the partial Result
     (``error`` set), one that cannot start raises EngineError.
     """
-    from ..paper import paper_system_of
     from ..ssp import write_ssp
     from .outputs import recording_plan, with_all_outputs
 
     if request.ssp is not None:  # the SSP's own system
         return with_all_outputs(run_ssp(Path(request.ssp), recording_plan(types)), request.loop)
-    system = paper_system_of(request)
+    system = request.paper_system()
     with tempfile.TemporaryDirectory(prefix=f"pmarm-{engine}-ssp-") as tmp:
         ssp = Path(tmp) / "system.ssp"
         write_ssp(system, ssp)

@@ -85,8 +85,6 @@ def _run(system, algorithm, record, progress, record_every, metrics) -> Result:
 def run(request) -> Result:
     """The request's system (an SSP's, or the paper's with the request's loop, from the
     cache or ``request.fmu_dir``), coupled as the loop says."""
-    from ..paper import paper_system_of
-
-    system = request.system if request.system is not None else paper_system_of(request)
+    system = request.system if request.system is not None else request.paper_system()
     return run_system(system, request.loop.experiment.coupling, progress=request.progress,
                       record_every=request.record_every, metrics=request.metrics)
