@@ -34,7 +34,7 @@ from pmarm_models.actuation import ActuatorParameters, NominalPressures
 from pmarm_models.arm import THETA1_RANGE, THETA2_RANGE, ArmParameters
 from pmarm_models.equilibrium import P0BS_PAPER, P0TE_PAPER, THETA_EQ, nominal_pressures
 from pmarm_models.errors import ModelError
-from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficient_set
+from pmarm_models.muscle import COEFFICIENT_NAMES, COEFFICIENT_SETS, MuscleCoefficients, coefficient_set
 from pmarm_models.paths import PATH_KINDS, DesiredPath, OffsetPath, make_path
 
 from fmus.path_csv import read_path_csv
@@ -48,7 +48,6 @@ from .errors import ScenarioError
 __all__ = ["ScenarioError", "Scenario", "load_scenario", "scenario_from_dict"]
 
 _ARM = ArmParameters()
-_COEFFICIENT_NAMES = tuple(f.name for f in dataclasses.fields(MuscleCoefficients) if f.name != "length_unit")
 # strict: a Boolean or a string where a number is expected is an error (TOML true is not 1 kg);
 # no inf/nan (TOML allows them)
 _STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
@@ -145,7 +144,7 @@ class Scenario(BaseModel):
         d = self._given(section)
         name = d.pop("set", "ideal")
         if name == "custom":
-            missing = [k for k in _COEFFICIENT_NAMES if k not in d]
+            missing = [k for k in COEFFICIENT_NAMES if k not in d]
             if missing:
                 where = ("shoulder", "elbow")[joint]
                 raise ScenarioError(

@@ -21,6 +21,7 @@ __all__ = [
     "P_MAX_KPA",
     "LENGTH_UNITS",
     "MuscleCoefficients",
+    "COEFFICIENT_NAMES",
     "IDEAL",
     "TABLE_I",
     "COEFFICIENT_SETS",
@@ -103,7 +104,7 @@ class MuscleCoefficients:
 
     def numbers(self) -> dict[str, float]:
         """The eight coefficients by name (no unit)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "length_unit"}
+        return {name: getattr(self, name) for name in COEFFICIENT_NAMES}
 
     def with_length_unit(self, length_unit: str) -> "MuscleCoefficients":
         return replace(self, length_unit=length_unit)
@@ -123,6 +124,9 @@ def _table(F0, F1, K0, K1, B0i, B1i, B0d, B1d) -> MuscleCoefficients:
 
 # The ideal coefficients are (2.2)–(2.4) as printed in Section II (Table I's "Ideal"
 # column prints F0 rounded to 1.79e2).
+# the eight coefficients of a muscle group, in field order: F0 F1 K0 K1 B0i B1i B0d B1d
+COEFFICIENT_NAMES = tuple(f.name for f in fields(MuscleCoefficients) if f.name != "length_unit")
+
 IDEAL = MuscleCoefficients()
 
 # Table I: S<i> shoulder, E<i> elbow coefficients of the actual plant i.

@@ -194,12 +194,14 @@ def test_clamped_valve_initial_offset_and_record_interval_equal_the_reference():
     rows = outcome_rows(run_chunk(base, C, M, record_every=5))
     loop = BatchLoop(base, C, M, 5)
     for i, b in enumerate(rows):
-        ref = reference_row(loop.scalar_loop(i), 5)
+        ref = reference_row(loop.scalar_loop(i))  # judged on every step, not on the recorded ones
         assert_rows_equal(b, ref, i)
+        assert ref != reference_row(loop.scalar_loop(i), 5), "the recorded rows alone judge otherwise"
     assert min(r["pressure_min_kPa"] for r in rows) >= 206.844 - 1e-9  # the clamp acts
-    # without the record interval the rows differ (more samples count)
+    # the record interval changes nothing the metrics say
     dense = outcome_rows(run_chunk(base, C, M, record_every=1))
-    assert any(d["max_error_elbow_rad"] != r["max_error_elbow_rad"] for d, r in zip(dense, rows))
+    timeless = lambda rs: [{k: v for k, v in r.items() if k != "elapsed_s"} for r in rs]  # noqa: E731
+    assert timeless(dense) == timeless(rows)
 
 
 @pytest.mark.parametrize(

@@ -25,7 +25,7 @@ import numpy as np
 
 from pmarm_models.actuation import ActuatorParameters, NominalPressures
 from pmarm_models.arm import ArmParameters
-from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA, MuscleCoefficients
+from pmarm_models.muscle import COEFFICIENT_NAMES, P_MAX_KPA, P_MIN_KPA, MuscleCoefficients
 
 __all__ = [
     "Muscles",
@@ -52,7 +52,6 @@ __all__ = [
 ]
 
 HALF_PI = math.pi / 2
-COEFFICIENT_NAMES = ("F0", "F1", "K0", "K1", "B0i", "B1i", "B0d", "B1d")  # MuscleCoefficients order
 
 
 @dataclass(frozen=True)

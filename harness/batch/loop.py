@@ -16,8 +16,8 @@ and step, so the text matches), and the others go on unaffected: every operation
 elementwise. A failed sample's state is reset to its last finite value so that it keeps
 computing harmless numbers until the end of the chunk; its metrics are discarded.
 
-Metrics are those of :func:`pmarm_models.reference.metrics` over the recorded rows
-(every ``record_every``-th communication point and the last, as the engines record).
+Metrics are those of :mod:`pmarm_models.metrics` over every communication point,
+whatever the run records (as the engines' runs are judged).
 """
 from __future__ import annotations
 
@@ -28,7 +28,8 @@ import numpy as np
 from pmarm_models.actuation import INITIAL_DIRECTION, ActuatorParameters
 from pmarm_models.arm import ArmParameters
 from pmarm_models.errors import ModelError, NonFiniteStateError
-from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA, MuscleCoefficients
+from pmarm_models.metrics import claims, late, no_late_rows
+from pmarm_models.muscle import MuscleCoefficients
 from pmarm_models.paths import joint_reference
 from pmarm_models.plant import PlantModel
 from pmarm_models.reference import ClosedLoop
@@ -100,7 +101,7 @@ class BatchLoop:
 @dataclass
 class BatchResult:
     """Per sample: ok, the error (the reference engine's sweep-row text), the time of the
-    failure [s] (nan if ok) and the metrics of reference.metrics (nan / False if failed)."""
+    failure [s] (nan if ok) and the metrics of pmarm_models.metrics (nan / False if failed)."""
 
     ok: np.ndarray
     error: list
@@ -206,10 +207,8 @@ class _Run:
         self.p_dir = update_direction(self.p_prev, applied, self.p_dir)
         self.p_prev = applied
         P = self.plant.applied_pressures(applied)
-        last = k == self.exp.n_steps
-        if last or k % self.loop.record_every == 0:
-            self._record(t, u.error, P)
-        if last:
+        self._reduce(t, u.error, P)
+        if k == self.exp.n_steps:
             return
         new = self.plant.step(s, self.plant.held(applied, self.p_dir), self.exp.step, self.exp.substeps, tr)
         bad = ~np.isfinite(new[0] + new[1] + new[2] + new[3])
@@ -224,11 +223,11 @@ class _Run:
             dirs = lambda i: (int(self.c_dir[0][i]), int(self.c_dir[1][i]))  # noqa: E731
             self.fail(bad, t, lambda i: self._controller_message(i, t, ref, dirs(i), d.dp))
 
-    def _record(self, t: float, e, P) -> None:
+    def _reduce(self, t: float, e, P) -> None:
         a1, a2 = np.abs(e[0]), np.abs(e[1])
         np.maximum(self.peak[0], a1, out=self.peak[0])
         np.maximum(self.peak[1], a2, out=self.peak[1])
-        if t >= self.exp.transient - 1e-9:
+        if late(t, self.exp.transient):
             self.any_late = True
             np.maximum(self.late[0], a1, out=self.late[0])
             np.maximum(self.late[1], a2, out=self.late[1])
@@ -240,7 +239,7 @@ class _Run:
     # -- the result ----------------------------------------------------------------
     def result(self) -> BatchResult:
         if not self.any_late and self.alive.any() and self.last_recorded_t is not None:
-            msg = f"transient {self.exp.transient} s leaves no samples (run ends at {self.last_recorded_t} s)"
+            msg = no_late_rows(self.exp.transient, self.last_recorded_t)
             for i in np.flatnonzero(self.alive):
                 self.error[i] = f"ParameterError: {msg}"
             self.alive[:] = False
@@ -248,11 +247,7 @@ class _Run:
         bound = self.ctrl.error_bound
         late, peak = self.late.T.copy(), self.peak.T.copy()
         pmin, pmax = self.pmin.copy(), self.pmax.copy()
-        flags = {
-            "within_bound": (late[:, 0] <= bound[0]) & (late[:, 1] <= bound[1]),
-            "elbow_error_exceeds_shoulder": late[:, 1] > late[:, 0],
-            "pressures_in_band": (pmin >= P_MIN_KPA) & (pmax <= P_MAX_KPA),
-        }
+        flags = claims(late[:, 0], late[:, 1], pmin, pmax, bound)
         for a in (late, peak, pmin, pmax):
             a[~ok] = np.nan
         for v in flags.values():

@@ -41,8 +41,8 @@ def materialize(files: Mapping[str, bytes], dest: Path) -> Path:
 
 def simulate_row(job: Job, spec: RowSpec, fmu_dir: Path | None, base_dir: Path | None) -> dict:
     """Run one row; the outcome columns (status, metrics or error, elapsed_s)."""
-    from ..engines import run_scenario
-    from ..results import summarize
+    from ..interrupts import Interrupted
+    from ..run import execute
 
     if job.fault is not None:
         spec = job.fault(spec)
@@ -50,11 +50,13 @@ def simulate_row(job: Job, spec: RowSpec, fmu_dir: Path | None, base_dir: Path |
     out: dict = {"status": "ok", "error": None}
     try:
         sc = scenario_from_dict(scenario_data(job, spec), f"sample {spec.sample_id}", base_dir or ".")
-        result = run_scenario(sc, engine=job.engine, fmu_dir=fmu_dir)
-        if result.error is not None:
-            out = {"status": "failed", "error": result.error}
+        outcome = execute(sc, job.engine, fmu_dir=fmu_dir)
+        if outcome.stop == "interrupted":
+            raise Interrupted(outcome.error)
+        if outcome.stop == "stopped":
+            out = {"status": "failed", "error": outcome.error}
         else:
-            m = summarize(result, sc.closed_loop(), {})
+            m = outcome.summary()  # the metrics of every step, whatever the row records
             late, peak = m["max_error_after_transient_rad"], m["max_error_rad"]
             out.update(
                 late_error_shoulder_rad=float(late[0]),
