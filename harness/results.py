@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["RUN_FIGURES", "METRIC_COLUMNS", "Result", "current_umask", "write_atomic", "write_json", "summarize", "subsample",
-           "first_non_finite", "metric_row", "reduce_metrics"]
+           "first_non_finite", "metric_row", "record_schedule", "reduce_metrics"]
 
 
 RUN_FIGURES = ("path.png", "effort.png", "errors.png")  # the figures of one run (harness.plots)
@@ -133,13 +133,21 @@ def write_json(path: Path, data) -> None:
     write_atomic(Path(path), lambda f: json.dump(data, f, indent=2, default=float) or f.write("\n"))
 
 
+def record_schedule(n_steps: int, every: int) -> list[int]:
+    """The recorded step numbers of a run of ``n_steps`` steps: 0, every, 2·every, …, and n_steps."""
+    if not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
+        raise ValueError(f"record_every must be a whole number of steps >= 1, got {every!r}")
+    rows = list(range(0, n_steps + 1, every))
+    if rows[-1] != n_steps:
+        rows.append(n_steps)
+    return rows
+
+
 def subsample(r: Result, every: int) -> Result:
-    """Every ``every``-th row of ``r``, and the last."""
+    """The rows of ``r`` (one per step) on the :func:`record_schedule`."""
     if every == 1:
         return r
-    idx = list(range(0, len(r.time), every))
-    if idx[-1] != len(r.time) - 1:
-        idx.append(len(r.time) - 1)
+    idx = record_schedule(len(r.time) - 1, every) if len(r.time) else []
     return Result(r.time[idx], {k: v[idx] for k, v in r.columns.items()}, r.units, r.engine, r.error, r.interrupted)
 
 

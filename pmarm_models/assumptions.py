@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from .actuation import INITIAL_DIRECTION, drift_and_gain, update_direction
 from .linalg2 import inv2, matmul2
+from .metrics import late
 from .reference import ClosedLoop
 
 __all__ = ["measure_assumptions", "SERIES"]
@@ -51,7 +52,7 @@ def measure_assumptions(loop: ClosedLoop, s: dict) -> dict:
         e = (th[0] - s["theta1_ref"][k], th[1] - s["theta2_ref"][k])
         de = (dth[0] - s["dtheta1_ref"][k], dth[1] - s["dtheta2_ref"][k])
         sigma = (de[0] + mu[0] * e[0], de[1] + mu[1] * e[1])  # (5.3)
-        for w in ("all", "late") if s["time"][k] >= transient - 1e-9 else ("all",):
+        for w in ("all", "late") if late(s["time"][k], transient) else ("all",):
             W = worst[w]
             W["n"] += 1
             for i in range(2):

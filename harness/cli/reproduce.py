@@ -5,12 +5,18 @@ from pathlib import Path
 
 import click
 
+from pmarm_models.reference import Experiment
+
+from ..engines import CAPABILITIES
 from .common import Output, output_options
+
+# the engines that run the paper's experiments coupled as the paper's are (the default coupling)
+REPRODUCING = [name for name, (_, caps) in CAPABILITIES.items() if Experiment().coupling in caps.couplings]
 
 
 @click.command("reproduce")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/reproduction"), show_default=True)
-@click.option("--engine", type=click.Choice(["harness", "reference"]), default="harness", show_default=True)
+@click.option("--engine", type=click.Choice(REPRODUCING), default="harness", show_default=True)
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False))
 @output_options
 def command(out: Path, engine: str, fmu_dir: Path | None, log_level, log_file, quiet, progress) -> None:

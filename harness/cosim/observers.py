@@ -15,23 +15,13 @@ import tempfile
 
 import numpy as np
 
-from ..results import Result
+from ..results import Result, record_schedule
 
 __all__ = ["RECORDABLE_TYPES", "Recorder", "record_schedule", "IN_MEMORY_BYTES"]
 
 # the FMI types recorded as numbers (a result column is a float array)
 RECORDABLE_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
 IN_MEMORY_BYTES = 256 << 20  # larger records go to a memory-mapped temporary file
-
-
-def record_schedule(n_steps: int, every: int) -> list[int]:
-    """The recorded step numbers: 0, every, 2·every, …, and n_steps."""
-    if not (isinstance(every, int) and not isinstance(every, bool) and every >= 1):
-        raise ValueError(f"record_every must be a whole number of steps >= 1, got {every!r}")
-    rows = list(range(0, n_steps + 1, every))
-    if rows[-1] != n_steps:
-        rows.append(n_steps)
-    return rows
 
 
 class Recorder:
