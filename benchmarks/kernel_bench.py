@@ -57,7 +57,7 @@ for line in sys.stdin:
 
 def experiments() -> dict[str, tuple[str, str, float]]:
     """name → (path, coefficient set, link mass) of the 12 Section VI experiments."""
-    from harness.paper import PAPER_EXPERIMENTS
+    from harness.experiments import PAPER_EXPERIMENTS
 
     return {name: (path, cset, mass) for name, _, path, cset, mass in PAPER_EXPERIMENTS}
 
