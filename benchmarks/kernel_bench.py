@@ -28,6 +28,8 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from benchmarks import BenchmarkError
+
 REPO = Path(__file__).resolve().parents[1]
 BASELINE_REF = "5f6725f"
 ROUNDS = 11
@@ -53,13 +55,9 @@ for line in sys.stdin:
 """
 
 
-class BenchmarkError(RuntimeError):
-    """The baseline cannot be made or run."""
-
-
 def experiments() -> dict[str, tuple[str, str, float]]:
     """name → (path, coefficient set, link mass) of the 12 Section VI experiments."""
-    from harness.paper import PAPER_EXPERIMENTS
+    from harness.experiments import PAPER_EXPERIMENTS
 
     return {name: (path, cset, mass) for name, _, path, cset, mass in PAPER_EXPERIMENTS}
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import statistics
 import time
 
-from harness.paper import experiment_data
+from harness.experiments import experiment_data
 from harness.cosim.fmi import FMUSlave
 from harness.cosim.checks import plan_system
 from harness.cosim.execution import Master

@@ -29,13 +29,13 @@ import typing
 from pathlib import Path
 from typing import Any, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, create_model
 
 from pmarm_models.actuation import ActuatorParameters, NominalPressures
 from pmarm_models.arm import THETA1_RANGE, THETA2_RANGE, ArmParameters
 from pmarm_models.equilibrium import P0BS_PAPER, P0TE_PAPER, THETA_EQ, nominal_pressures
 from pmarm_models.errors import ModelError
-from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficient_set
+from pmarm_models.muscle import COEFFICIENT_NAMES, COEFFICIENT_SETS, MuscleCoefficients, coefficient_set
 from pmarm_models.paths import PATH_KINDS, DesiredPath, OffsetPath, make_path
 
 from fmus.path_csv import read_path_csv
@@ -49,7 +49,6 @@ from .errors import ScenarioError
 __all__ = ["ScenarioError", "Scenario", "load_scenario", "scenario_from_dict", "check_work", "MAX_STEPS"]
 
 _ARM = ArmParameters()
-_COEFFICIENT_NAMES = tuple(f.name for f in dataclasses.fields(MuscleCoefficients) if f.name != "length_unit")
 # strict: a Boolean or a string where a number is expected is an error (TOML true is not 1 kg);
 # no inf/nan (TOML allows them)
 _STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
@@ -136,6 +135,7 @@ class Scenario(BaseModel):
     path: _PathSection = Field(default_factory=_PathSection)
     experiment: _Experiment = Field(default_factory=_Experiment)  # type: ignore[valid-type]
     base_dir: str = Field(default=".", exclude=True)
+    _loop: Optional[ClosedLoop] = PrivateAttr(default=None)  # built once, by the first closed_loop()
 
     # -- to pmarm_models -----------------------------------------------------------
     def _given(self, section: BaseModel) -> dict:
@@ -146,7 +146,7 @@ class Scenario(BaseModel):
         d = self._given(section)
         name = d.pop("set", "ideal")
         if name == "custom":
-            missing = [k for k in _COEFFICIENT_NAMES if k not in d]
+            missing = [k for k in COEFFICIENT_NAMES if k not in d]
             if missing:
                 where = ("shoulder", "elbow")[joint]
                 raise ScenarioError(
@@ -193,7 +193,13 @@ class Scenario(BaseModel):
         return make_path(self.path.kind or "spline")
 
     def closed_loop(self) -> ClosedLoop:
-        """The pmarm_models closed loop this scenario describes."""
+        """The pmarm_models closed loop this scenario describes (built on the first call,
+        when the scenario is validated; the same object after)."""
+        if self._loop is None:
+            self._loop = self._build_loop()
+        return self._loop
+
+    def _build_loop(self) -> ClosedLoop:
         try:
             lu = self.actuator.length_unit
             act_kw = {k: v for k, v in self._given(self.actuator).items() if k != "length_unit"}

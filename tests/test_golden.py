@@ -35,7 +35,7 @@ BLOW_UPS = [((0.0, 1.0, 0.0, 0.0), (1e308, 0.0)), ((0.0, 1.0, float("inf"), 0.0)
 
 
 def section_vi_loops() -> dict:
-    from harness.paper import PAPER_EXPERIMENTS, experiment_data
+    from harness.experiments import PAPER_EXPERIMENTS, experiment_data
     from harness.scenario import scenario_from_dict
 
     return {name: scenario_from_dict(experiment_data(name)).closed_loop() for name, *_ in PAPER_EXPERIMENTS}
@@ -99,7 +99,7 @@ GOLD = json.loads(gzip.decompress(GOLDEN.read_bytes())) if GOLDEN.is_file() else
 
 
 def test_the_golden_file_has_the_twelve_section_vi_experiments_and_the_variants():
-    from harness.paper import PAPER_EXPERIMENTS
+    from harness.experiments import PAPER_EXPERIMENTS
 
     assert len(LOOPS) == 12 and set(LOOPS) == {e[0] for e in PAPER_EXPERIMENTS}
     assert set(GOLD["cases"]) == set(CASES)

@@ -1,4 +1,4 @@
-"""The quick start on each supported CPython (issue 15): 3.11, 3.12 and 3.13, end to end.
+"""The quick start on each supported CPython: 3.11, 3.12 and 3.13, end to end.
 
 For each version found on this machine: a fresh venv made by that interpreter; the project's
 wheel installed into it (``pip install pmarm-*.whl``, not editable, so what is tested is the
@@ -254,7 +254,7 @@ def test_the_quick_start_installs_builds_and_runs(runs, version):
 def test_installed_wheel_gives_exactly_the_in_tree_results(runs):
     """The wheel, installed without extras and run outside the tree, equals the in-tree run exactly."""
     from harness.engines import run_scenario
-    from harness.paper import example_path
+    from harness.examples import example_path
     from harness.results import summarize
     from harness.scenario import load_scenario
 

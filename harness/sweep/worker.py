@@ -41,8 +41,9 @@ def materialize(files: Mapping[str, bytes], dest: Path) -> Path:
 
 def simulate_row(task: Task, spec: RowSpec, files: Path | None, engine: str | None = None) -> dict:
     """Run one row on ``engine`` (default: the task's) with the unpacked ``files`` (the
-    FMUs, the path CSV); the outcome columns (status, metrics or error, elapsed_s)."""
-    from ..engines import RunRequest, capabilities, run_request
+    FMUs, the path CSV); the outcome columns (status, metrics of every step or error, elapsed_s)."""
+    from ..engines import RunRequest, capabilities, run_engine
+    from ..interrupts import Interrupted
     from ..results import summarize
 
     t0 = time.perf_counter()
@@ -52,11 +53,14 @@ def simulate_row(task: Task, spec: RowSpec, files: Path | None, engine: str | No
         loop = row_loop(task.loops[spec.path], spec)
         csv = Path(files) / PATH_CSV if files is not None and spec.path == task.csv_label else None
         fmu_dir = files if capabilities(engine).uses_fmus else None
-        result = run_request(engine, RunRequest(loop=loop, path_csv=csv, fmu_dir=fmu_dir, record_every=task.record_every))
+        result, metrics = run_engine(engine, RunRequest(loop=loop, path_csv=csv, fmu_dir=fmu_dir,
+                                                        record_every=task.record_every))
+        if result.interrupted:
+            raise Interrupted(result.error)
         if result.error is not None:
             out = {"status": "failed", "error": result.error}
         else:
-            m = summarize(result, loop, {})
+            m = summarize(result, loop, {}, metrics)  # the metrics of every step, whatever the row records
             out.update(metric_columns(m["max_error_after_transient_rad"], m["max_error_rad"], m["pressure_min_kPa"],
                                       m["pressure_max_kPa"], m))
     except Exception as exc:  # a sample's failure, of whatever kind, is data: record it
