@@ -1,6 +1,8 @@
 """The layering goals of ARCHITECTURE.md, read from the sources with ``ast``:
 
-no import cycle among the project's modules, click and tqdm only in ``harness/cli``,
+no import cycle among the project's modules nor among the subpackages and top-level
+modules of ``harness/`` (a.x → b.y and b.z → a.w is a cycle of the packages a and b
+even when no module imports itself back), click and tqdm only in ``harness/cli``,
 modules of at most 450 lines (vendored FMI headers are not Python) and functions of at
 most 80. A synthetic tree proves the checks can fail.
 """
@@ -73,6 +75,20 @@ def cycle(deps: dict[str, set[str]]) -> list[str] | None:
     return None
 
 
+def package_graph(deps: dict[str, set[str]]) -> dict[str, set[str]]:
+    """The import graph of harness/'s units (its subpackages and top-level modules:
+    ``harness.sweep.plan`` is ``harness.sweep``), without a unit's imports of itself."""
+    def unit(m: str) -> str | None:
+        parts = m.split(".")
+        return ".".join(parts[:2]) if parts[0] == "harness" and len(parts) > 1 else None
+
+    out: dict[str, set[str]] = {}
+    for m, ds in deps.items():
+        if unit(m) is not None:
+            out.setdefault(unit(m), set()).update(u for u in map(unit, ds) if u is not None and u != unit(m))
+    return out
+
+
 def long_functions(root: Path) -> list[tuple[str, int]]:
     out = []
     for m, path in modules(root).items():
@@ -88,6 +104,29 @@ def test_no_import_cycle():
     deps, _ = graph(ROOT)
     assert len(deps) > 40
     assert cycle(deps) is None
+
+
+def test_no_package_cycle_in_harness():
+    units = package_graph(graph(ROOT)[0])
+    assert "harness.batch" in units["harness.sweep"]  # the check sees the imports between packages
+    assert cycle(units) is None
+
+
+def test_the_package_check_finds_a_cycle_no_module_check_sees(tmp_path):
+    for p in ("pmarm_models", "fmus", "harness/p", "harness/q"):
+        (tmp_path / p).mkdir(parents=True)
+    for p in ("harness", "harness/p", "harness/q"):
+        (tmp_path / p / "__init__.py").write_text("")
+    (tmp_path / "harness/p/a.py").write_text("from ..q import b\n")
+    (tmp_path / "harness/q/b.py").write_text("x = 1\n")
+    (tmp_path / "harness/q/c.py").write_text("from harness.p.d import y\n")
+    (tmp_path / "harness/p/d.py").write_text("y = 2\n")
+    (tmp_path / "harness/top.py").write_text("from .p import a\n")
+    deps, _ = graph(tmp_path)
+    assert cycle(deps) is None  # no module imports itself back
+    units = package_graph(deps)
+    assert units["harness.p"] == {"harness.q"} and units["harness.top"] == {"harness.p"}
+    assert sorted(set(cycle(units))) == ["harness.p", "harness.q"]
 
 
 def test_click_and_tqdm_only_in_the_cli():

@@ -366,8 +366,14 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
             proc.wait()
     assert proc.returncode == 130, err.decode()[-2000:]
     assert b"run the same command to resume" in err
-    time.sleep(0.5)
-    alive = [p for p in family if psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
+    procs = []
+    for pid in family:
+        try:
+            procs.append(psutil.Process(pid))
+        except psutil.NoSuchProcess:
+            pass
+    _, alive = psutil.wait_procs(procs, timeout=10)  # their exits, observed (a few seconds allowed)
+    alive = [p.pid for p in alive if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
     assert not alive, f"processes outlived the interrupted sweep: {alive}"
     n_before = len(_rows(out))
     assert 10 <= n_before < 600
@@ -419,3 +425,109 @@ def test_cli_in_process_run(tmp_path):
     assert "3 of 3 rows" in result.stdout
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["sweep"]["paths"] == ["line"] and s["sweep"]["masses_kg"] == [20.0]
+
+
+# -- one writer per store ------------------------------------------------------------------
+def _committed(store: Path) -> int:
+    if not store.exists():
+        return 0
+    try:
+        db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=1.0)
+        try:
+            return db.execute("SELECT count(*) FROM samples").fetchone()[0]
+        finally:
+            db.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+@pytest.mark.integration
+def test_a_second_sweep_on_a_running_sweeps_folder_is_refused_and_the_first_completes(tmp_path):
+    """While a sweep runs (its store holds committed rows, observed), the same sweep and
+    another one on its --out are refused with exit 2 and touch nothing; the first ends
+    with every row, its own."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "harness.cli", "sweep", "--engine", "reference", "--workers", "0", "--no-plots",
+           "--samples", "600", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    first = subprocess.Popen([*cmd, "--seed", "1"], cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while first.poll() is None and _committed(out / STORE_NAME) < 1 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert first.poll() is None, "the first sweep ended before the second started"
+        for seed in ("1", "2"):  # the same sweep (it would resume), and another one
+            second = subprocess.run([*cmd, "--seed", seed], cwd=REPO, env=env, capture_output=True, timeout=120)
+            assert second.returncode == 2, second.stderr.decode()[-2000:]
+            lines = second.stderr.decode().strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith(f"error: {out / STORE_NAME} is in use by another sweep (pid "), lines
+        assert first.poll() is None, "the first sweep ended before the second was refused"
+        _, err = first.communicate(timeout=600)
+    finally:
+        if first.poll() is None:
+            os.killpg(first.pid, signal.SIGKILL)
+            first.wait()
+    assert first.returncode == 0, err.decode()[-2000:]
+    rows = _rows(out)
+    assert sorted(r["sample_id"] for r in rows) == list(range(600))
+    assert {(r["seed"], r["status"], r["worker"]) for r in rows} == {(1, "ok", "in-process")}
+    assert json.loads((out / "summary.json").read_text())["count"] == 600
+    assert sorted(p.name for p in out.iterdir()) == ["sensitivity.csv", "summary.json", "sweep.sqlite"]  # no lock left
+
+
+def test_a_held_store_is_refused_before_anything_is_touched(tmp_path):
+    from harness.sweep.lock import StoreLock
+
+    report = sweep(_plan(samples=2), tmp_path, plots=False)
+    assert report.computed == 2
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    with StoreLock(tmp_path / STORE_NAME):  # another sweep's, for as long as it runs
+        for plan in (_plan(samples=3), _plan(samples=3, seed=8)):
+            with pytest.raises(SweepError, match=r"sweep.sqlite is in use by another sweep \(pid \d+\)"):
+                sweep(plan, tmp_path, plots=False)
+    after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert after == before  # the store, its rows and the outputs as they were; no lock file left
+    assert len(_rows(tmp_path)) == 2
+
+
+def test_a_store_is_removed_only_by_the_sweep_that_created_it_and_left_it_empty(tmp_path, monkeypatch):
+    """A refused sweep never removes a store it did not make, even one without rows; a
+    sweep that made the store and failed before its first row removes it."""
+    from harness.sweep import execute
+
+    with SweepStore(tmp_path / "a" / STORE_NAME) as store:  # made by another sweep, no row yet
+        store.claim(_plan(seed=1).identity())
+    with pytest.raises(SweepError, match="was made by another sweep"):
+        sweep(_plan(seed=2), tmp_path / "a", plots=False)
+    assert (tmp_path / "a" / STORE_NAME).exists()
+    with SweepStore(tmp_path / "a" / STORE_NAME) as store:
+        assert store.meta()["seed"] == 1
+
+    def broken(*args):
+        raise SweepError("the FMUs cannot be built")
+
+    monkeypatch.setattr(execute, "_payload_files", broken)
+    with pytest.raises(SweepError, match="cannot be built"):
+        sweep(_plan(), tmp_path / "b", plots=False)
+    assert list((tmp_path / "b").iterdir()) == []
+
+
+# -- the closed loop, once per path ---------------------------------------------------------------
+@pytest.mark.parametrize("engine, kw", [("reference", {}), ("batch", {"chunk": 3, "check_every": 4})])
+def test_a_sweep_builds_each_paths_closed_loop_once(tmp_path, monkeypatch, engine, kw):
+    from harness.scenario import Scenario
+
+    sc = scenario_from_dict({})
+    built = []
+    original = Scenario.closed_loop
+
+    def counting(self):
+        built.append(self.path.kind)
+        return original(self)
+
+    monkeypatch.setattr(Scenario, "closed_loop", counting)
+    plan = plan_sweep(sc, 3, 0.5, 7, paths="spline,line", masses="10,20", engine=engine)
+    report = sweep(plan, tmp_path, plots=False, **kw)
+    assert report.computed == 12 and report.summary["completed"] == 12
+    assert sorted(built) == ["line", "spline"]
