@@ -94,7 +94,7 @@ def _sample_scenario(sc, row) -> object:
 def side_by_side(chunk: int, scalar_samples: int, harness_samples: int, rounds: int) -> dict:
     """Rates of the three engines, interleaved over ``rounds``."""
     from harness.batch import BatchLoop
-    from harness.batch.chunk import METRIC_COLUMNS
+    from harness.sweep.store import METRIC_COLUMNS, outcome_rows
     from harness.fmu_cache import ensure_fmus
 
     ensure_fmus()  # a build into the cache is not part of any measurement
@@ -120,7 +120,7 @@ def side_by_side(chunk: int, scalar_samples: int, harness_samples: int, rounds: 
             best[k] = min(best[k], wall / counts[k])
             best_cpu[k] = min(best_cpu[k], cpu / counts[k])
         out, ref_rows = measured["batch"][2], measured["reference"][2]
-        got = np.array([[out[k][i] for k in METRIC_COLUMNS] for i in range(scalar_samples)])
+        got = np.array([[r[k] for k in METRIC_COLUMNS] for r in outcome_rows(out)[:scalar_samples]])
         worst_diff = max(worst_diff, float(np.max(np.abs(got - ref_rows) / np.maximum(1, np.abs(ref_rows)))))
     rates = {k: 1.0 / v for k, v in best.items()}
     cpu_rates = {k: 1.0 / v for k, v in best_cpu.items()}
@@ -147,7 +147,7 @@ def _study_task(start: int, n: int) -> tuple[int, float, float]:
     C = _coefficients(range(start, start + n))
     out = run_chunk(_scenario(), C, np.full(n, MASS))
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
-    return int(np.sum(out["status"] == "ok")), time.perf_counter() - t0, rss
+    return int(np.sum(out.ok)), time.perf_counter() - t0, rss
 
 
 def study(samples: int, chunk: int, workers: int) -> dict:
@@ -173,13 +173,14 @@ def sweep_study(samples: int, chunk: int, workers: int, check_every: int = 500) 
     (``check_every``: the cross-check over the FMUs, 500 by default as in the command)."""
     import tempfile
 
-    from harness.sweep.execute import run_sweep
+    from harness.sweep.execute import SweepOptions, run_sweep
+    from harness.sweep.executors import executor_for
     from harness.sweep.plan import plan_sweep
 
     plan = plan_sweep(_scenario(), samples, SPREAD, SEED, engine="batch")
     with tempfile.TemporaryDirectory(prefix="pmarm-batch-bench-") as tmp:
         t0 = time.perf_counter()
-        report = run_sweep(plan, tmp, workers=workers, plots=False, chunk=chunk, check_every=check_every)
+        report = run_sweep(plan, executor_for(workers), SweepOptions(tmp, plots=False, chunk=chunk, check_every=check_every))
         wall = time.perf_counter() - t0
     check = report.summary["check"]
     return {

@@ -52,13 +52,13 @@ def _stored(out: Path) -> list[dict]:
 
 
 def _run(plan, workers: int, root: Path) -> tuple[dict, dict]:
-    from harness.sweep.execute import run_sweep
-
+    from harness.sweep.execute import SweepOptions, run_sweep
+    from harness.sweep.executors import executor_for
     from harness.sweep.store import METRIC_COLUMNS
 
     out = Path(tempfile.mkdtemp(prefix=f"w{workers}-", dir=root))
     t0 = time.perf_counter()
-    report = run_sweep(plan, out, workers=workers, plots=False)
+    report = run_sweep(plan, executor_for(workers), SweepOptions(out, plots=False))
     wall = time.perf_counter() - t0
     rows = _stored(out)
     busy = sum(r["elapsed_s"] for r in rows) / max(1, workers)

@@ -288,12 +288,20 @@ def test_a_missing_engine_names_what_to_install(workdir, monkeypatch):
     assert _listing(workdir) == before
 
 
-@pytest.mark.integration
-def test_too_many_workers_are_capped_with_a_warning(workdir):
-    from harness.sweep.execute import default_workers
+def test_too_many_workers_are_capped_with_a_warning(tmp_path):
+    """cap_workers is a pure function; the command prints its note before anything starts
+    (here the store is held by another sweep, so no worker ever starts)."""
+    from harness.sweep.executors import MAX_WORKERS_PER_CORE, cap_workers, default_workers
+    from harness.sweep.lock import StoreLock
 
-    args = ["sweep", "--samples", "2", "--workers", str(1000), "--engine", "reference", "--no-plots", "--out", "o",
-            "--paths", "circle", "--timeout", "30"]
-    result = CliRunner().invoke(cli, args)
-    assert result.exit_code == 0, result.stderr
-    assert f"warning: --workers 1000 is more than 4 per core: using {4 * default_workers()}" in result.stderr
+    limit = MAX_WORKERS_PER_CORE * default_workers()
+    assert cap_workers(1000) == (limit, f"--workers 1000 is more than 4 per core: using {limit}")
+    assert cap_workers(limit) == (limit, None) and cap_workers(0) == (0, None) and cap_workers(None) == (None, None)
+    (tmp_path / "o").mkdir()
+    with StoreLock(tmp_path / "o" / "sweep.sqlite"):
+        result = CliRunner().invoke(cli, ["sweep", "--samples", "2", "--workers", "1000", "--engine", "reference",
+                                          "--no-plots", "--out", str(tmp_path / "o")])
+    assert result.exit_code == 2, result.stderr
+    warning, error = result.stderr.strip().splitlines()
+    assert warning == f"warning: --workers 1000 is more than 4 per core: using {limit}"
+    assert error.startswith("error: ") and "is in use by another sweep" in error

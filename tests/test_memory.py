@@ -18,17 +18,17 @@ sys.path.insert(0, {tests!r})
 from memory import rss_growth_per_call
 from harness.fmu_cache import ensure_fmus
 from harness.scenario import scenario_from_dict
-from harness.sweep.plan import Job, plan_sweep
+from harness.sweep.plan import plan_sweep
 from harness.sweep.worker import simulate_row
 
 plan = plan_sweep(scenario_from_dict({{"path": {{"kind": "circle"}}}}), 1000, 0.3, 3, engine="harness")
 fmus = ensure_fmus()
 fmu_dir = next(iter(fmus.values())).parent
-job = Job(plan.base, plan.engine, plan.csv_label, None)
+task = plan.task()
 rows = iter(plan.rows())
 
 def one_row():
-    out = simulate_row(job, next(rows), fmu_dir, None)
+    out = simulate_row(task, next(rows), fmu_dir)
     assert out["status"] == "ok", out
 
 print(rss_growth_per_call(one_row, {n}, warmup={warmup}))
