@@ -1,5 +1,6 @@
 """Test-only faults for sweeps, put into a plan with :func:`with_faults` (never part of a row),
-and :func:`sweep`, run_sweep with the executor the command line's flags would pick.
+:func:`sweep`, run_sweep with the executor the command line's flags would pick, and
+:func:`committed_rows`, what another process sees of a running sweep's store.
 
 Each is applied on the worker before the row runs. They are pickled by value
 (``cloudpickle.register_pickle_by_value``), so Dask workers need not import this module.
@@ -81,6 +82,22 @@ def with_faults(plan, rows=None, checks=None):
 
     return dataclasses.replace(plan, faults=Faults(rows, checks))
 
+
+
+def committed_rows(store: Path) -> int:
+    """The rows another process sees committed in a sweep store (0 before it exists)."""
+    import sqlite3
+
+    if not store.exists():
+        return 0
+    try:
+        db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=1.0)
+        try:
+            return db.execute("SELECT count(*) FROM samples").fetchone()[0]
+        finally:
+            db.close()
+    except sqlite3.OperationalError:
+        return 0
 
 
 def sweep(plan, out, workers=0, scheduler=None, **options):

@@ -26,7 +26,7 @@ from harness.errors import StoreMismatch, SweepError
 from harness.sweep.analysis import spearman
 from harness.sweep.plan import draw_plant, plan_sweep
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
-from sweep_faults import ExitAlways, ExitOnce, Unstable, sweep, with_faults
+from sweep_faults import ExitAlways, ExitOnce, Unstable, committed_rows, sweep, with_faults
 from pmarm_models.muscle import IDEAL
 
 REPO = Path(__file__).resolve().parents[1]
@@ -428,19 +428,6 @@ def test_cli_in_process_run(tmp_path):
 
 
 # -- one writer per store ------------------------------------------------------------------
-def _committed(store: Path) -> int:
-    if not store.exists():
-        return 0
-    try:
-        db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=1.0)
-        try:
-            return db.execute("SELECT count(*) FROM samples").fetchone()[0]
-        finally:
-            db.close()
-    except sqlite3.OperationalError:
-        return 0
-
-
 @pytest.mark.integration
 def test_a_second_sweep_on_a_running_sweeps_folder_is_refused_and_the_first_completes(tmp_path):
     """While a sweep runs (its store holds committed rows, observed), the same sweep and
@@ -454,7 +441,7 @@ def test_a_second_sweep_on_a_running_sweeps_folder_is_refused_and_the_first_comp
                              start_new_session=True)
     try:
         deadline = time.monotonic() + 120
-        while first.poll() is None and _committed(out / STORE_NAME) < 1 and time.monotonic() < deadline:
+        while first.poll() is None and committed_rows(out / STORE_NAME) < 1 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert first.poll() is None, "the first sweep ended before the second started"
         for seed in ("1", "2"):  # the same sweep (it would resume), and another one

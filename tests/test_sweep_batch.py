@@ -30,7 +30,7 @@ from harness.sweep.analysis import check_failure
 from harness.sweep.chunks import CHECK_TOLERANCE_RAD, check_keys, make_chunks
 from harness.sweep.plan import draw_plant, plan_sweep
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
-from sweep_faults import ExitAlways, ExitOnce, Nudge, Unstable, sweep, with_faults
+from sweep_faults import ExitAlways, ExitOnce, Nudge, Unstable, committed_rows, sweep, with_faults
 
 REPO = Path(__file__).resolve().parents[1]
 TOL = 1e-12
@@ -52,19 +52,6 @@ def _by_key(rows):
 
 def _close(a, b) -> bool:
     return abs(a - b) <= TOL * max(1.0, abs(b))
-
-
-def _count(store: Path) -> int:
-    if not store.exists():
-        return 0
-    try:
-        db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=1.0)
-        try:
-            return db.execute("SELECT count(*) FROM samples").fetchone()[0]
-        finally:
-            db.close()
-    except sqlite3.OperationalError:
-        return 0
 
 
 def test_batch_is_a_sweep_engine_and_its_store_is_another_sweeps(tmp_path):
@@ -140,7 +127,7 @@ def test_each_chunk_is_committed_in_one_transaction(tmp_path):
     seen = []
 
     def progress(done, total, status):
-        seen.append(_count(tmp_path / STORE_NAME))
+        seen.append(committed_rows(tmp_path / STORE_NAME))
 
     report = sweep(_plan(samples=10), tmp_path, workers=0, plots=False, chunk=4, check_every=0, progress=progress)
     assert report.computed == 10
@@ -268,7 +255,7 @@ def _interrupt_and_resume(tmp_path: Path, sig: int, workers: str) -> None:
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
-        while proc.poll() is None and _count(out / STORE_NAME) < 300 and time.monotonic() < deadline:
+        while proc.poll() is None and committed_rows(out / STORE_NAME) < 300 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert proc.poll() is None, "the sweep ended before it was interrupted"
         os.killpg(proc.pid, sig)
@@ -282,7 +269,7 @@ def _interrupt_and_resume(tmp_path: Path, sig: int, workers: str) -> None:
         assert b"run the same command to resume" in err
     else:
         assert proc.returncode == -signal.SIGKILL
-    before = _count(out / STORE_NAME)
+    before = committed_rows(out / STORE_NAME)
     assert 300 <= before < 6000 and before % 100 == 0, before  # whole chunks only
     done = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, timeout=300)
     assert done.returncode == 0, done.stderr.decode()[-2000:]
