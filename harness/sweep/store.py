@@ -258,7 +258,10 @@ def owned_store(path: Path) -> Iterator[SweepStore]:
     path = Path(path)
     if path.exists() and not path.is_file():
         raise SweepError(f"{path}: not a file (a sweep store was expected)")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SweepError(f"{path.parent}: cannot create the folder ({exc.strerror})") from None
     with StoreLock(path):
         token = None if path.exists() else uuid.uuid4().hex
         store = SweepStore(path, creator=token)
