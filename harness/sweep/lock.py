@@ -40,8 +40,7 @@ class StoreLock:
         try:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
-            raise SweepError(f"{self.store}: cannot take its lock {self.path.name} ({exc.strerror}); "
-                             "give a writable --out") from None
+            raise SweepError(f"{self.path}: cannot create the store's lock ({exc.strerror})") from None
         try:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
