@@ -29,13 +29,29 @@ def _heavy_spline(record_interval: float | None = None) -> dict:
     return data
 
 
-@pytest.mark.parametrize("engine", ["reference", "harness"])  # the registry subsamples / the master records every K-th
+GAUSS_SEIDEL = ("harness", "reference")  # the others couple Jacobi (0.2885 rad)
+
+
+def _installed(engine: str):
+    from harness.engines import engine_module
+    from harness.errors import EngineUnavailable
+
+    try:
+        engine_module(engine)
+    except EngineUnavailable as exc:
+        return pytest.param(engine, marks=pytest.mark.skip(reason=str(exc)))
+    return engine
+
+
+# the master records every K-th step itself; the others return every step and the registry subsamples
+@pytest.mark.parametrize("engine", ["harness", "reference", _installed("libcosim"), _installed("ecos")])
 def test_metrics_come_from_every_step_whatever_is_recorded(engine, fmu_dir):
     every = execute(scenario_from_dict(_heavy_spline()), engine, fmu_dir=fmu_dir).summary()
     sparse = execute(scenario_from_dict(_heavy_spline(2.5)), engine, fmu_dir=fmu_dir)
     s = sparse.summary()
-    assert s["steps_recorded"] == 3 and list(sparse.result.time) == [0.0, 2.5, 5.0]
-    assert every["max_error_after_transient_rad"][1] == pytest.approx(0.2796, abs=1e-4)
+    assert s["steps_recorded"] == 3 and list(sparse.result.time) == pytest.approx([0.0, 2.5, 5.0])  # Ecos adds its steps up
+    assert every["max_error_after_transient_rad"][1] == pytest.approx(0.2796 if engine in GAUSS_SEIDEL else 0.2885,
+                                                                        abs=1e-4)
     assert every["within_bound"] is False
     for key in ("max_error_after_transient_rad", "max_error_rad", "pressure_min_kPa", "pressure_max_kPa",
                 "within_bound", "elbow_error_exceeds_shoulder", "pressures_in_band"):
