@@ -107,7 +107,7 @@ def _execute_ssp(ssp: Path, engine: str, progress, record_every: int) -> Outcome
 
 
 def check_out_dir(out: Path) -> None:
-    """UserError unless ``out`` is be a folder we can write (checked before a run)."""
+    """UserError unless ``out`` is a folder we can write (checked before a run)."""
     import os
 
     from .errors import UserError

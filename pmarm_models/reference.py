@@ -27,14 +27,13 @@ from .arm import ArmParameters
 from .equilibrium import THETA_EQ, nominal_pressures
 from .errors import ModelError, NonFiniteStateError, ParameterError
 from . import signals
-from .metrics import metrics
 from .muscle import coefficient_set
 from .paths import DesiredPath, joint_reference, make_path
 from .plant import PlantModel, State, rk4_substeps
 from .sliding_mode import ControllerModel, SlidingModeParameters, control_values
 from .timegrid import grid_steps
 
-__all__ = ["COUPLINGS", "COLUMNS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "simulate_until_stop", "metrics"]
+__all__ = ["COUPLINGS", "COLUMNS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "simulate_until_stop"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 

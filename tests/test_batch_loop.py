@@ -21,7 +21,8 @@ from sweep_faults import Unstable
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
 from pmarm_models.errors import ModelError
 from pmarm_models.paths import SampledPath
-from pmarm_models.reference import Experiment, metrics, paper_loop, simulate
+from pmarm_models.metrics import metrics
+from pmarm_models.reference import Experiment, paper_loop, simulate
 
 TOL = 1e-12
 # a sampled path (t = 0 … 3 s) in reach until x ≈ 0.87 m (t ≈ 1.6 s), then on to x = 2 m

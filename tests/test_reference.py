@@ -23,7 +23,8 @@ from pmarm_models.errors import NonFiniteStateError, ParameterError, WorkspaceEr
 from pmarm_models.muscle import COEFFICIENT_SETS, IDEAL, P_MAX_KPA, P_MIN_KPA, coefficient_set
 from pmarm_models.paths import PATH_KINDS, DesiredPath, PathPoint, joint_reference
 from pmarm_models.plant import PlantModel, in_band
-from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment, metrics, paper_loop, simulate
+from pmarm_models.metrics import metrics
+from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment, paper_loop, simulate
 from pmarm_models.sliding_mode import SlidingModeParameters, control_law
 
 HALF_PI = math.pi / 2

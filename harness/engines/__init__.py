@@ -11,18 +11,10 @@ ecos       the exported SSP in Ecos (ecospy), in a child process             [en
 
 Each engine module has ``NAME``, ``available() -> None | str`` (what to install) and
 ``run(request: RunRequest) -> Result``; a run that stops returns its partial Result
-with ``error`` set. Add an engine: a module here with those three names, and its line in
-:data:`CAPABILITIES` (what it can do; callers ask :func:`capabilities`, never compare
-names). Modules are imported only when their engine is chosen.
-
-=========  =====  =======  ===  =====  ===  ====================  ==========  ================================
-engine     FMUs   every K  SSP  any    FMI  couplings             in process  records
-=========  =====  =======  ===  =====  ===  ====================  ==========  ================================
-harness    yes    yes      yes  yes    2.0  gauss-seidel, jacobi  yes         Real, Integer, Boolean, Enumeration
-reference  no     no       no   no     —    gauss-seidel, jacobi  yes         Real, Integer, Boolean, Enumeration
-libcosim   yes    no       yes  yes    2.0  jacobi                no          Real, Integer
-ecos       yes    no       yes  yes    2.0  jacobi                no          Real, Integer, Boolean
-=========  =====  =======  ===  =====  ===  ====================  ==========  ================================
+with ``error`` set (``interrupted`` for Ctrl-C). Add an engine: a module here with those
+three names, and its line in :data:`CAPABILITIES` (what it can do; callers ask
+:func:`capabilities`, never compare names). Modules are imported only when their engine
+is chosen.
 """
 from __future__ import annotations
 
