@@ -6,6 +6,12 @@ plant would be stored as failed. While :func:`deferred` is active, SIGINT (and S
 set a flag; the execution calls :func:`check` between FMI calls, which raises
 :class:`Interrupted` there. Outside the main thread nothing is installed and Python's own
 handling applies.
+
+Which signal stopped a command decides its exit code (128 + the signal: 130 for Ctrl-C, 143
+for SIGTERM): every handler here records it (:func:`last_signal`). :func:`terminate_as_interrupt`
+makes SIGTERM raise :class:`Terminated` (a KeyboardInterrupt) for a whole command, so its
+``finally`` blocks remove what it made (temporary folders, half-built files) as Ctrl-C does.
+:func:`forwarding` passes a signal on to a child process started in its own session, once.
 """
 from __future__ import annotations
 
@@ -13,9 +19,10 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["Interrupted", "deferred", "check", "pending"]
+__all__ = ["Interrupted", "Terminated", "deferred", "check", "pending", "take", "last_signal", "terminate_as_interrupt",
+           "forwarding"]
 
-_state = {"pending": False, "depth": 0}
+_state = {"pending": False, "depth": 0, "signal": None}
 
 
 class Interrupted(KeyboardInterrupt):
@@ -26,7 +33,17 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(message)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM outside a run's steps (under :func:`terminate_as_interrupt`)."""
+
+
+def last_signal() -> int | None:
+    """The last SIGINT/SIGTERM a handler of this module saw (None: none)."""
+    return _state["signal"]
+
+
 def _handler(signum, frame) -> None:
+    _state["signal"] = signum
     if _state["pending"]:  # a second Ctrl-C: stop at once
         raise Interrupted(f"interrupted by signal {signal.Signals(signum).name}")
     _state["pending"] = True
@@ -55,6 +72,57 @@ def deferred():
 
 def pending() -> bool:
     return _state["pending"]
+
+
+def take() -> bool:
+    """Whether a signal arrived while deferred (and forget it: the caller stops there)."""
+    was, _state["pending"] = _state["pending"], False
+    return was
+
+
+def _terminated(signum, frame) -> None:
+    _state["signal"] = signum
+    raise Terminated(f"interrupted by signal {signal.Signals(signum).name}")
+
+
+@contextmanager
+def terminate_as_interrupt():
+    """SIGTERM raises Terminated (a KeyboardInterrupt) until the block ends; ``last_signal``
+    starts afresh. Outside the main thread nothing is installed."""
+    _state["signal"] = None
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextmanager
+def forwarding(proc):
+    """SIGINT/SIGTERM passed on to the child process ``proc`` (started in its own session,
+    so a Ctrl-C at the terminal reaches it only this way), once: it stops between its steps
+    and answers with its rows. A second signal raises Interrupted here."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sent = []
+
+    def handler(signum, frame) -> None:
+        _state["signal"] = signum
+        if sent or proc.poll() is not None:
+            raise Interrupted(f"interrupted by signal {signal.Signals(signum).name}")
+        sent.append(signum)
+        proc.send_signal(signum)
+
+    previous = (signal.signal(signal.SIGINT, handler), signal.signal(signal.SIGTERM, handler))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous[0])
+        signal.signal(signal.SIGTERM, previous[1])
 
 
 def check() -> None:

@@ -122,13 +122,15 @@ def simulate(loop: ClosedLoop) -> dict[str, list[float]]:
     return columns
 
 
-def simulate_until_stop(loop: ClosedLoop) -> tuple[dict[str, list[float]], ModelError | None]:
-    """The columns of the rows computed (:data:`COLUMNS`) and the ModelError that stopped
-    the run before its end (None when it completed)."""
+def simulate_until_stop(loop: ClosedLoop, stops: tuple[type[BaseException], ...] = (ModelError,)
+                        ) -> tuple[dict[str, list[float]], BaseException | None]:
+    """The columns of the rows computed (:data:`COLUMNS`) and the exception of ``stops``
+    (default: a ModelError; a caller may add KeyboardInterrupt) that stopped the run before
+    its end (None when it completed)."""
     rows: list[tuple[float, ...]] = []  # one per t_k, in the order of COLUMNS
     try:
         _simulate(loop, rows.append)
-    except ModelError as exc:
+    except stops as exc:
         return _columns(rows), exc
     return _columns(rows), None
 

@@ -4,7 +4,8 @@ One module per command, loaded when its command runs (``pmarm --help`` imports n
 the engines, Dask, scipy or matplotlib). One error boundary, :func:`main`: every
 :class:`harness.errors.PmarmError` becomes one line ``error: ...`` with its exit code (2
 a user error, nothing written; 1 a run that stopped, partial results kept), a Ctrl-C
-exits 130, and no traceback reaches the user.
+exits 130 and SIGTERM 143 (both unwind: temporary files are removed), and no traceback
+reaches the user.
 """
 from __future__ import annotations
 
@@ -52,16 +53,18 @@ def _boundary(call) -> int:
     from pmarm_models.errors import ModelError
 
     from ..errors import PmarmError
+    from ..interrupts import last_signal, terminate_as_interrupt
 
     try:
-        rv = call()
+        with terminate_as_interrupt():  # SIGTERM unwinds as Ctrl-C does: temporary files go
+            rv = call()
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except (KeyboardInterrupt, click.exceptions.Abort) as exc:
         cause = exc if isinstance(exc, KeyboardInterrupt) else exc.__cause__  # click wraps it in Abort
         detail = str(cause) if isinstance(cause, KeyboardInterrupt) else ""
         click.echo(f"interrupted{': ' + detail if detail and detail != 'interrupted' else ''}", err=True)
-        return 130
+        return 128 + (last_signal() or 2)  # 130 for Ctrl-C, 143 for SIGTERM
     except click.ClickException as exc:  # usage errors included: one line, exit 2
         click.echo(f"error: {_one_line(exc.format_message())}", err=True)
         return exc.exit_code

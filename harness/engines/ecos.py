@@ -57,7 +57,8 @@ from ..errors import EngineError, EngineUnavailable
 from ..results import Result
 from ..ssp import parameter_set_names
 from . import capabilities
-from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
+from ..interrupts import take
+from .foreign import child_main, finish, interrupted_at, prepare, run_paper_system, run_ssp_isolated, stepping, unit_of
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
@@ -180,13 +181,17 @@ def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_ste
     if not sim.init(start_time, parameter_set):
         raise EngineError(ENGINE, f"init failed: {EcosLib.get_last_error()}")
     record()
-    for _ in range(n_steps):
-        before = sim.get_time()
-        t = sim.step(1)
-        if not math.isfinite(t) or t <= before:
-            error = EcosLib.get_last_error() or f"step returned {t!r}"
-            break
-        record()
+    with stepping():
+        for _ in range(n_steps):
+            if take():
+                error = interrupted_at(times[-1])
+                break
+            before = sim.get_time()
+            t = sim.step(1)
+            if not math.isfinite(t) or t <= before:
+                error = EcosLib.get_last_error() or f"step returned {t!r}"
+                break
+            record()
     try:
         sim.terminate()
     except Exception as e:

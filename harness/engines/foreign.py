@@ -98,28 +98,32 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
     Returns its Result (with ``error`` set when the run stopped); re-raises its SspError /
     EngineError; a crash, a timeout or a missing response becomes EngineError.
     """
+    from ..interrupts import forwarding
+
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ)
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     with tempfile.TemporaryDirectory(prefix=f"pmarm-{engine}-") as tmp:
+        env["TMPDIR"] = tmp  # what the engine unpacks (Ecos: ecos_ssp_<uuid>) goes with this folder
         request, response = Path(tmp) / "request.pkl", Path(tmp) / "response.pkl"
         request.write_bytes(pickle.dumps(kwargs))
+        # its own session: a Ctrl-C reaches the child once, forwarded, and it answers with its rows
+        proc = subprocess.Popen([sys.executable, "-m", module, str(request), str(response)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env, cwd=tmp, start_new_session=True)
         try:
-            proc = subprocess.run(
-                [sys.executable, "-m", module, str(request), str(response)],
-                capture_output=True,
-                text=True,
-                timeout=timeout,
-                env=env,
-                cwd=tmp,
-            )
+            with forwarding(proc):
+                stdout, stderr = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
             raise EngineError(engine, f"no result within {timeout} s") from None
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
         if not response.exists():
-            tail = "\n".join((proc.stderr or proc.stdout or "").strip().splitlines()[-15:])
+            tail = "\n".join((stderr or stdout or "").strip().splitlines()[-15:])
             raise EngineError(engine, f"engine process {_describe_returncode(proc.returncode)}: {tail}")
         answer = pickle.loads(response.read_bytes())
-    forward_log(engine, (proc.stdout or "") + (proc.stderr or ""))
+    forward_log(engine, (stdout or "") + (stderr or ""))
     if "result" in answer:
         return answer["result"]
     kind, message = answer["error"]
@@ -128,20 +132,40 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
     raise EngineError(engine, message)
 
 
+_INTERRUPTED = "interrupted at t = "
+
+
+def interrupted_at(t: float) -> str:
+    """The error of a run a signal stopped at ``t`` [s] (see :func:`stepping`)."""
+    return f"{_INTERRUPTED}{t:.6g} s"
+
+
 def finish(engine: str, time, columns: dict, units: dict, error: str | None):
-    """The engines' Result: the rows until the stop, ``error`` what stopped it (None: completed)."""
+    """The engines' Result: the rows until the stop, ``error`` what stopped it (None:
+    completed), interrupted when that was a signal (:func:`interrupted_at`)."""
     import numpy as np
 
     from ..results import Result
 
-    return Result(time=np.asarray(time, dtype=float), columns=columns, units=units, engine=engine, error=error)
+    return Result(time=np.asarray(time, dtype=float), columns=columns, units=units, engine=engine, error=error,
+                  interrupted=error is not None and error.startswith(_INTERRUPTED))
+
+
+def stepping():
+    """The block of an engine's step loop in its child process: a signal sets a flag
+    (:func:`harness.interrupts.deferred`) that the loop takes between steps
+    (:func:`harness.interrupts.take`), never inside a unit."""
+    from ..interrupts import deferred
+
+    return deferred()
 
 
 def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, step, timeout):
     """The engines' default: check the request here, run ``module`` in a child process."""
-    if not Path(ssp_path).exists():
+    ssp_path = Path(ssp_path).resolve()  # the child runs in its own folder
+    if not ssp_path.exists():
         raise EngineError(engine, f"no such SSP: {ssp_path}")
-    resolve_variables(Path(ssp_path), variables)  # fail fast on bad names
+    resolve_variables(ssp_path, variables)  # fail fast on bad names
     return run_isolated(
         module,
         engine,
@@ -152,10 +176,14 @@ def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, s
 
 def child_main(run, engine: str, argv: list[str]) -> None:
     """Entry point of the child process: ``argv`` = [request.pkl, response.pkl]."""
+    from ..interrupts import deferred, take
+
     request, response = Path(argv[0]), Path(argv[1])
     kwargs = pickle.loads(request.read_bytes())
     try:
-        answer = {"result": run(**kwargs, in_process=True)}
+        with deferred():  # from the start: a signal before the first step stops the run there
+            answer = {"result": run(**kwargs, in_process=True)}
+            take()  # one that came after the last step changes nothing
     except EngineError as e:
         answer = {"error": ("EngineError", e.message)}
     except SspError as e:

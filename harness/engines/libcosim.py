@@ -65,7 +65,8 @@ from ..errors import EngineError, EngineUnavailable, SspError
 from ..results import Result
 from ..ssp import NS_OSP, NS_SSC, NS_SSD, OSP_ANNOTATION_TYPE, open_ssd
 from . import capabilities
-from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
+from ..interrupts import take
+from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, interrupted_at, stepping, unit_of
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
@@ -200,11 +201,15 @@ def _run_and_record(execution, table, n_steps: int):
 
     times_ns = [int(execution.status().current_time)]  # start time as libcosim sees it
     error = None
-    for _ in range(n_steps):
-        if not execution.step():
-            error = get_last_error_message() or "step failed"
-            break
-        times_ns.append(int(execution.status().current_time))
+    with stepping():
+        for _ in range(n_steps):
+            if take():
+                error = interrupted_at(times_ns[-1] / _NS)
+                break
+            if not execution.step():
+                error = get_last_error_message() or "step failed"
+                break
+            times_ns.append(int(execution.status().current_time))
     # samples: step number 0 (after initialization) .. last completed step
     count = len(times_ns)
     columns, units = {}, {}

@@ -60,4 +60,4 @@ def with_all_outputs(result, loop: ClosedLoop):
             units[name] = ""
         else:
             cols[name], units[name] = np.full(len(result.time), np.nan), ""
-    return Result(result.time, cols, units, result.engine, result.error)
+    return Result(result.time, cols, units, result.engine, result.error, result.interrupted)

@@ -29,10 +29,19 @@ def run(request) -> Result:
 
     plant.pressure_in_band is ``pmarm_models.plant.in_band`` of the commanded pressures
     for the Δp the plant applies (the reference's dp_s, dp_e), as the plant FMU reports it.
-    A run that fails (out of reach, non-finite) returns its rows until then, ``error`` set.
+    A run that fails (out of reach, non-finite) returns its rows until then, ``error`` set;
+    so does one stopped by Ctrl-C or SIGTERM (marked ``interrupted``: no unit runs here, so
+    the signal may land anywhere).
     """
-    out, stop = simulate_until_stop(request.loop)
-    error = None if stop is None else str(stop)
+    from pmarm_models.errors import ModelError
+
+    out, stop = simulate_until_stop(request.loop, (ModelError, KeyboardInterrupt))
+    interrupted = isinstance(stop, KeyboardInterrupt)
+    if interrupted:
+        t = out["time"][-1] if out["time"] else request.loop.experiment.start_time
+        error = f"interrupted at t = {t:.6g} s"
+    else:
+        error = None if stop is None else str(stop)
     columns, units = {}, {}
     for inst, table in _TABLES:
         for name, (unit, _) in table.items():
@@ -41,4 +50,4 @@ def run(request) -> Result:
     columns["plant.pressure_in_band"] = np.asarray(pressure_in_band(request.loop, out["dp_s"], out["dp_e"]))
     order = output_names()
     return Result(np.asarray(out["time"], dtype=float), {n: columns[n] for n in order},
-                  {n: units.get(n, "") for n in order}, engine=NAME, error=error)
+                  {n: units.get(n, "") for n in order}, engine=NAME, error=error, interrupted=interrupted)
