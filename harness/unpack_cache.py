@@ -26,7 +26,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable, TypeVar
 
-__all__ = ["KEEP_UNPACKED", "unpacked", "schema_checked", "content_key"]
+__all__ = ["KEEP_UNPACKED", "unpacked", "remove_unpacked", "schema_checked", "content_key"]
 
 KEEP_UNPACKED = ".unpacked"
 
@@ -97,10 +97,13 @@ def _kept(keep: Path, key: str, data: bytes) -> Path | None:
 
 
 @atexit.register
-def _remove_unpacked() -> None:
-    for folder in _UNPACKED.values():
+def remove_unpacked() -> None:
+    """Remove the folders this process unpacked units into (at exit; a test session calls it
+    before it checks the temp dir). Units kept unpacked stay."""
+    for key, folder in list(_UNPACKED.items()):
         if folder not in _KEPT:
             shutil.rmtree(folder, ignore_errors=True)
+            del _UNPACKED[key]
 
 
 def schema_checked(fmu: Path, read: Callable[[bool], T], checker: str) -> T:

@@ -33,3 +33,54 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
     csv = root / "sampled_path.csv"
     write_path_csv(SampledPath(SAMPLED_PATH_T, SAMPLED_PATH_X, SAMPLED_PATH_Y), csv)
     return build_fmus(root / "out", path_csv=csv)
+
+
+# -- nothing left behind: the session's own temp dir, checked when the session ends ----------
+# Every process of the suite (and each child, through TMPDIR) makes its temporary files in a
+# folder of this session, so that a `make test` running beside this one cannot mix its files
+# in; when the session ends, an entry named like ours (pmarm-*, ecos_ssp_*) fails the run.
+LEFTOVER_PATTERNS = ("pmarm-*", "pmarm_*", "ecos_ssp_*")
+
+
+def pytest_configure(config) -> None:
+    import os
+    import tempfile
+
+    if hasattr(config, "workerinput") or getattr(config, "_pmarm_tmp", None):
+        return
+    session_tmp = Path(tempfile.mkdtemp(prefix="pmarmtests-"))
+    config._pmarm_tmp = (session_tmp, os.environ.get("TMPDIR"))
+    os.environ["TMPDIR"] = str(session_tmp)
+    tempfile.tempdir = None  # gettempdir() reads TMPDIR again
+
+
+def leftovers(folder: Path) -> list[str]:
+    """The entries of ``folder`` that one of our commands, units or engines would make."""
+    return sorted(p.name for pattern in LEFTOVER_PATTERNS for p in Path(folder).glob(pattern))
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    import os
+    import shutil
+    import tempfile
+
+    state = getattr(session.config, "_pmarm_tmp", None)
+    if not state:
+        return
+    session_tmp, previous = state
+    from harness import unpack_cache
+
+    unpack_cache.remove_unpacked()  # this process's unpacked units go at exit: check what else is left
+    left = leftovers(session_tmp)
+    if previous is None:
+        os.environ.pop("TMPDIR", None)
+    else:
+        os.environ["TMPDIR"] = previous
+    tempfile.tempdir = None
+    shutil.rmtree(session_tmp, ignore_errors=True)
+    if left:
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        message = f"left behind in the temp dir: {', '.join(left)}"
+        if reporter is not None:
+            reporter.write_line(f"FAILED (leftovers) {message}", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

@@ -77,7 +77,7 @@ def test_cached_units_are_unpacked_once_and_others_into_temporary_folders(tmp_pa
     data = bytearray((kept / fmu.name).read_bytes())
     (changed / fmu.name).write_bytes(bytes(data) + b"\0")  # trailing bytes: another content, same entries
     assert unpack_cache.unpacked(changed / fmu.name).name != folder.name
-    unpack_cache._remove_unpacked()
+    unpack_cache.remove_unpacked()
     assert folder.is_dir() and not other.exists()
 
 

@@ -46,6 +46,10 @@ def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, keep_wor
         with tempfile.TemporaryDirectory(prefix="pmarm-crosscheck-") as tmp:
             report = run_crosscheck(p, Path(tmp), on_check=show)
     paths = write_report(report, out)
+    if report.interrupted is not None:
+        from ..interrupts import Interrupted
+
+        raise Interrupted(f"{report.interrupted} (partial results in {out})")
     counts = ", ".join(f"{n} {s}" for s, n in report.counts().items() if n)
     click.echo(f"{'passed' if report.passed else 'FAILED'}: {counts} → {paths['junit']}")
     return 0 if report.passed else 1

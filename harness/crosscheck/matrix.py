@@ -39,6 +39,7 @@ class Report:
     tolerance: float | None
     checks: list[Check] = field(default_factory=list)
     skipped: dict[str, str] = field(default_factory=dict)  # host row → why it is not available
+    interrupted: str | None = None  # what stopped it early (Ctrl-C, SIGTERM): the checks are those done
 
     @property
     def passed(self) -> bool:
@@ -136,8 +137,17 @@ def run_check(host: Host, trial: Trial, tolerance: float | None) -> Check:
 
 
 def run_crosscheck(p: Plan, workdir: Path, on_check: Callable[[Check], None] | None = None) -> Report:
-    """Every host row of ``p`` on every experiment (files of the runs in ``workdir``)."""
+    """Every host row of ``p`` on every experiment (files of the runs in ``workdir``).
+    Ctrl-C or SIGTERM ends it early: the report of the checks done, ``interrupted`` set."""
     report = Report([name for name, _ in p.experiments], p.hosts, p.tolerance)
+    try:
+        _run_checks(p, workdir, report, on_check)
+    except KeyboardInterrupt as exc:
+        report.interrupted = str(exc) if str(exc) not in ("", "interrupted") else "interrupted"
+    return report
+
+
+def _run_checks(p: Plan, workdir: Path, report: Report, on_check) -> None:
     for host in p.hosts:
         reason = host.available()
         if reason:
@@ -154,4 +164,3 @@ def run_crosscheck(p: Plan, workdir: Path, on_check: Callable[[Check], None] | N
             report.checks.append(check)
             if on_check is not None:
                 on_check(check)
-    return report

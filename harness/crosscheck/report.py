@@ -35,6 +35,7 @@ def report_dict(report) -> dict:
 
     return {
         "passed": report.passed,
+        "interrupted": report.interrupted is not None,
         "counts": report.counts(),
         "tolerance_override": report.tolerance,
         "experiments": report.experiments,
