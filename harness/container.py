@@ -171,6 +171,36 @@ def _assemble(desc: dict, work: Path, loop) -> None:
     container.make_fmu(FMU_NAME, desc["step_size"], mt=False, profiling=False, sequential=desc["sequential"])
 
 
+def _reproducible(fmu: Path, unit: Path) -> None:
+    """Rewrite the toolbox's ``fmu`` so that the same loop gives the same bytes: no
+    generation date, a GUID derived from the content (as the units'), the author and
+    license of the units (``unit``'s), and the units' zip layout (sorted, fixed dates)."""
+    import re
+    from xml.sax.saxutils import quoteattr
+
+    from fmus.bundle import GUID_PLACEHOLDER, content_guid, write_fmu
+
+    with zipfile.ZipFile(fmu) as z:
+        infos = [i for i in z.infolist() if not i.is_dir()]
+        entries = {i.filename: z.read(i) for i in infos}
+        executables = frozenset(i.filename for i in infos if (i.external_attr >> 16) & 0o111)
+    with zipfile.ZipFile(unit) as z:
+        own = re.search(rb"<fmiModelDescription[^>]*>", z.read("modelDescription.xml")).group(0).decode()
+    xml = entries["modelDescription.xml"].decode("utf-8")
+    head = re.search(r"<fmiModelDescription[^>]*>", xml)
+    root = re.sub(r'\s+generationDateAndTime="[^"]*"', "", head.group(0))
+    root = re.sub(r'guid="[^"]*"', f'guid="{GUID_PLACEHOLDER}"', root)
+    for attr in ("author", "license"):
+        value = re.search(rf'\s{attr}="([^"]*)"', own)
+        if value is not None:
+            root = re.sub(rf'\s{attr}="[^"]*"', lambda _: f" {attr}={quoteattr(value.group(1))}", root)
+    xml = xml[:head.start()] + root + xml[head.end():]
+    entries["modelDescription.xml"] = xml.encode("utf-8")
+    guid = content_guid(entries)
+    entries["modelDescription.xml"] = xml.replace(f'guid="{GUID_PLACEHOLDER}"', f'guid="{guid}"', 1).encode("utf-8")
+    write_fmu(fmu, entries, executables)
+
+
 def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv: Path | None = None,
                       sequential: bool = False) -> ClosedLoopFmu:
     """Write ``out_dir/PMArmClosedLoop.fmu`` for the closed loop ``loop``.
@@ -203,6 +233,7 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         for inst, name in _FILES.items():
             shutil.copyfile(units[inst], work / name)
         _assemble(desc, work, loop)
+        _reproducible(work / FMU_NAME, units["plant"])
         dest = out_dir / FMU_NAME
         os.replace(work / FMU_NAME, dest)
     except (FMUContainerError, AssemblyError) as exc:
