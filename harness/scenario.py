@@ -46,7 +46,7 @@ from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
 from .engines import ENGINES
 from .errors import ScenarioError
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario", "scenario_from_dict", "check_work", "MAX_STEPS"]
+__all__ = ["ScenarioError", "Scenario", "load_scenario", "scenario_from_dict", "check_work", "check_text_file", "MAX_STEPS"]
 
 _ARM = ArmParameters()
 # strict: a Boolean or a string where a number is expected is an error (TOML true is not 1 kg);
@@ -188,7 +188,7 @@ class Scenario(BaseModel):
             raise ScenarioError("[path]: give either kind or csv, not both")
         if self.path.csv:
             csv = Path(self.base_dir) / self.path.csv
-            _check_text_file(csv, "sampled path")
+            check_text_file(csv, "sampled path")
             return read_path_csv(csv)
         return make_path(self.path.kind or "spline")
 
@@ -311,7 +311,7 @@ def scenario_from_dict(data: dict, origin: str = "scenario", base_dir: Path | st
     return sc
 
 
-def _check_text_file(path: Path, what: str) -> None:
+def check_text_file(path: Path, what: str) -> None:
     """ScenarioError for a path that is no regular file of at most MAX_TEXT_BYTES (a device,
     a FIFO, a huge file): refused before it is read. A missing file is left to the reader."""
     try:
@@ -325,7 +325,7 @@ def _check_text_file(path: Path, what: str) -> None:
 
 
 def _read_toml(path: Path) -> dict:
-    _check_text_file(path, "scenario")
+    check_text_file(path, "scenario")
     try:
         text = Path(path).read_text()
     except OSError as exc:

@@ -29,9 +29,11 @@ def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim
     from fmus.path_csv import read_path_csv
 
     from ..run import check_out_dir
+    from ..scenario import check_text_file
 
     try:
         if path_csv is not None:
+            check_text_file(path_csv, "--path-csv")
             read_path_csv(path_csv)  # a bad CSV is refused before anything is written
         check_out_dir(out)
         paths = build_fmus(out, native_shim=native_shim, path_csv=path_csv)

@@ -22,6 +22,8 @@ REPRODUCING = [name for name, (_, caps) in CAPABILITIES.items() if Experiment().
 def command(out: Path, engine: str, fmu_dir: Path | None, log_level, log_file, quiet, progress) -> None:
     """Every experiment of Section VI: OUT/report.md, OUT/reproduction.json, figures."""
     from ..reproduce.run import reproduce
+    from ..writable import check_out_dir
 
+    check_out_dir(out)
     with Output(log_level, log_file, quiet, progress) as output:
         reproduce(out, engine=engine, fmu_dir=fmu_dir, echo=output.echo)

@@ -25,6 +25,7 @@ from ..experiments import FIGURES, PAPER_EXPERIMENTS, experiment_data
 from ..results import Result, summarize, write_atomic, write_json
 from ..run import execute
 from ..scenario import scenario_from_dict
+from .excursions import band_warnings, excursions, quiet_band_warnings
 from .report import markdown
 
 __all__ = ["reproduce", "CLAIMS"]
@@ -95,6 +96,18 @@ def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, e
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rep: dict = {"engine": engine, "length_units": {}, "claims": CLAIMS}
+    with quiet_band_warnings():  # one warning per excursion instead, naming the run
+        _reproduce(rep, out, engine, fmu_dir, echo)
+    write_json(out / "reproduction.json", rep)
+    write_atomic(out / "report.md", lambda f: f.write(markdown(rep)))
+    echo(f"{out / 'report.md'}")
+    return rep
+
+
+def _reproduce(rep: dict, out: Path, engine: str, fmu_dir: Path | None, echo) -> None:
+    import logging
+
+    log, runs_out = logging.getLogger("pmarm.reproduce"), []
     for lu in LENGTH_UNITS:
         runs: dict[str, dict] = {}
         results: dict[str, Result] = {}
@@ -116,6 +129,10 @@ def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, e
                 "max_theta_difference_vs_reference_rad": diff,
             }
             results[name] = r
+            spans = excursions(r.time, r["plant.pressure_in_band"])
+            for line in band_warnings(f"{name} ({lu})", spans):
+                log.warning("%s", line)
+            runs_out += [f"{name} ({lu})"] if spans else []
             e = s["max_error_after_transient_rad"]
             echo(f"[{lu}] {name:18s} late error {e[0]:.4f} / {e[1]:.4f} rad, P {s['pressure_min_kPa']:.1f}–{s['pressure_max_kPa']:.1f} kPa, claims {'/'.join('ok' if v else 'FAIL' for v in held.values())}")
         fig_dir = out / ("figures" if lu == "m" else "figures_cm")
@@ -123,10 +140,10 @@ def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, e
         first = next(iter(runs.values()))
         rep["length_units"][lu] = {"runs": runs, "figures": [str(f.relative_to(out)) for f in figs],
                                    "nominal_pressures_kPa": first["summary"]["nominal_pressures_kPa"]}
-    write_json(out / "reproduction.json", rep)
-    write_atomic(out / "report.md", lambda f: f.write(markdown(rep)))
-    echo(f"{out / 'report.md'}")
-    return rep
+    if len(runs_out) > 1:
+        total = sum(len(PAPER_EXPERIMENTS) for _ in LENGTH_UNITS)
+        log.warning("the commanded pressures left the valid band in %d of %d runs (report.md: the pressures claim)",
+                    len(runs_out), total)
 
 
 def _figures(results: dict[str, Result], fig_dir: Path) -> list[Path]:
