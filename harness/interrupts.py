@@ -20,7 +20,7 @@ import threading
 from contextlib import contextmanager
 
 __all__ = ["Interrupted", "Terminated", "deferred", "check", "pending", "take", "last_signal", "terminate_as_interrupt",
-           "forwarding"]
+           "Forward", "forwarding", "ignore_signals"]
 
 _state = {"pending": False, "depth": 0, "signal": None}
 
@@ -100,29 +100,49 @@ def terminate_as_interrupt():
         signal.signal(signal.SIGTERM, previous)
 
 
-@contextmanager
-def forwarding(proc):
-    """SIGINT/SIGTERM passed on to the child process ``proc`` (started in its own session,
-    so a Ctrl-C at the terminal reaches it only this way), once: it stops between its steps
-    and answers with its rows. A second signal raises Interrupted here."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    sent = []
+class Forward:
+    """The signals a parent holds for its child process (see :func:`forwarding`)."""
 
-    def handler(signum, frame) -> None:
+    def __init__(self):
+        self.pending: int | None = None
+        self.sent = False
+
+    def handler(self, signum, frame) -> None:
         _state["signal"] = signum
-        if sent or proc.poll() is not None:
+        if self.pending is not None:  # a second signal: stop at once
             raise Interrupted(f"interrupted by signal {signal.Signals(signum).name}")
-        sent.append(signum)
-        proc.send_signal(signum)
+        self.pending = signum
 
-    previous = (signal.signal(signal.SIGINT, handler), signal.signal(signal.SIGTERM, handler))
+    def send(self, proc, ready: bool) -> None:
+        """Pass a held signal on to ``proc`` once the child is ``ready`` to take it (once)."""
+        if self.pending is not None and not self.sent and ready and proc.poll() is None:
+            proc.send_signal(self.pending)
+            self.sent = True
+
+
+@contextmanager
+def forwarding():
+    """SIGINT/SIGTERM held for a child process (started in its own session and ignoring
+    both until it takes them itself, so a Ctrl-C at the terminal reaches it only this way):
+    the caller passes the first on with :meth:`Forward.send` when the child is ready; the
+    child stops between its steps and answers with its rows. A second signal raises
+    Interrupted here."""
+    forward = Forward()
+    if threading.current_thread() is not threading.main_thread():
+        yield forward
+        return
+    previous = (signal.signal(signal.SIGINT, forward.handler), signal.signal(signal.SIGTERM, forward.handler))
     try:
-        yield
+        yield forward
     finally:
         signal.signal(signal.SIGINT, previous[0])
         signal.signal(signal.SIGTERM, previous[1])
+
+
+def ignore_signals() -> None:
+    """SIGINT and SIGTERM ignored (a child's preexec_fn: until it installs its own handlers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def check() -> None:

@@ -98,7 +98,7 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
     Returns its Result (with ``error`` set when the run stopped); re-raises its SspError /
     EngineError; a crash, a timeout or a missing response becomes EngineError.
     """
-    from ..interrupts import forwarding
+    from ..interrupts import forwarding, ignore_signals
 
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ)
@@ -107,18 +107,18 @@ def run_isolated(module: str, engine: str, kwargs: dict, timeout: float | None =
         env["TMPDIR"] = tmp  # what the engine unpacks (Ecos: ecos_ssp_<uuid>) goes with this folder
         request, response = Path(tmp) / "request.pkl", Path(tmp) / "response.pkl"
         request.write_bytes(pickle.dumps(kwargs))
-        # its own session: a Ctrl-C reaches the child once, forwarded, and it answers with its rows
-        proc = subprocess.Popen([sys.executable, "-m", module, str(request), str(response)], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, env=env, cwd=tmp, start_new_session=True)
-        try:
-            with forwarding(proc):
-                stdout, stderr = proc.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            raise EngineError(engine, f"no result within {timeout} s") from None
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.communicate()
+        with forwarding() as forward:
+            # its own session, signals ignored until it takes them: a Ctrl-C reaches it once,
+            # forwarded when it is ready, and it answers with its rows
+            proc = subprocess.Popen([sys.executable, "-m", module, str(request), str(response)], stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True, env=env, cwd=tmp, start_new_session=True,
+                                    preexec_fn=ignore_signals)
+            try:
+                stdout, stderr = _wait(proc, forward, response.with_suffix(".ready"), engine, timeout)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.communicate()
         if not response.exists():
             tail = "\n".join((stderr or stdout or "").strip().splitlines()[-15:])
             raise EngineError(engine, f"engine process {_describe_returncode(proc.returncode)}: {tail}")
@@ -138,6 +138,20 @@ _INTERRUPTED = "interrupted at t = "
 def interrupted_at(t: float) -> str:
     """The error of a run a signal stopped at ``t`` [s] (see :func:`stepping`)."""
     return f"{_INTERRUPTED}{t:.6g} s"
+
+
+def _wait(proc, forward, ready: Path, engine: str, timeout: float | None) -> tuple[str, str]:
+    """(stdout, stderr) of the child ``proc``, a held signal passed on once it is ``ready``."""
+    import time
+
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while True:
+        try:
+            return proc.communicate(timeout=0.1)
+        except subprocess.TimeoutExpired:
+            forward.send(proc, ready.exists())
+            if deadline is not None and time.monotonic() > deadline:
+                raise EngineError(engine, f"no result within {timeout} s") from None
 
 
 def finish(engine: str, time, columns: dict, units: dict, error: str | None):
@@ -182,6 +196,7 @@ def child_main(run, engine: str, argv: list[str]) -> None:
     kwargs = pickle.loads(request.read_bytes())
     try:
         with deferred():  # from the start: a signal before the first step stops the run there
+            response.with_suffix(".ready").touch()  # the parent passes a held signal on from now
             answer = {"result": run(**kwargs, in_process=True)}
             take()  # one that came after the last step changes nothing
     except EngineError as e:

@@ -201,15 +201,15 @@ def _run_and_record(execution, table, n_steps: int):
 
     times_ns = [int(execution.status().current_time)]  # start time as libcosim sees it
     error = None
-    with stepping():
-        for _ in range(n_steps):
-            if take():
-                error = interrupted_at(times_ns[-1] / _NS)
-                break
+    with stepping():  # a signal is taken after a step: libcosim has no samples before the first
+        for k in range(n_steps):
             if not execution.step():
                 error = get_last_error_message() or "step failed"
                 break
             times_ns.append(int(execution.status().current_time))
+            if take() and k < n_steps - 1:
+                error = interrupted_at(times_ns[-1] / _NS)
+                break
     # samples: step number 0 (after initialization) .. last completed step
     count = len(times_ns)
     columns, units = {}, {}

@@ -33,8 +33,11 @@ def run(request) -> Result:
     so does one stopped by Ctrl-C or SIGTERM (marked ``interrupted``: no unit runs here, so
     the signal may land anywhere).
     """
+    import logging
+
     from pmarm_models.errors import ModelError
 
+    logging.getLogger("pmarm.reference").debug("stepping %d steps", request.loop.experiment.n_steps)
     out, stop = simulate_until_stop(request.loop, (ModelError, KeyboardInterrupt))
     interrupted = isinstance(stop, KeyboardInterrupt)
     if interrupted:

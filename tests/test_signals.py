@@ -1,0 +1,166 @@
+"""Signals and leftovers, one row per case: Ctrl-C (SIGINT to the process group, as a
+terminal sends it) and SIGTERM on every engine's run, on a crosscheck and on a build exit
+128 + the signal, keep the partial results marked ``interrupted`` where a run had rows, and
+leave nothing in the temp dir (``pmarm-*``, ``ecos_ssp_*``) nor a half-built file in --out.
+Each test waits on observed state (a log line, a child's ready file, a work folder, a
+printed check), never on time."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import leftovers
+
+LONG = '[path]\nkind = "circle"\n[experiment]\nstop_time = 400.0\n'
+
+
+def _start(args, tmp_path: Path, **kw) -> subprocess.Popen:
+    (tmp_path / "tmp").mkdir(exist_ok=True)
+    env = {**os.environ, "TMPDIR": str(tmp_path / "tmp"), "PYTHONUNBUFFERED": "1", **kw.pop("env", {})}
+    out = open(tmp_path / "stdout.txt", "w")
+    return subprocess.Popen([sys.executable, "-m", "harness.cli", *args], cwd=tmp_path, env=env, stdout=out,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _wait_for(predicate, proc, what: str, timeout: float = 240.0) -> None:
+    end = time.monotonic() + timeout
+    while not predicate():
+        if proc.poll() is not None:
+            pytest.fail(f"the process ended (rc {proc.returncode}) before {what}: {proc.stderr.read()[-2000:]}")
+        if time.monotonic() > end:
+            proc.kill()
+            pytest.fail(f"no {what} within {timeout} s")
+        time.sleep(0.05)
+
+
+def _log_has(text: str):
+    return lambda tmp: (tmp / "run.log").is_file() and text in (tmp / "run.log").read_text()
+
+
+def _child_ready(engine: str):
+    return lambda tmp: any((tmp / "tmp").glob(f"pmarm-{engine}-*/response.ready"))
+
+
+def _printed(text: str):
+    return lambda tmp: text in (tmp / "stdout.txt").read_text()
+
+
+def _building(tmp: Path) -> bool:
+    return any((tmp / "b").glob(".pmarm-build-*"))
+
+
+RUN = ["run", "long.toml", "--no-plots", "--out", "out", "--log-level", "debug", "--log-file", "run.log"]
+CROSSCHECK = ["crosscheck", "long.toml", "--hosts", "reference,harness", "--out", "xc"]
+# (id, arguments, ready(tmp_path), signal, exit code, what holds the partial results)
+CASES = [
+    ("run-reference-ctrl-c", [*RUN, "--engine", "reference"], _log_has("stepping"), signal.SIGINT, 130, "run"),
+    ("run-libcosim-ctrl-c", [*RUN, "--engine", "libcosim"], _child_ready("libcosim"), signal.SIGINT, 130, "run"),
+    ("run-ecos-ctrl-c", [*RUN, "--engine", "ecos"], _child_ready("ecos"), signal.SIGINT, 130, "run"),
+    ("run-harness-sigterm", [*RUN, "--engine", "harness"], _log_has("start values"), signal.SIGTERM, 143, "run"),
+    ("run-reference-sigterm", [*RUN, "--engine", "reference"], _log_has("stepping"), signal.SIGTERM, 143, "run"),
+    ("run-libcosim-sigterm", [*RUN, "--engine", "libcosim"], _child_ready("libcosim"), signal.SIGTERM, 143, "run"),
+    ("crosscheck-ctrl-c", CROSSCHECK, _printed(" pass "), signal.SIGINT, 130, "crosscheck"),
+    ("crosscheck-sigterm", CROSSCHECK, _printed(" pass "), signal.SIGTERM, 143, "crosscheck"),
+    ("build-sigterm", ["build", "--out", "b"], _building, signal.SIGTERM, 143, None),
+]
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.integration
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_a_signal_exits_128_plus_it_keeps_marked_partial_results_and_leaves_nothing(case, tmp_path):
+    _, args, ready, sig, code, partial = case
+    (tmp_path / "long.toml").write_text(LONG)
+    proc = _start(args, tmp_path)
+    _wait_for(lambda: ready(tmp_path), proc, "the state to signal in")
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)  # as a terminal does
+    else:
+        proc.send_signal(sig)
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("interrupted"), err
+    if partial == "run":
+        s = json.loads((tmp_path / "out" / "summary.json").read_text())
+        assert s["interrupted"] is True and s["completed"] is False and "interrupted at t = " in s["error"]
+        rows = (tmp_path / "out" / "results.csv").read_text().splitlines()
+        assert len(rows) - 1 == s["steps_recorded"] >= 1
+    elif partial == "crosscheck":
+        report = json.loads((tmp_path / "xc" / "crosscheck.json").read_text())
+        assert report["interrupted"] is True and [c["status"] for c in report["checks"]] == ["pass"]
+    else:
+        assert not list((tmp_path / "b").glob(".pmarm-build-*")), "a half-built folder in --out"
+    assert leftovers(tmp_path / "tmp") == []
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+def test_a_relative_ssp_path_runs_on_the_foreign_engines_and_leaves_nothing(engine, tmp_path):
+    from harness.cli import cli
+    from click.testing import CliRunner
+
+    os.environ.setdefault("TMPDIR", str(tmp_path))
+    (tmp_path / "tmp").mkdir()
+    old = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        runner = CliRunner(env={"TMPDIR": str(tmp_path / "tmp")})
+        assert runner.invoke(cli, ["export-ssp", "--example", "circle_set1", "--out", "c.ssp"]).exit_code == 0
+        import tempfile
+
+        tempfile.tempdir = str(tmp_path / "tmp")
+        try:
+            result = runner.invoke(cli, ["run", "--ssp", "c.ssp", "--engine", engine, "--no-plots", "--out", "o"])
+        finally:
+            tempfile.tempdir = None
+    finally:
+        os.chdir(old)
+    assert result.exit_code == 0, result.stderr
+    assert leftovers(tmp_path / "tmp") == []
+
+
+@pytest.mark.integration
+def test_crosscheck_without_the_container_extra_skips_the_container_host(tmp_path):
+    blocked = tmp_path / "blocked" / "fmu_manipulation_toolbox"
+    blocked.mkdir(parents=True)
+    (blocked / "__init__.py").write_text('raise ImportError("not installed here")\n')
+    proc = _start(["crosscheck", "--example", "circle_set1", "--hosts", "container", "--out", "xc"], tmp_path,
+                  env={"PYTHONPATH": str(blocked.parent)})
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    report = json.loads((tmp_path / "xc" / "crosscheck.json").read_text())
+    assert [c["status"] for c in report["checks"]] == ["skipped"]
+    assert "pmarm[container]" in report["checks"][0]["message"]
+
+
+def _rows(store: Path) -> int:
+    try:
+        with sqlite3.connect(store) as db:
+            return int(db.execute("select count(*) from samples").fetchone()[0])
+    except sqlite3.OperationalError:
+        return 0
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.integration
+def test_ctrl_c_on_a_local_cluster_sweep_prints_one_line(tmp_path):
+    args = ["sweep", "--samples", "40", "--engine", "reference", "--workers", "2", "--paths", "circle", "--no-plots",
+            "--out", "o"]
+    proc = _start(args, tmp_path)
+    store = tmp_path / "o" / "sweep.sqlite"
+    _wait_for(lambda: store.exists() and _rows(store) >= 2, proc, "two committed rows", timeout=300)
+    os.killpg(proc.pid, signal.SIGINT)  # the workers are in the group: as a terminal sends it
+    _, err = proc.communicate(timeout=240)
+    assert proc.returncode == 130, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("interrupted: finished rows are kept"), err
+    assert _rows(store) >= 2
