@@ -328,6 +328,11 @@ def test_the_study_report_ranks_the_paper_sets_within_the_drawn_plants(tmp_path)
     sweep(plan, tmp_path / "out", workers=0, chunk=40, check_every=0, plots=True)
     study = write_study(tmp_path / "out", tmp_path / "docs", wall_s=1.5)
     assert json.loads((tmp_path / "docs" / "map.json").read_text()) == json.loads(json.dumps(study))
+    # the command line writes the same study (Makefile: make robustness)
+    result = CliRunner().invoke(cli, ["study", str(tmp_path / "out"), str(tmp_path / "cli"), "--wall-s", "1.5"])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "cli" / "map.json").read_text() == (tmp_path / "docs" / "map.json").read_text()
+    assert f"wrote {tmp_path / 'cli' / 'map.json'}" in result.stdout and "set1  spline 10 kg" in result.stdout
     assert (tmp_path / "docs" / "map_spline.png").exists() and study["wall_s"] == 1.5
     d = deviations("set3")
     assert d["elbow_F1"] == pytest.approx(TABLE_I["E3"].F1 / IDEAL.F1 - 1) and d["shoulder_B1d"] == pytest.approx(
@@ -370,3 +375,13 @@ def test_a_chunk_whose_worker_died_once_is_retried_whole(tmp_path):
                    chunk=3, check_every=0)
     assert marker.exists(), "the fault did not kill the worker"
     assert report.summary["missing"] == 0 and [r["status"] for r in _rows(tmp_path / "out")] == ["ok"] * 6
+
+
+def test_the_study_of_a_folder_without_a_finished_sweep_is_one_line_and_exit_2(tmp_path):
+    (tmp_path / "half").mkdir()
+    (tmp_path / "half" / "summary.json").write_text("{}")
+    for folder, missing in ((tmp_path / "half", STORE_NAME), (tmp_path, "summary.json")):
+        result = CliRunner().invoke(cli, ["study", str(folder), str(tmp_path / "docs")])
+        assert result.exit_code == 2, result.output
+        assert result.stderr == f"error: {folder}: no {missing} (give the --out folder of a finished pmarm sweep)\n"
+    assert not (tmp_path / "docs").exists()
