@@ -503,18 +503,45 @@ def test_a_store_is_removed_only_by_the_sweep_that_created_it_and_left_it_empty(
 # -- the closed loop, once per path ---------------------------------------------------------------
 @pytest.mark.parametrize("engine, kw", [("reference", {}), ("batch", {"chunk": 3, "check_every": 4})])
 def test_a_sweep_builds_each_paths_closed_loop_once(tmp_path, monkeypatch, engine, kw):
+    """From the scenario's validation to the summary: one closed loop per path (the
+    scenario's own path's is the one its validation built)."""
     from harness.scenario import Scenario
 
-    sc = scenario_from_dict({})
     built = []
-    original = Scenario.closed_loop
+    original = Scenario._build_loop
 
     def counting(self):
-        built.append(self.path.kind)
+        built.append(self.path.kind or "spline")
         return original(self)
 
-    monkeypatch.setattr(Scenario, "closed_loop", counting)
-    plan = plan_sweep(sc, 3, 0.5, 7, paths="spline,line", masses="10,20", engine=engine)
+    monkeypatch.setattr(Scenario, "_build_loop", counting)
+    plan = plan_sweep(scenario_from_dict({}), 3, 0.5, 7, paths="spline,line", masses="10,20", engine=engine)
     report = sweep(plan, tmp_path, plots=False, **kw)
     assert report.computed == 12 and report.summary["completed"] == 12
     assert sorted(built) == ["line", "spline"]
+    assert [c["path"] for c in report.summary["map"]] == ["line"] * 2 + ["spline"] * 2
+
+
+def test_a_rows_loop_is_the_loop_of_its_own_scenario(tmp_path):
+    """Each row's closed loop (its path's, built once, with the row's plant) runs to the
+    metrics of the scenario that states the row in full (its path, masses and custom
+    coefficients), read from a TOML-shaped dict."""
+    from harness.engines import run_scenario
+    from harness.results import summarize
+    from harness.sweep.store import JOINTS
+
+    sc = scenario_from_dict({"path": {"time_offset": 0.2}, "experiment": {"stop_time": 3.0}})
+    plan = plan_sweep(sc, 2, 0.6, 3, paths="circle,line,spline", masses="15", engine="reference")
+    assert {p: (type(loop.path).__name__, loop.path.kind) for p, loop in plan.loops.items()} == {
+        p: ("OffsetPath", p) for p in ("circle", "line", "spline")}
+    stored = _by_key(_rows_of(sweep(plan, tmp_path, plots=False)))
+    for spec in plan.rows():
+        c = spec.coefficient_map()
+        data = {"path": {"kind": spec.path, "time_offset": 0.2}, "experiment": {"stop_time": 3.0},
+                "arm": {"m1": spec.mass, "m2": spec.mass},
+                **{j: {"set": "custom", **{k.split("_", 1)[1]: v for k, v in c.items() if k.startswith(j)}} for j in JOINTS}}
+        own = scenario_from_dict(data)
+        m = summarize(run_scenario(own, engine="reference"), own.closed_loop(), {})
+        row = stored[spec.key]
+        assert [row["late_error_shoulder_rad"], row["late_error_elbow_rad"]] == list(m["max_error_after_transient_rad"])
+        assert [row["pressure_min_kPa"], row["pressure_max_kPa"]] == [m["pressure_min_kPa"], m["pressure_max_kPa"]]

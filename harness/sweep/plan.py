@@ -36,7 +36,7 @@ from pmarm_models.paths import PATH_KINDS
 from pmarm_models.reference import ClosedLoop
 
 from ..errors import ScenarioError, SweepError
-from ..scenario import Scenario
+from ..scenario import Scenario, scenario_from_dict
 from . import DEFAULT_SPREAD, SWEEP_ENGINES, sweep_engine
 from .store import COEFFICIENT_COLUMNS, FORMAT
 
@@ -238,15 +238,18 @@ def _parse_masses(masses, loop: ClosedLoop) -> list[float]:
 
 
 def _path_loops(scenario: Scenario, labels: Sequence[str], csv_label: str | None) -> dict[str, ClosedLoop]:
-    """Each path label's closed loop, built once: the scenario's own path (a CSV, or its
-    kind), or the scenario with its path's kind replaced."""
+    """Each path label's closed loop, built once: the scenario's own (its path, a CSV or a
+    kind; the loop it built when validated), or a scenario with its path's kind replaced."""
+    own = csv_label or scenario.path.kind or "spline"
     loops = {}
     for label in labels:
-        sc = scenario
-        if label != csv_label and label != scenario.path.kind:
-            sc = scenario.model_copy(update={"path": scenario.path.model_copy(update={"kind": label, "csv": None})})
         try:
-            loops[label] = sc.closed_loop()
+            if label == own:
+                loops[label] = scenario.closed_loop()
+                continue
+            data = scenario.model_dump(exclude_none=True)
+            data["path"] = {**{k: v for k, v in data.get("path", {}).items() if k != "csv"}, "kind": label}
+            loops[label] = scenario_from_dict(data, f"sweep ({label})", scenario.base_dir).closed_loop()
         except ScenarioError as exc:
             raise SweepError(str(exc)) from None
     return loops
