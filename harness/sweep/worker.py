@@ -41,7 +41,8 @@ def materialize(files: Mapping[str, bytes], dest: Path) -> Path:
 
 def simulate_row(task: Task, spec: RowSpec, files: Path | None, engine: str | None = None) -> dict:
     """Run one row on ``engine`` (default: the task's) with the unpacked ``files`` (the
-    FMUs, the path CSV); the outcome columns (status, metrics of every step or error, elapsed_s)."""
+    FMUs, the path CSV); the outcome columns (status, metrics or error, elapsed_s).
+    Raises Interrupted when Ctrl-C stopped the run: its row is no result."""
     from ..engines import RunRequest, capabilities, run_engine
     from ..interrupts import Interrupted
     from ..results import summarize
@@ -53,8 +54,8 @@ def simulate_row(task: Task, spec: RowSpec, files: Path | None, engine: str | No
         loop = row_loop(task.loops[spec.path], spec)
         csv = Path(files) / PATH_CSV if files is not None and spec.path == task.csv_label else None
         fmu_dir = files if capabilities(engine).uses_fmus else None
-        result, metrics = run_engine(engine, RunRequest(loop=loop, path_csv=csv, fmu_dir=fmu_dir,
-                                                        record_every=task.record_every))
+        request = RunRequest(loop=loop, path_csv=csv, fmu_dir=fmu_dir, record_every=task.record_every)
+        result, metrics = run_engine(engine, request)
         if result.interrupted:
             raise Interrupted(result.error)
         if result.error is not None:
