@@ -7,8 +7,10 @@ import sys
 import pytest
 
 
-def numpy_interpreter_peak_mb() -> float:
-    code = "import resource, numpy; print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
+def numpy_interpreter_rss_mb() -> float:
+    """The resident memory of a fresh interpreter that imported numpy (psutil: the current
+    RSS; a child's ru_maxrss would start at its parent's, kept across exec)."""
+    code = "import numpy, psutil; print(psutil.Process().memory_info().rss / 2**20)"
     return float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
 
 
@@ -24,9 +26,8 @@ def test_batch_bench_small_run_agrees_with_the_reference():
     assert all(v > 0 for v in s["rate_per_s"].values())
     st = res["study"]
     assert st["workers"]["samples"] == st["workers"]["ok"] == 10 and st["one_worker"]["ok"] == 6
-    # the worker's own peak in MB: at least an interpreter that imported numpy (measured
-    # apart, the same way), at most the benchmark's goal
-    assert numpy_interpreter_peak_mb() <= st["workers"]["peak_rss_mb_per_worker"] <= batch_bench.GOAL_RSS_MB
+    # the worker's peak in MB: at least an interpreter that imported numpy, at most the goal
+    assert numpy_interpreter_rss_mb() <= st["workers"]["peak_rss_mb_per_worker"] <= batch_bench.GOAL_RSS_MB
     c = st["sweep_command"]  # the command, end to end: every sample ok, the cross-check passed
     assert c["samples"] == c["ok"] == 10 and c["workers"] == 2 and c["checked_rows"] == 3
     assert c["check_worst_delta_rad"] <= 1e-9
