@@ -98,6 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     if argv and not check:
         print("usage: python -m harness.docs [--check]", file=sys.stderr)
         return 2
+    missing = [name for name in FILES if not (ROOT / name).is_file()]
+    if missing:
+        print(f"error: {ROOT / missing[0]} not found: python -m harness.docs runs in a source checkout", file=sys.stderr)
+        return 2
     stale = []
     for name in FILES:
         path = ROOT / name

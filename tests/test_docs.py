@@ -87,3 +87,10 @@ def test_a_module_missing_from_the_table_is_found():
     rows = [(head, row.replace("`unpack_cache.py`", "unpack-cache").replace("`fmi.py`", "the binding"))
             for head, row in _ownership_rows() if "`harness/unpack_cache.py`" not in head]
     assert unowned_modules(rows) == ["harness/cosim/fmi.py", "harness/unpack_cache.py"]
+
+
+def test_outside_a_checkout_it_is_one_error(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(docs, "ROOT", tmp_path)
+    assert docs.main(["--check"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "README.md not found" in err[0]
