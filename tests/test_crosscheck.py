@@ -209,3 +209,10 @@ def test_a_missing_host_is_reported_as_skipped_with_the_reason(tmp_path, monkeyp
     assert container["status"] in ("pass", "skipped"), container
     if container["status"] == "skipped":  # fmu-manipulation-toolbox missing: says what to install
         assert "fmu-manipulation-toolbox" in container["message"]
+
+
+def test_the_help_names_every_host_and_the_default_tolerances():
+    text = " ".join(CliRunner().invoke(cli, ["crosscheck", "--help"]).output.split())
+    names = list(dict.fromkeys(h.name for h in HOSTS))
+    assert f"(default: all): {', '.join(names)}." in text.replace("fmpy- single", "fmpy-single")
+    assert "1e-12 in process, 1e-9 binary hosts" in text

@@ -7,16 +7,29 @@ from pathlib import Path
 import click
 
 
+class _HostsHelp(click.Option):
+    """An option whose help is written from harness.crosscheck.hosts when it is shown (so
+    that ``pmarm --help`` imports no host): ``help`` is a format of HOST_NAMES, IN_PROCESS_TOL
+    and BINARY_TOL."""
+
+    def get_help_record(self, ctx):
+        from ..crosscheck import hosts
+
+        self.help = self.help.format(hosts=", ".join(hosts.HOST_NAMES), in_process=hosts.tolerance_text(hosts.IN_PROCESS_TOL),
+                                     binary=hosts.tolerance_text(hosts.BINARY_TOL))
+        return super().get_help_record(ctx)
+
+
 @click.command("crosscheck")
 @click.argument("scenarios", nargs=-1, type=click.Path(path_type=Path, dir_okay=False))
 @click.option("--example", "examples", multiple=True, metavar="NAME",
               help="A scenario shipped with pmarm (repeatable; pmarm examples lists them).")
 @click.option("--paper", is_flag=True, help="The twelve experiments of Section VI.")
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
-@click.option("--hosts", metavar="LIST", help="Comma-separated hosts (default: all): harness, reference, libcosim, "
-              "ecos, ecos-cli, c-host, fmpy-single, container.")
+@click.option("--hosts", metavar="LIST", cls=_HostsHelp, help="Comma-separated hosts (default: all): {hosts}.")
 @click.option("--tolerance", type=float, metavar="T", help="One tolerance for every host and signal, times the signal's scale max(1, max |value|) "
-              "(default per host: 1e-12 in process, 1e-9 binary hosts, the printed precision for ecos-cli).")
+              "(default per host: {in_process} in process, {binary} binary hosts, the printed precision for ecos-cli).",
+              cls=_HostsHelp)
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), required=True,
               help="Folder for crosscheck.json, junit.xml and crosscheck.md.")
 @click.option("--keep-work", is_flag=True, help="Keep the hosts' files (SSPs, CSVs) in OUT/work.")

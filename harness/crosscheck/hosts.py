@@ -34,14 +34,14 @@ from ..results import Result
 from .compare import COMPARED
 
 __all__ = ["Host", "HOSTS", "HOST_NAMES", "HostSkipped", "Observed", "Trial", "IN_PROCESS_TOL", "BINARY_TOL",
-           "hosts_table"]
+           "hosts_table", "tolerance_text"]
 
 IN_PROCESS_TOL = 1e-12
 BINARY_TOL = 1e-9
 ENGINES_HINT = "pip install 'pmarm[engines]'"
 
 
-def _number(x: float) -> str:
+def tolerance_text(x: float) -> str:
     """1e-09 written 1e-9."""
     return f"{x:g}".replace("e-0", "e-")
 
@@ -142,7 +142,7 @@ class Host:
 
     @property
     def tolerance_label(self) -> str:
-        return _number(self.tolerance) if self.tolerance is not None else (self.tolerance_note or "—")
+        return tolerance_text(self.tolerance) if self.tolerance is not None else (self.tolerance_note or "—")
 
 
 # ------------------------------------------------------------------ the runs
@@ -285,7 +285,7 @@ HOSTS = [
          "the exported SSP in Ecos (ecospy), child process"),
     Host("ecos-cli", "ecos-cli", "csv", ("harness", "jacobi"), None, _ecos_cli, _ecos_cli_available,
          "the SSP in the `ecos` binary of the ecospy wheel, no Python variables in its environment",
-         tolerance_note=f"the CSV's printed precision + {_number(BINARY_TOL)}"),
+         tolerance_note=f"the CSV's printed precision + {tolerance_text(BINARY_TOL)}"),
     Host("c-host", "c-host", "binary", ("harness", "jacobi"), BINARY_TOL, _c_host, _c_host_available,
          "each FMU alone in a plain C host (`harness/crosscheck/host.c`, compiled with `cc`), "
          "inputs recorded from the harness run"),
