@@ -97,7 +97,7 @@ REFUSALS = [
     ("out-proc-reproduce", ["reproduce", "--out", "/proc/pmarm-x"], "/proc/pmarm-x"),
     ("out-proc-build", ["build", "--out", "/proc/pmarm-x"], "/proc/pmarm-x"),
     ("log-file-proc-run", [*RUN, "good.toml", "--engine", "reference", "--log-file", "/proc/x.log"], "--log-file"),
-    ("log-file-proc-sweep", [*SWEEP, "--samples", "2", "--log-file", "/proc/x.log"], "--log-file"),
+    ("log-file-proc-sweep", [*SWEEP, "--samples", "2", "--log-file", "/proc/x.log"], "--log-file /proc/x.log: cannot write"),
     ("ssp-duplicate-component", [*RUN, "--ssp", "duplicate.ssp"], "'plant' is given twice"),
     ("ssp-text-value", [*RUN, "--ssp", "text_value.ssp"], "'abc' is not an xs:double"),
     ("ssp-text-stop-time", [*RUN, "--ssp", "text_stop.ssp"], "stopTime"),
