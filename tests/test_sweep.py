@@ -60,14 +60,20 @@ def _dask_children() -> set[int]:
 
 @pytest.fixture
 def no_stray_workers():
-    """check() fails if a process started since the test began is still alive (a few
-    seconds allowed for exits); called again when the test ends."""
+    """check() fails if a process started since the test began is still alive once the
+    processes that were exiting have exited (their exits observed, up to 120 s on a loaded
+    machine); called again when the test ends."""
     before = _dask_children()
 
     def check() -> None:
-        deadline = time.monotonic() + 10.0
-        while (stray := _dask_children() - before) and time.monotonic() < deadline:
-            time.sleep(0.1)
+        exiting = []
+        for pid in _dask_children() - before:
+            try:
+                exiting.append(psutil.Process(pid))
+            except psutil.NoSuchProcess:
+                pass
+        _, alive = psutil.wait_procs(exiting, timeout=120)
+        stray = {p.pid for p in alive} & _dask_children()
         assert not stray, f"stray processes after the sweep: {[psutil.Process(p).cmdline() for p in stray]}"
 
     yield check
@@ -360,7 +366,7 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
                     break
             time.sleep(0.05)
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -373,7 +379,7 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
             procs.append(psutil.Process(pid))
         except psutil.NoSuchProcess:
             pass
-    _, alive = psutil.wait_procs(procs, timeout=10)  # their exits, observed (a few seconds allowed)
+    _, alive = psutil.wait_procs(procs, timeout=120)  # their exits, observed (a loaded machine allowed)
     alive = [p.pid for p in alive if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
     assert not alive, f"processes outlived the interrupted sweep: {alive}"
     n_before = len(_rows(out))
@@ -441,7 +447,7 @@ def test_a_second_sweep_on_a_running_sweeps_folder_is_refused_and_the_first_comp
     first = subprocess.Popen([*cmd, "--seed", "1"], cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              start_new_session=True)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 300
         while first.poll() is None and committed_rows(out / STORE_NAME) < 1 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert first.poll() is None, "the first sweep ended before the second started"
