@@ -84,3 +84,22 @@ def pytest_sessionfinish(session, exitstatus) -> None:
         if reporter is not None:
             reporter.write_line(f"FAILED (leftovers) {message}", red=True)
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def wait_for(predicate, procs, what: str, timeout: float = 240.0) -> None:
+    """Wait until ``predicate()`` holds (polling observed state), failing when one of the
+    processes ``procs`` ends first or after ``timeout`` s (the process killed then)."""
+    import time
+
+    procs = procs if isinstance(procs, (list, tuple)) else [procs]
+    end = time.monotonic() + timeout
+    while not predicate():
+        for proc in procs:
+            if proc.poll() is not None:
+                err = proc.stderr.read()[-2000:] if getattr(proc, "stderr", None) else ""
+                pytest.fail(f"{proc.args[:4]} ended (rc {proc.returncode}) before {what}: {err}")
+        if time.monotonic() > end:
+            for proc in procs:
+                proc.kill()
+            pytest.fail(f"no {what} within {timeout} s")
+        time.sleep(0.05)

@@ -9,10 +9,11 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+
+from conftest import wait_for
 
 REPO = Path(__file__).resolve().parents[1]
 LONG = '[path]\nkind = "circle"\n[experiment]\nstop_time = 400.0\n'  # ~10 s of stepping
@@ -25,17 +26,6 @@ def _start(args, tmp_path) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _wait_for(predicate, proc, what: str, timeout: float = 120.0) -> None:
-    end = time.monotonic() + timeout
-    while not predicate():
-        if proc.poll() is not None:
-            pytest.fail(f"the process ended (rc {proc.returncode}) before {what}: {proc.stderr.read()[-2000:]}")
-        if time.monotonic() > end:
-            proc.kill()
-            pytest.fail(f"no {what} within {timeout} s")
-        time.sleep(0.05)
-
-
 @pytest.mark.integration
 def test_ctrl_c_stops_a_run_with_130_and_keeps_marked_partial_results(tmp_path):
     (tmp_path / "long.toml").write_text(LONG)
@@ -44,7 +34,7 @@ def test_ctrl_c_stops_a_run_with_130_and_keeps_marked_partial_results(tmp_path):
                   tmp_path)
     # a unit is loaded (unpacked: into TMPDIR, or kept in the build cache): from here on the
     # interrupt is deferred to a step boundary
-    _wait_for(lambda: log.is_file() and "start values" in log.read_text(), proc, "a loaded unit")
+    wait_for(lambda: log.is_file() and "start values" in log.read_text(), proc, "a loaded unit")
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
@@ -75,7 +65,7 @@ def test_ctrl_c_in_an_in_process_sweep_stores_no_false_row(tmp_path):
             "--paths", "circle", "--no-plots", "--out", "o"]
     proc = _start(args, tmp_path)
     store = tmp_path / "o" / "sweep.sqlite"
-    _wait_for(lambda: len(_rows(store)) >= 2, proc, "two committed rows", timeout=300)
+    wait_for(lambda: len(_rows(store)) >= 2, proc, "two committed rows", timeout=300)
     proc.send_signal(signal.SIGINT)  # most likely inside the next row's FMU calls
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

@@ -16,18 +16,9 @@ from pathlib import Path
 import psutil
 import pytest
 
+from conftest import wait_for
+
 TIMEOUT_S = 5.0
-
-
-def _wait_for(predicate, procs, what: str, timeout: float = 180.0) -> None:
-    end = time.monotonic() + timeout
-    while not predicate():
-        for p in procs:
-            if p.poll() is not None:
-                pytest.fail(f"{p.args[:4]} ended (rc {p.returncode}) before {what}")
-        if time.monotonic() > end:
-            pytest.fail(f"no {what} within {timeout} s")
-        time.sleep(0.05)
 
 
 def _rows(store: Path) -> int:
@@ -53,7 +44,7 @@ def test_a_sweep_whose_workers_are_all_gone_stops_within_its_timeout(tmp_path):
                       "--scheduler-file", str(sched_file))
     worker = sweep = None
     try:
-        _wait_for(sched_file.is_file, [scheduler], "scheduler file")
+        wait_for(sched_file.is_file, [scheduler], "scheduler file")
         address = json.loads(sched_file.read_text())["address"]
         worker = _dask(tmp_path, "dask_worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard",
                        "--local-directory", str(tmp_path / "dw"))
@@ -63,7 +54,7 @@ def test_a_sweep_whose_workers_are_all_gone_stops_within_its_timeout(tmp_path):
              "circle", "--scheduler", address, "--timeout", str(TIMEOUT_S), "--no-plots", "--out", "o"],
             cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         store = tmp_path / "o" / "sweep.sqlite"
-        _wait_for(lambda: _rows(store) >= 1, [sweep, worker], "a committed row")
+        wait_for(lambda: _rows(store) >= 1, [sweep, worker], "a committed row")
         # every worker process: the nanny (the `dask worker` process) and the worker it started
         victims = [psutil.Process(worker.pid), *psutil.Process(worker.pid).children(recursive=True)]
         assert len(victims) >= 2, "no nanny and worker to kill"

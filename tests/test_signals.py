@@ -12,12 +12,11 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
-from conftest import leftovers
+from conftest import leftovers, wait_for
 
 LONG = '[path]\nkind = "circle"\n[experiment]\nstop_time = 400.0\n'
 
@@ -28,17 +27,6 @@ def _start(args, tmp_path: Path, **kw) -> subprocess.Popen:
     out = open(tmp_path / "stdout.txt", "w")
     return subprocess.Popen([sys.executable, "-m", "harness.cli", *args], cwd=tmp_path, env=env, stdout=out,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
-
-
-def _wait_for(predicate, proc, what: str, timeout: float = 240.0) -> None:
-    end = time.monotonic() + timeout
-    while not predicate():
-        if proc.poll() is not None:
-            pytest.fail(f"the process ended (rc {proc.returncode}) before {what}: {proc.stderr.read()[-2000:]}")
-        if time.monotonic() > end:
-            proc.kill()
-            pytest.fail(f"no {what} within {timeout} s")
-        time.sleep(0.05)
 
 
 def _log_has(text: str):
@@ -80,7 +68,7 @@ def test_a_signal_exits_128_plus_it_keeps_marked_partial_results_and_leaves_noth
     _, args, ready, sig, code, partial = case
     (tmp_path / "long.toml").write_text(LONG)
     proc = _start(args, tmp_path)
-    _wait_for(lambda: ready(tmp_path), proc, "the state to signal in")
+    wait_for(lambda: ready(tmp_path), proc, "the state to signal in")
     if sig == signal.SIGINT:
         os.killpg(proc.pid, sig)  # as a terminal does
     else:
@@ -105,27 +93,12 @@ def test_a_signal_exits_128_plus_it_keeps_marked_partial_results_and_leaves_noth
 @pytest.mark.integration
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
 def test_a_relative_ssp_path_runs_on_the_foreign_engines_and_leaves_nothing(engine, tmp_path):
-    from harness.cli import cli
-    from click.testing import CliRunner
-
-    os.environ.setdefault("TMPDIR", str(tmp_path))
-    (tmp_path / "tmp").mkdir()
-    old = os.getcwd()
-    os.chdir(tmp_path)
-    try:
-        runner = CliRunner(env={"TMPDIR": str(tmp_path / "tmp")})
-        assert runner.invoke(cli, ["export-ssp", "--example", "circle_set1", "--out", "c.ssp"]).exit_code == 0
-        import tempfile
-
-        tempfile.tempdir = str(tmp_path / "tmp")
-        try:
-            result = runner.invoke(cli, ["run", "--ssp", "c.ssp", "--engine", engine, "--no-plots", "--out", "o"])
-        finally:
-            tempfile.tempdir = None
-    finally:
-        os.chdir(old)
-    assert result.exit_code == 0, result.stderr
-    assert leftovers(tmp_path / "tmp") == []
+    for args in (["export-ssp", "--example", "circle_set1", "--out", "c.ssp"],
+                 ["run", "--ssp", "c.ssp", "--engine", engine, "--no-plots", "--out", "o"]):
+        proc = _start(args, tmp_path)
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+    assert leftovers(tmp_path / "tmp") == []  # Ecos unpacks into ecos_ssp_<uuid>: in the engine's folder
 
 
 @pytest.mark.integration
@@ -157,7 +130,7 @@ def test_ctrl_c_on_a_local_cluster_sweep_prints_one_line(tmp_path):
             "--out", "o"]
     proc = _start(args, tmp_path)
     store = tmp_path / "o" / "sweep.sqlite"
-    _wait_for(lambda: store.exists() and _rows(store) >= 2, proc, "two committed rows", timeout=300)
+    wait_for(lambda: store.exists() and _rows(store) >= 2, proc, "two committed rows", timeout=300)
     os.killpg(proc.pid, signal.SIGINT)  # the workers are in the group: as a terminal sends it
     _, err = proc.communicate(timeout=240)
     assert proc.returncode == 130, err
