@@ -39,7 +39,6 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
 # Every process of the suite (and each child, through TMPDIR) makes its temporary files in a
 # folder of this session, so that a `make test` running beside this one cannot mix its files
 # in; when the session ends, an entry named like ours (pmarm-*, ecos_ssp_*) fails the run.
-LEFTOVER_PATTERNS = ("pmarm-*", "pmarm_*", "ecos_ssp_*")
 
 
 def pytest_configure(config) -> None:
@@ -54,11 +53,6 @@ def pytest_configure(config) -> None:
     tempfile.tempdir = None  # gettempdir() reads TMPDIR again
 
 
-def leftovers(folder: Path) -> list[str]:
-    """The entries of ``folder`` that one of our commands, units or engines would make."""
-    return sorted(p.name for pattern in LEFTOVER_PATTERNS for p in Path(folder).glob(pattern))
-
-
 def pytest_sessionfinish(session, exitstatus) -> None:
     import os
     import shutil
@@ -69,6 +63,7 @@ def pytest_sessionfinish(session, exitstatus) -> None:
         return
     session_tmp, previous = state
     from harness import unpack_cache
+    from waiting import leftovers
 
     unpack_cache.remove_unpacked()  # this process's unpacked units go at exit: check what else is left
     left = leftovers(session_tmp)
@@ -85,21 +80,3 @@ def pytest_sessionfinish(session, exitstatus) -> None:
             reporter.write_line(f"FAILED (leftovers) {message}", red=True)
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
-
-def wait_for(predicate, procs, what: str, timeout: float = 240.0) -> None:
-    """Wait until ``predicate()`` holds (polling observed state), failing when one of the
-    processes ``procs`` ends first or after ``timeout`` s (the process killed then)."""
-    import time
-
-    procs = procs if isinstance(procs, (list, tuple)) else [procs]
-    end = time.monotonic() + timeout
-    while not predicate():
-        for proc in procs:
-            if proc.poll() is not None:
-                err = proc.stderr.read()[-2000:] if getattr(proc, "stderr", None) else ""
-                pytest.fail(f"{proc.args[:4]} ended (rc {proc.returncode}) before {what}: {err}")
-        if time.monotonic() > end:
-            for proc in procs:
-                proc.kill()
-            pytest.fail(f"no {what} within {timeout} s")
-        time.sleep(0.05)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import wait_for
+from waiting import wait_for
 
 REPO = Path(__file__).resolve().parents[1]
 LONG = '[path]\nkind = "circle"\n[experiment]\nstop_time = 400.0\n'  # ~10 s of stepping

@@ -16,7 +16,7 @@ from pathlib import Path
 import psutil
 import pytest
 
-from conftest import wait_for
+from waiting import wait_for
 
 TIMEOUT_S = 5.0
 

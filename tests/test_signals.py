@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import leftovers, wait_for
+from waiting import leftovers, wait_for
 
 LONG = '[path]\nkind = "circle"\n[experiment]\nstop_time = 400.0\n'
 
