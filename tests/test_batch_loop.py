@@ -242,15 +242,11 @@ def test_a_scenario_with_a_sampled_path_csv_equals_the_reference(tmp_path):
         assert_rows_equal(b, reference_row(loop.scalar_loop(i)), i)
 
 
-def test_a_transient_beyond_the_run_fails_every_sample_and_a_sweep_refuses_it():
-    from harness.errors import SweepError
+def test_a_transient_beyond_the_run_is_refused_with_the_scenario_before_any_sample():
+    from harness.errors import ScenarioError
 
-    sc = scenario_from_dict({"experiment": {"transient": 6.0}})
-    with pytest.raises(SweepError, match="ends within the transient"):
-        plan_sweep(sc, 2, 0.3, seed=1, engine="reference")
-    out = columns(run_chunk(sc, draws(1, 2, 0.3), np.full(2, 10.0)))
-    assert list(out["status"]) == ["failed", "failed"]
-    assert all("leaves no samples" in e for e in out["error"])
+    with pytest.raises(ScenarioError, match="transient = 6 s is not shorter than stop_time = 5 s"):
+        scenario_from_dict({"experiment": {"transient": 6.0}})
 
 
 def test_a_grid_chunk_over_several_paths_is_each_paths_chunk():
