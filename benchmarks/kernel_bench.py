@@ -72,11 +72,11 @@ def baseline_tree(before: Path | None = None, ref: str = BASELINE_REF):
         yield before, head.stdout.strip() or str(before)
         return
     folder = Path(tempfile.mkdtemp(prefix="pmarm-kernel-")) / "tree"
-    add = subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(folder), ref],
-                         capture_output=True, text=True)
-    if add.returncode != 0:
-        raise BenchmarkError(f"git worktree add {ref}: {add.stderr.strip()}")
     try:
+        add = subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(folder), ref],
+                             capture_output=True, text=True)
+        if add.returncode != 0:
+            raise BenchmarkError(f"git worktree add {ref}: {add.stderr.strip()}")
         head = subprocess.run(["git", "-C", str(folder), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
         yield folder, head.stdout.strip()
     finally:

@@ -58,7 +58,8 @@ from ..results import Result
 from ..ssp import parameter_set_names
 from . import capabilities
 from ..interrupts import take
-from .foreign import child_main, finish, interrupted_at, prepare, run_paper_system, run_ssp_isolated, stepping, unit_of
+from .foreign import (child_main, finish, interrupted_at, own_tmpdir, prepare, run_paper_system, run_ssp_isolated,
+                      stepping, unit_of)
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
@@ -140,15 +141,15 @@ def run_ssp(
     parameter_set = sets[0] if sets else None
 
     EcosLib.set_log_level("warn")
-    try:
-        sim = EcosSimulation(step_size=h, ssp_path=str(ssp_path))
-    except Exception as e:  # ecospy raises a bare Exception with Ecos' last error
-        raise EngineError(ENGINE, f"cannot load {ssp_path}: {e}") from None
-
-    try:
-        times, rows, readers, error = _run_and_record(sim, EcosLib, table, req.start_time, parameter_set, n_steps)
-    finally:
-        sim.free()
+    with own_tmpdir(ENGINE):  # Ecos unpacks the SSP into TMPDIR/ecos_ssp_<uuid> and leaves it
+        try:
+            sim = EcosSimulation(step_size=h, ssp_path=str(ssp_path))
+        except Exception as e:  # ecospy raises a bare Exception with Ecos' last error
+            raise EngineError(ENGINE, f"cannot load {ssp_path}: {e}") from None
+        try:
+            times, rows, readers, error = _run_and_record(sim, EcosLib, table, req.start_time, parameter_set, n_steps)
+        finally:
+            sim.free()
 
     data = np.array(rows, dtype=float).reshape(len(rows), len(readers))
     return finish(

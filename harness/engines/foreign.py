@@ -29,6 +29,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -163,6 +164,22 @@ def finish(engine: str, time, columns: dict, units: dict, error: str | None):
 
     return Result(time=np.asarray(time, dtype=float), columns=columns, units=units, engine=engine, error=error,
                   interrupted=error is not None and error.startswith(_INTERRUPTED))
+
+
+@contextmanager
+def own_tmpdir(engine: str):
+    """TMPDIR pointing into a temporary folder of ours while the block runs (the engine's
+    library unpacks there: Ecos's ecos_ssp_<uuid>), removed with what it holds."""
+    with tempfile.TemporaryDirectory(prefix=f"pmarm-{engine}-tmp-") as tmp:
+        previous = os.environ.get("TMPDIR")
+        os.environ["TMPDIR"] = tmp
+        try:
+            yield Path(tmp)
+        finally:
+            if previous is None:
+                os.environ.pop("TMPDIR", None)
+            else:
+                os.environ["TMPDIR"] = previous
 
 
 def stepping():

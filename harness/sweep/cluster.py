@@ -62,16 +62,8 @@ def dask_client(workers: int, scheduler: str | None, timeout: float = CONNECT_TI
     import dask
 
     if scheduler:
-        try:
-            client = distributed.Client(scheduler, timeout=timeout, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise SweepError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
-        with client:
-            try:
-                client.wait_for_workers(1, timeout=timeout)
-            except TimeoutError:
-                raise SweepError(f"the Dask scheduler at {scheduler} has no worker within {timeout:g} s") from None
-            yield client
+        with _quiet("distributed"):  # lost workers and rescheduled keys reach us through the futures
+            yield from _scheduler_client(distributed, scheduler, timeout)
         return
     from .worker import quiet_interrupts_plugin
 
@@ -89,3 +81,29 @@ def dask_client(workers: int, scheduler: str | None, timeout: float = CONNECT_TI
     ) as cluster, distributed.Client(cluster, set_as_default=False) as client:
         client.register_plugin(quiet_interrupts_plugin())  # a Ctrl-C reaches this process only
         yield client
+
+
+def _scheduler_client(distributed, scheduler: str, timeout: float):
+    """A Client on ``scheduler`` with a first worker, each within ``timeout`` s (a generator)."""
+    try:
+        client = distributed.Client(scheduler, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise SweepError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+    with client:
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except TimeoutError:
+            raise SweepError(f"the Dask scheduler at {scheduler} has no worker within {timeout:g} s") from None
+        yield client
+
+
+@contextmanager
+def _quiet(name: str):
+    """The logger ``name`` at CRITICAL while the block runs (as LocalCluster's silence_logs)."""
+    logger = logging.getLogger(name)
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
