@@ -46,6 +46,8 @@ CfmuInstance *cfmu_new(const char *name, const char *resources, CfmuLog log, voi
 
 void cfmu_reset(CfmuInstance *c) {
     free_strings(c);
+    free(c->model);
+    c->model = NULL;
     memset(&c->d, 0, sizeof c->d);
     memset(c->clock_active, 0, sizeof c->clock_active);
     cfmu_start(&c->d);
@@ -55,6 +57,7 @@ void cfmu_reset(CfmuInstance *c) {
 void cfmu_free(CfmuInstance *c) {
     if (!c) return;
     free_strings(c);
+    free(c->model);
     free(c->name);
     free(c->resources);
     free(c);
@@ -113,7 +116,7 @@ const CfmuVar *cfmu_lookup(CfmuInstance *c, unsigned vr, CfmuType t, const char 
 
 void cfmu_refresh(CfmuInstance *c) {
     if (c->dirty) {
-        cfmu_calculate(&c->d);
+        cfmu_calculate(c);
         c->dirty = false;
     }
 }

@@ -31,6 +31,8 @@ typedef struct {
     const char *name;
 } CfmuVar;
 
+void cfmu_copy_string(char **target, const char *source);   /* replace a string field by a copy */
+
 #include "cfmu_model.h"  /* generated: CfmuData, CFMU_N_VARS, CFMU_N_STATES, the model's names */
 
 extern const CfmuVar CFMU_VARS[CFMU_N_VARS];
@@ -53,17 +55,17 @@ struct CfmuInstance {
     bool clock_active[CFMU_N_VARS];
     int mode;             /* framework-defined */
     bool event_mode_used; /* FMI 3.0 co-simulation: the host enters Event Mode */
+    void *model;          /* the model's own memory (malloc'ed by it; freed with the instance and by reset) */
 };
 
 /* the model's callbacks (model.c) */
 int cfmu_setup(CfmuInstance *c);                     /* exiting initialization: 0, or an error logged */
-void cfmu_calculate(CfmuData *d);                    /* outputs and derivatives from time, parameters, inputs, states */
+void cfmu_calculate(CfmuInstance *c);                /* outputs and derivatives from time, parameters, inputs, states */
 int cfmu_step(CfmuInstance *c, double t, double h);  /* co-simulation: the states from t to t + h; 0 or an error */
 void cfmu_event(CfmuInstance *c);                    /* an event: the active clocks are in c->clock_active */
 
 /* the framework's services to the model */
 void cfmu_error(CfmuInstance *c, const char *format, ...);  /* log an error line (printf format) */
-void cfmu_copy_string(char **target, const char *source);   /* replace a string field by a copy */
 
 /* shared by fmi2.c and fmi3.c (cfmu.c) */
 CfmuInstance *cfmu_new(const char *name, const char *resources, CfmuLog log, void *environment, void *logger,

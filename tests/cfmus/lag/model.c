@@ -12,7 +12,8 @@ int cfmu_setup(CfmuInstance *c) {
     return 0;
 }
 
-void cfmu_calculate(CfmuData *d) {
+void cfmu_calculate(CfmuInstance *c) {
+    CfmuData *d = &c->d;
     d->y = d->x;
     d->der_x = (d->k * d->u - d->x) / d->T;
 }
