@@ -1,6 +1,7 @@
 """Checks of a system before anything runs, and the dependency order of its connections.
 
-:func:`plan_system` rejects, with a message that names the variables: unknown
+:func:`plan_system` rejects, with a message that names the variables: what the master
+cannot exchange (:func:`check_supported`: FMI 3.0 arrays, clocks, Binary), unknown
 instances or variables, a source that is not an output, a target that is not an input,
 type mismatches, an input fed twice, unconnected inputs, start values for unknown or
 non-settable variables, and algebraic loops (a cycle through direct-feedthrough
@@ -11,10 +12,35 @@ from __future__ import annotations
 from graphlib import CycleError, TopologicalSorter
 
 from ..errors import SystemCheckError
-from .slave import VariableInfo
+from .slave import VariableInfo, exchange_type
 from .system import Connection, System
 
-__all__ = ["SystemCheckError", "plan_system"]
+__all__ = ["SystemCheckError", "plan_system", "check_supported"]
+
+
+def _unsupported(v: VariableInfo) -> str | None:
+    """What makes ``v`` something the master cannot run, None when it can."""
+    if v.type == "Clock":
+        return "a clock (the unit needs Event Mode)"
+    if v.clocked:
+        return "a clocked variable"
+    if v.causality in ("local", "independent"):
+        return None
+    if v.type == "Binary":
+        return "a Binary variable"
+    if v.dimensions:
+        return "an array variable"
+    return None
+
+
+def check_supported(instance: str, variables: dict[str, VariableInfo]) -> None:
+    """SystemCheckError naming the instance and the first variable the master cannot exchange:
+    a clock or clocked variable (any causality), a Binary or array parameter, input or output."""
+    for name, v in variables.items():
+        what = _unsupported(v)
+        if what:
+            raise SystemCheckError(f"{instance}.{name}: {what} is not supported "
+                                   "(pmarm exchanges scalar variables of co-simulation units without clocks)")
 
 
 def plan_system(
@@ -29,6 +55,9 @@ def plan_system(
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         raise SystemCheckError(f"duplicate instance name(s): {', '.join(sorted(dup))}")
+    for inst in names:
+        if inst in variables:
+            check_supported(inst, variables[inst])
 
     def var(inst: str, name: str, role: str) -> VariableInfo:
         if inst not in variables:
@@ -45,7 +74,7 @@ def plan_system(
             raise SystemCheckError(f"connection {c}: source {c.source}.{c.source_variable} is a {s.causality}, not an output")
         if t.causality != "input":
             raise SystemCheckError(f"connection {c}: target {c.target}.{c.target_variable} is a {t.causality}, not an input")
-        if s.type != t.type:
+        if exchange_type(s.type) != exchange_type(t.type):
             raise SystemCheckError(f"connection {c}: type mismatch, {s.type} output to {t.type} input")
         key = (c.target, c.target_variable)
         if key in fed:

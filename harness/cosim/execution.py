@@ -54,7 +54,8 @@ class _Transfer:
 
     def __init__(self, src: Port, dst: Port, pairs: list[tuple[int, int]]):
         self.src, self.dst, self.pairs = src, dst, pairs
-        if pairs == [(i, i) for i in range(len(pairs))] and len(src.values) == len(pairs):
+        if (pairs == [(i, i) for i in range(len(pairs))] and len(src.values) == len(pairs)
+                and type(src.values) is type(dst.values)):  # (an FMI 2.0 and an FMI 3.0 Boolean are not)
             dst.values = src.values  # same order: one shared buffer, no copy per step
             self.pairs = []
 

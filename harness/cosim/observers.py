@@ -18,8 +18,10 @@ from ..results import Result
 
 __all__ = ["RECORDABLE_TYPES", "Recorder", "record_schedule", "IN_MEMORY_BYTES"]
 
-# the FMI types recorded as numbers (a result column is a float array)
-RECORDABLE_TYPES = ("Real", "Integer", "Boolean", "Enumeration")
+# the FMI types recorded as numbers (a result column is a float array: an Int64 or UInt64
+# beyond 2**53 is rounded); String variables are not recorded
+RECORDABLE_TYPES = ("Real", "Integer", "Boolean", "Enumeration",
+                    "Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
 IN_MEMORY_BYTES = 256 << 20  # larger records go to a memory-mapped temporary file
 
 
@@ -34,8 +36,8 @@ def record_schedule(n_steps: int, every: int) -> list[int]:
 
 
 class Recorder:
-    """Records ``names`` ("instance.variable": Real, Integer, Boolean or Enumeration
-    variables) of ``slaves`` on a schedule, as floats (a Boolean as 0.0 / 1.0).
+    """Records ``names`` ("instance.variable": numbers of :data:`RECORDABLE_TYPES`) of
+    ``slaves`` on a schedule, as floats (a Boolean as 0.0 / 1.0).
 
     One port per unit and type (a port holds one FMI type), so a unit's Booleans are
     read with one fmi2GetBoolean; the columns keep the order of ``names``.

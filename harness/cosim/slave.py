@@ -1,14 +1,24 @@
 """What the execution drives: the Slave protocol and what it needs of a variable.
 
-:class:`harness.cosim.fmi.FMUSlave` implements it over fmpy; the tests' mock slaves
-implement it in pure Python, so the algorithms are tested without building FMUs.
+:class:`harness.cosim.fmi.FMUSlave` (FMI 2.0) and :class:`harness.cosim.fmi3.FMU3Slave`
+(FMI 3.0) implement it over fmpy; the tests' mock slaves implement it in pure Python, so
+the algorithms are tested without building FMUs.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Protocol
 
-__all__ = ["VariableInfo", "Port", "Slave", "variable_infos", "unit_of"]
+__all__ = ["VariableInfo", "Port", "Slave", "variable_infos", "unit_of", "exchange_type"]
+
+# FMI 2.0 types that hold the same values as an FMI 3.0 type: a connection may join them
+_FMI3_EQUIVALENT = {"Real": "Float64", "Integer": "Int32"}
+
+
+def exchange_type(fmi_type: str) -> str:
+    """The type a value of ``fmi_type`` is exchanged as: FMI 2.0 Real and FMI 3.0 Float64 are
+    one, Integer and Int32 are one; every other type is its own."""
+    return _FMI3_EQUIVALENT.get(fmi_type, fmi_type)
 
 
 @dataclass(frozen=True)
@@ -17,17 +27,19 @@ class VariableInfo:
 
     name: str
     value_reference: int
-    type: str  # Real, Integer, Boolean, String, Enumeration
+    type: str  # FMI 2.0: Real, Integer, Boolean, String, Enumeration; FMI 3.0: Float64, Int8, ..., Clock
     causality: str
     variability: str
     unit: str = ""
     start: str | None = None
     depends_on: tuple[str, ...] = ()  # inputs this output depends on directly
+    dimensions: int = 0  # FMI 3.0 arrays: the number of dimensions (0: a scalar)
+    clocked: bool = False  # FMI 3.0: the variable is clocked (has clocks)
 
 
 def unit_of(variable) -> str:
     """The unit of a model variable read by fmpy ("" when none): its own or its declared type's."""
-    if variable.type != "Real":
+    if variable.type not in ("Real", "Float64", "Float32"):
         return ""
     if variable.unit:
         return variable.unit
@@ -48,6 +60,8 @@ def variable_infos(model_description) -> dict[str, VariableInfo]:
             unit=unit_of(v),
             start=v.start,
             depends_on=deps.get(v.name, ()),
+            dimensions=len(getattr(v, "dimensions", None) or ()),
+            clocked=bool(getattr(v, "clocks", None)),
         )
         for v in model_description.modelVariables
     }
