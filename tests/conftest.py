@@ -33,3 +33,27 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
     csv = root / "sampled_path.csv"
     write_path_csv(SampledPath(SAMPLED_PATH_T, SAMPLED_PATH_X, SAMPLED_PATH_Y), csv)
     return build_fmus(root / "out", path_csv=csv)
+
+
+CFMUS = REPO / "tests" / "cfmus"  # the C test models (model.toml + model.c each)
+
+
+@pytest.fixture(scope="session")
+def c_fmu(tmp_path_factory):
+    """c_fmu(model, version, **build options) → the .fmu of tests/cfmus/<model> (FMI 2 or 3),
+    built with cc at its first use in the session (harness.cfmu.build_fmu)."""
+    from harness.cfmu import build_fmu
+    from harness.crosscheck.native import find_cc
+
+    if find_cc() is None:
+        pytest.skip("no C compiler (cc, gcc or clang) to build the C test FMUs")
+    cache = tmp_path_factory.mktemp("cfmus")
+    built: dict = {}
+
+    def get(model: str, version: int, **options) -> Path:
+        key = (model, version, tuple(sorted(options.items())))
+        if key not in built:
+            built[key] = build_fmu(CFMUS / model, version, cache=cache, **options)
+        return built[key]
+
+    return get

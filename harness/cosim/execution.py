@@ -77,15 +77,18 @@ class _Transfer:
 
 
 def _transfers(slaves: dict[str, Slave], order) -> list[_Transfer]:
-    """One transfer per run of consecutive connections with the same source and target unit."""
-    groups: list[tuple[str, str, list]] = []
+    """One transfer per run of consecutive connections with the same source and target unit
+    and types (a port holds one type)."""
+    groups: list[tuple[tuple, list]] = []
     for c in order:
-        if groups and groups[-1][0] == c.source and groups[-1][1] == c.target:
-            groups[-1][2].append(c)
+        key = (c.source, c.target, slaves[c.source].variables[c.source_variable].type,
+               slaves[c.target].variables[c.target_variable].type)
+        if groups and groups[-1][0] == key:
+            groups[-1][1].append(c)
         else:
-            groups.append((c.source, c.target, [c]))
+            groups.append((key, [c]))
     out = []
-    for src, dst, conns in groups:
+    for (src, dst, _, _), conns in groups:
         s_names = list(dict.fromkeys(c.source_variable for c in conns))
         pairs = [(s_names.index(c.source_variable), j) for j, c in enumerate(conns)]
         out.append(_Transfer(slaves[src].port(s_names), slaves[dst].port([c.target_variable for c in conns]), pairs))

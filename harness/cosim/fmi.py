@@ -321,7 +321,7 @@ class Port:
 
     def read(self):
         if self._string:
-            self.values = list(self.slave._fmu.getString(list(self.vr)))
+            self.values[:] = list(self.slave._fmu.getString(list(self.vr)))  # in place: may be shared
             return self.values
         status = self._get(self.slave._c, self.vr, self.n, self.values)
         if status > _OK_OR_WARNING:

@@ -189,7 +189,7 @@ class Port3:
             status = self._get(self.slave._c, self.vr, self.n, buffer, self.n)
             if status > _OK_OR_WARNING:
                 self.slave._check(self._get_name, status)
-            self.values = [(b or b"").decode("utf-8", "replace") for b in buffer]
+            self.values[:] = [(b or b"").decode("utf-8", "replace") for b in buffer]  # in place: may be shared
             return self.values
         status = self._get(self.slave._c, self.vr, self.n, self.values, self.n)
         if status > _OK_OR_WARNING:
