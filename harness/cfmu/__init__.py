@@ -8,7 +8,7 @@
 The tests' models live in tests/cfmus/, the packaged example of a user's own controller in
 harness/examples/own_controller/.
 """
-from .build import build_fmu
+from .build import OWN_CONTROLLER, build_fmu
 from .model import CfmuError, load_model
 
-__all__ = ["build_fmu", "load_model", "CfmuError"]
+__all__ = ["build_fmu", "load_model", "CfmuError", "OWN_CONTROLLER"]

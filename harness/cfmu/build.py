@@ -24,9 +24,11 @@ from pathlib import Path
 from .description import model_description
 from .model import CfmuError, Model, c_header, load_model
 
-__all__ = ["FRAMEWORK", "PLATFORMS", "build_fmu", "fmi_headers"]
+__all__ = ["FRAMEWORK", "OWN_CONTROLLER", "PLATFORMS", "build_fmu", "fmi_headers"]
 
 FRAMEWORK = Path(__file__).resolve().parent / "framework"
+# the packaged example of a user's own controller for PMArmPlant (JointPID, model.toml + model.c)
+OWN_CONTROLLER = Path(__file__).resolve().parents[1] / "examples" / "own_controller"
 PLATFORMS = {2: "linux64", 3: "x86_64-linux"}
 _BUILDER = [Path(__file__).resolve().parent / n for n in ("model.py", "description.py", "build.py")]
 
