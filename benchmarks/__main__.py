@@ -1,10 +1,10 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
 benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "loops": ...,
-"sweep": ..., "sweep_before": ..., "batch": ...}).
+"sweep": ..., "sweep_before": ..., "batch": ..., "cfmu": ...}).
 
 The sweep benchmark's options (--engine, --samples, --target, --repeat, --before) and the batch
 benchmark's (--chunk, --scalar-samples, --harness-samples, --rounds, --study, --workers)
-pass through; ``--only startup``, ``kernel``, ``master``, ``fmi``, ``loops``, ``sweep`` or ``batch`` runs one.
+pass through; ``--only startup``, ``kernel``, ``master``, ``fmi``, ``loops``, ``sweep``, ``batch`` or ``cfmu`` runs one.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks import batch_bench, sweep_bench
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", choices=("startup", "kernel", "master", "fmi", "loops", "sweep", "batch"))
+    ap.add_argument("--only", choices=("startup", "kernel", "master", "fmi", "loops", "sweep", "batch", "cfmu"))
     ap.add_argument("--out", type=Path, default=RESULTS)
     sweep_bench.add_arguments(ap)
     ap.add_argument("--before", type=Path, help="a checkout of an earlier commit with its own .venv: its sweep "
@@ -49,6 +49,11 @@ def main(argv: list[str] | None = None) -> int:
 
         results["fmi"] = fmi_bench.run()
         print(fmi_bench.report(results["fmi"]), end="\n\n", flush=True)
+    if args.only in (None, "cfmu"):
+        from benchmarks import cfmu_bench
+
+        results["cfmu"] = cfmu_bench.run()
+        print(cfmu_bench.report(results["cfmu"]), end="\n\n", flush=True)
     if args.only in (None, "loops"):
         from benchmarks import loops_bench
 

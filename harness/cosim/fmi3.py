@@ -40,7 +40,9 @@ from .slave import variable_infos
 __all__ = ["FMU3Slave", "open_slave", "FMI3_CTYPES"]
 
 _OK_OR_WARNING = 1
-_FATAL = 4
+# fmi3DoStep with its four output pointers as addresses (fmpy's typed pointers cost ~5 µs a call)
+_DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
+                            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
 # FMI 3.0 type -> (ctypes element, the type in fmi3Get<T> / fmi3Set<T>)
 FMI3_CTYPES = {
     "Float64": (fmi3Float64, "Float64"), "Float32": (fmi3Float32, "Float32"),
@@ -93,13 +95,15 @@ class FMU3Slave:
             instanceName=name,
         )
         self._f = self._fmu._functions  # the raw ctypes functions (no fmpy wrapper)
-        self._do_step = self._f["fmi3DoStep"]
+        self._do_step = _DO_STEP(ctypes.cast(self._f["fmi3DoStep"], ctypes.c_void_p).value)
         self._c = None
         self._fatal = False
         self._start: tuple[float, float | None] = (0.0, None)
-        self._flags = [fmi3Boolean(), fmi3Boolean(), fmi3Boolean()]  # event, terminate, early return
-        self._last = fmi3Float64()
-        self._step_args = (*[ctypes.byref(b) for b in self._flags], ctypes.byref(self._last))
+        # doStep's outputs, made once and passed by address: event handling needed,
+        # terminate simulation, early return, last successful time
+        self._terminate = fmi3Boolean()
+        self._flags = [fmi3Boolean(), self._terminate, fmi3Boolean(), fmi3Float64()]
+        self._step_args = (True, *[ctypes.addressof(b) for b in self._flags])  # True: noSetFMUStatePrior...
 
     def _on_log3(self, env, status, category, message) -> None:
         self._on_log(env, None, status, category, message)
@@ -128,10 +132,10 @@ class FMU3Slave:
 
     def do_step(self, t: float, h: float) -> None:
         self.time = t
-        status = self._do_step(self._c, t, h, True, *self._step_args)
+        status = self._do_step(self._c, t, h, *self._step_args)
         if status > _OK_OR_WARNING:
             self._check("fmi3DoStep", status, time=t)
-        if self._flags[1].value:
+        if self._terminate.value:
             raise SlaveError(self.name, "fmi3DoStep", None, "the unit asked to terminate the simulation"
                              + (f" ({self.last_log})" if self.last_log else ""), time=t)
         self.time = t + h
