@@ -24,6 +24,20 @@ def own(tmp_path_factory):
 
 
 @pytest.mark.parametrize("version", [2, 3])
+def test_the_controller_is_a_valid_fmu_with_the_plants_ports(own, version):
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from pmarm_models.signals import CONTROLLER_INPUTS, PLANT_INPUTS
+
+    assert validate_fmu(str(own[version])) == []
+    md = read_model_description(str(own[version]))
+    ports = {v.name: (v.causality, v.unit) for v in md.modelVariables if v.causality in ("input", "output")}
+    assert ports == {**{n: ("input", u) for n, (u, _) in CONTROLLER_INPUTS.items()},
+                     **{n: ("output", u) for n, (u, _) in PLANT_INPUTS.items()}}
+
+
+@pytest.mark.parametrize("version", [2, 3])
 def test_the_law_by_hand(own, version):
     starts = {"Kp1": -10.0, "Kd1": -2.0, "Ki1": -4.0, "Ka1": 0.5, "Kp2": 300.0, "Kd2": 1.0, "Ki2": 0.0, "Ka2": 0.0,
               "dp_max": 100.0, "theta1_ref": 0.3, "theta1": 0.1, "dtheta1_ref": 1.0, "dtheta1": 0.25,
