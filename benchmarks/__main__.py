@@ -1,10 +1,10 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
 benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "loops": ...,
-"sweep": ..., "sweep_before": ..., "batch": ...}).
+"sweep": ..., "sweep_before": ..., "batch": ..., "cfmu": ...}).
 
 The sweep benchmark's options (--engine, --samples, --target, --repeat, --before) and the batch
 benchmark's (--chunk, --scalar-samples, --harness-samples, --rounds, --study, --workers)
-pass through; ``--only startup``, ``kernel``, ``master``, ``fmi``, ``loops``, ``sweep`` or ``batch`` runs one.
+pass through; ``--only startup``, ``kernel``, ``master``, ``fmi``, ``loops``, ``sweep``, ``batch`` or ``cfmu`` runs one.
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ ALONE = {
     "kernel": lambda m, args: m.run(args.before),
     "master": lambda m, args: m.run(),
     "fmi": lambda m, args: m.run(),
+    "cfmu": lambda m, args: m.run(),
     "loops": lambda m, args: m.run(args.before),
 }
 
