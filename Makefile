@@ -59,7 +59,7 @@ test: $(STAMP)
 	status=$$?; cat $(PYTHONS_OUT)/pythons.md 2>/dev/null; exit $$status
 
 # The inner loop of development: every test that is neither slow nor integration (no FMU is
-# built; about a minute and a half on 2 cores)
+# built): about 1.5 min of CPU, 70 s on 2 quiet cores
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow and not integration"
 
