@@ -68,6 +68,12 @@ class Experiment:
         """t_k = t0 + k h (integer step counting, no drift)."""
         return self.start_time + k * self.step
 
+    @property
+    def rk4_steps(self) -> int:
+        """The RK4 steps the plant takes per communication step: ``substeps``, or more so
+        that none is longer than plant.MAX_INTERNAL_STEP (plant.rk4_substeps)."""
+        return rk4_substeps(self.step, self.substeps)
+
 
 @dataclass(frozen=True)
 class ClosedLoop:
@@ -137,7 +143,7 @@ def _simulate(loop: ClosedLoop, record) -> None:
     exp, plant, ctrl, model = loop.experiment, loop.plant, loop.controller, loop.model
     arm_ref = plant.arm  # the reference uses the true link lengths (known exactly)
     n, h = exp.n_steps, exp.step
-    substeps = rk4_substeps(h, exp.substeps)
+    substeps = exp.rk4_steps
 
     t0 = exp.time(0)
     p0, ref0 = joint_reference(loop.path, t0, arm_ref)

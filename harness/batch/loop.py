@@ -3,8 +3,10 @@
 Semantics are the reference's, sample by sample: at t_k = t0 + k h the path gives the
 reference (computed once, with the scalar code, for the whole batch), the controller
 computes Δp_k from the state with the inflation status of its own earlier commands,
-the plant integrates [t_k, t_{k+1}] by RK4 under Δp_k held (Gauss–Seidel; Jacobi: the
-plant receives the previous command as the reference's "jacobi" coupling does).
+the plant integrates [t_k, t_{k+1}] under Δp_k held by the reference's RK4 steps
+(``Experiment.rk4_steps``: the substeps, or more so that none exceeds
+plant.MAX_INTERNAL_STEP) (Gauss–Seidel; Jacobi: the plant receives the previous
+command as the reference's "jacobi" coupling does).
 Only the plant differs between samples: its 16 muscle coefficients and its link mass
 m1 = m2; the controller keeps its own (usually ideal) model.
 
@@ -175,7 +177,7 @@ class _Run:
         dp = (float(applied[0][i]), float(applied[1][i]))
         d = (int(self.p_dir[0][i]), int(self.p_dir[1][i]))
         try:
-            self.loop.scalar_plant(i).step(s, dp, d, self.exp.step, self.exp.substeps)
+            self.loop.scalar_plant(i).step(s, dp, d, self.exp.step, self.exp.rk4_steps)
             msg = f"the plant state became non-finite: {tuple(float(v[i]) for v in new_state)}"
         except NonFiniteStateError as exc:
             msg = str(exc)
@@ -211,7 +213,7 @@ class _Run:
             self._record(t, u.error, P)
         if last:
             return
-        new = self.plant.step(s, self.plant.held(applied, self.p_dir), self.exp.step, self.exp.substeps, tr)
+        new = self.plant.step(s, self.plant.held(applied, self.p_dir), self.exp.step, self.exp.rk4_steps, tr)
         bad = ~np.isfinite(new[0] + new[1] + new[2] + new[3])
         if bad.any():
             self.fail(bad, t, lambda i: self._plant_message(i, t, applied, new))

@@ -12,10 +12,13 @@ from .common import Output, output_options
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/reproduction"), show_default=True)
 @click.option("--engine", type=click.Choice(["harness", "reference"]), default="harness", show_default=True)
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--refine", is_flag=True,
+              help="Also the step study: every experiment at h = 0.02 … 0.001 s and 1/4/16 substeps (OUT/refine.json).")
 @output_options
-def command(out: Path, engine: str, fmu_dir: Path | None, log_level, log_file, quiet, progress) -> None:
-    """Every experiment of Section VI: OUT/report.md, OUT/reproduction.json, figures."""
+def command(out: Path, engine: str, fmu_dir: Path | None, refine: bool, log_level, log_file, quiet, progress) -> None:
+    """Every experiment of Section VI: OUT/report.md, OUT/reproduction.json, figures;
+    with --refine, how the verdicts depend on the step (integration and sampling)."""
     from ..reproduce.run import reproduce
 
     with Output(log_level, log_file, quiet, progress) as output:
-        reproduce(out, engine=engine, fmu_dir=fmu_dir, echo=output.echo)
+        reproduce(out, engine=engine, fmu_dir=fmu_dir, echo=output.echo, refine=refine)

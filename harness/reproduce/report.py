@@ -8,7 +8,11 @@ from pmarm_models.equilibrium import PAPER_PRINTED
 __all__ = ["markdown"]
 
 
-def markdown(rep: dict) -> str:
+def markdown(rep: dict, refine: dict | None = None) -> str:
+    """The report; with ``refine`` (the step study, refine.refine) the claims tables gain
+    a column on the step and the report a section on it."""
+    from .refine_report import claim_column, markdown_section
+
     L = ["# Reproduction of Lilly & Quesada, Section VI", ""]
     L.append(f"Engine: **{rep['engine']}** (the three FMUs co-simulated by our fmpy master) — every run also "
              "ran on the in-process reference; the column Δθ gives the largest difference between the two.")
@@ -32,14 +36,17 @@ def markdown(rep: dict) -> str:
         L.append("")
         L.append(f"### Coefficients' length unit: {lu}" + (" (default reading)" if lu == "m" else " (physical variant: K, B ×100)"))
         L.append("")
-        L.append("| experiment | late error shoulder / elbow [rad] | pressures [kPa] | bound | elbow > shoulder | pressures in band | Δθ vs reference [rad] |")
-        L.append("|---|---|---|---|---|---|---|")
+        step = (refine or {}).get("length_units", {}).get(lu)
+        L.append("| experiment | late error shoulder / elbow [rad] | pressures [kPa] | bound | elbow > shoulder | pressures in band | Δθ vs reference [rad] |"
+                 + (f" step {max(refine['steps_s']):g}–{min(refine['steps_s']):g} s: shift / margin (bound · elbow · band) |" if step else ""))
+        L.append("|---|---|---|---|---|---|---|" + ("---|" if step else ""))
         for name, r in d["runs"].items():
             s, h = r["summary"], r["claims"]
             e = s["max_error_after_transient_rad"]
             mark = lambda ok: "held" if ok else "**failed**"  # noqa: E731
             L.append(f"| {name} | {e[0]:.4f} / {e[1]:.4f} | {s['pressure_min_kPa']:.1f}–{s['pressure_max_kPa']:.1f} | "
-                     f"{mark(h['bound'])} | {mark(h['elbow_larger'])} | {mark(h['pressures'])} | {r['max_theta_difference_vs_reference_rad']:.1e} |")
+                     f"{mark(h['bound'])} | {mark(h['elbow_larger'])} | {mark(h['pressures'])} | {r['max_theta_difference_vs_reference_rad']:.1e} |"
+                     + (f" {claim_column(step['experiments'].get(name))} |" if step else ""))
         n_runs = len(d["runs"])
         n51 = sum(all(r["assumptions"]["late"]["drift_bound_holds"]) for r in d["runs"].values())
         n52 = sum(r["assumptions"]["late"]["gain_bound_holds"] for r in d["runs"].values())
@@ -70,4 +77,6 @@ def markdown(rep: dict) -> str:
         for f in d["figures"]:
             L.append(f"![{Path(f).stem}]({f})")
         L.append("")
+    if refine:
+        L += [*markdown_section(refine), ""]
     return "\n".join(L) + "\n"

@@ -79,8 +79,11 @@ def _held(s: dict) -> dict[str, bool]:
     return {"bound": s["within_bound"], "elbow_larger": s["elbow_error_exceeds_shoulder"], "pressures": s["pressures_in_band"]}
 
 
-def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, echo: Callable[[str], None] = print) -> dict:
-    """Run everything; write out/report.md, out/reproduction.json and the figures."""
+def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, echo: Callable[[str], None] = print,
+              refine: bool = False) -> dict:
+    """Run everything; write out/report.md, out/reproduction.json and the figures; with
+    ``refine`` also the step study (:mod:`.refine`): out/refine.json, its figure, and its
+    column and section in the report."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rep: dict = {"engine": engine, "length_units": {}, "claims": CLAIMS}
@@ -114,9 +117,21 @@ def reproduce(out: Path, engine: str = "harness", fmu_dir: Path | None = None, e
         rep["length_units"][lu] = {"runs": runs, "figures": [str(f.relative_to(out)) for f in figs],
                                    "nominal_pressures_kPa": first["summary"]["nominal_pressures_kPa"]}
     write_json(out / "reproduction.json", rep)
-    write_atomic(out / "report.md", lambda f: f.write(markdown(rep)))
+    study = _refine(out, fmu_dir, echo) if refine else None
+    write_atomic(out / "report.md", lambda f: f.write(markdown(rep, study)))
     echo(f"{out / 'report.md'}")
     return rep
+
+
+def _refine(out: Path, fmu_dir: Path | None, echo: Callable[[str], None]) -> dict:
+    """The step study: out/refine.json and its figure."""
+    from .refine import refine
+    from .refine_report import FIGURE, plot_late_errors
+
+    study = refine(fmu_dir=fmu_dir, echo=echo)
+    write_json(out / "refine.json", study)
+    plot_late_errors(study["length_units"]["m"], out / FIGURE, "Late errors against the communication step, x in m")
+    return study
 
 
 def _figures(results: dict[str, Result], fig_dir: Path) -> list[Path]:
