@@ -209,6 +209,8 @@ def refine_experiment(name: str, length_unit: str = "m", steps: Sequence[float] 
     for h in steps:
         at_h: dict[int, tuple[dict, np.ndarray]] = {}
         stride = round(steps[0] / h)  # θ compared at the coarsest step's points
+        if abs(steps[0] / h - stride) > 1e-9:
+            raise ValueError(f"each step must divide the coarsest, {steps[0]:g} s; {h:g} s does not")
         for n in sorted(substeps):
             loop = _scenario(name, length_unit, h, n).closed_loop()
             m = loop.experiment.rk4_steps

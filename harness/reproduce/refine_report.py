@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pmarm_models.plant import MAX_INTERNAL_STEP
+
 from .refine import CLAIMS, LATE, ORDERS, REPRODUCTION_STEP, TRAJECTORY
 
 __all__ = ["FIGURE", "claim_column", "markdown_section", "plot_late_errors"]
@@ -30,44 +32,46 @@ def claim_column(ex: dict | None) -> str:
     return ratios + (" — no flip" if not flips else " — **flips: " + ", ".join(CLAIM_LABELS[c] for c in flips) + "**")
 
 
-def _late_table(study: dict, steps) -> list[str]:
-    L = ["| experiment | " + " | ".join(f"h = {h:g} s" for h in steps) + " | h → 0 |",
-         "|---|" + "---|" * (len(steps) + 1)]
-    for name, ex in study.items():
-        by_h = {r["step_s"]: r for r in ex["runs"] if r["substeps"] == 1}
-        cells = [_pair(by_h[h], LATE, "{:.6f}") for h in steps] + [_pair(ex["sampling"]["limit"], LATE, "{:.6f}")]
-        L.append(f"| {name} | " + " | ".join(cells) + " |")
-    return L
+def _table(head: list[str], rows: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head), *("| " + " | ".join(r) + " |" for r in rows)]
 
 
-def _order_table(study: dict) -> list[str]:
-    L = ["| experiment | integration error at 0.01 s, θ [rad] | integration order at 0.01 s: θ · late | "
-         "sampling shift 0.01 s → 0: θ · late [rad] | sampling order (0.005, 0.0025, 0.001 s): θ · late |",
-         "|---|---|---|---|---|"]
-    for name, ex in study.items():
-        i = next(x for x in ex["integration"] if x["step_s"] == REPRODUCTION_STEP)
-        s = ex["sampling"]
-        err = {q: i["error"][q][0] for q in TRAJECTORY}
-        last = {q: v[-1] if v else None for q, v in s["order"].items()}
-        sh = s["shift_at_reproduction_step"]
-        L.append(f"| {name} | {_pair(err, TRAJECTORY)} | {_pair(i['order'], TRAJECTORY, '{:.2f}')} · "
-                 f"{_pair(i['order'], LATE, '{:.2f}')} | {_pair(sh, TRAJECTORY)} · {_pair(sh, LATE)} | "
-                 f"{_pair(last, TRAJECTORY, '{:.2f}')} · {_pair(last, LATE, '{:.2f}')} |")
-    return L
+def _late_row(ex: dict, steps) -> list[str]:
+    by_h = {r["step_s"]: r for r in ex["runs"] if r["substeps"] == 1}
+    return [_pair(by_h[h], LATE, "{:.6f}") for h in steps] + [_pair(ex["sampling"]["limit"], LATE, "{:.6f}")]
 
 
-def _verdict_table(study: dict) -> list[str]:
-    L = ["| experiment | late error at 0.01 s [rad] | distance to Γ/μ [rad] | shift over the steps [rad] | "
-         "shift / margin: bound · elbow > shoulder · band | flips |",
-         "|---|---|---|---|---|---|"]
-    for name, ex in study.items():
-        r, b, v = ex["reproduction"], ex["error_bound_rad"], ex["verdicts"]
-        dist = {q: abs(b[j] - r[q]) for j, q in enumerate(LATE)}
-        flips = "; ".join(f"{CLAIM_LABELS[c]} at {', '.join(v[c]['flips'])}" for c in CLAIMS if v[c]["flips"]) or "none"
-        ratios = " · ".join(f"{v[c]['ratio']:.1e}" for c in CLAIMS)
-        L.append(f"| {name} | {_pair(r, LATE, '{:.4f}')} | {_pair(dist, LATE, '{:.4f}')} | "
-                 f"{_pair(ex['late_error_shift_rad'], LATE)} | {ratios} | {flips} |")
-    return L
+def _order_row(ex: dict) -> list[str]:
+    i = next(x for x in ex["integration"] if x["step_s"] == REPRODUCTION_STEP)
+    s = ex["sampling"]
+    err = {q: i["error"][q][0] for q in TRAJECTORY}
+    last = {q: v[-1] if v else None for q, v in s["order"].items()}
+    sh = s["shift_at_reproduction_step"]
+    return [_pair(err, TRAJECTORY), f"{_pair(i['order'], TRAJECTORY, '{:.2f}')} · {_pair(i['order'], LATE, '{:.2f}')}",
+            f"{_pair(sh, TRAJECTORY)} · {_pair(sh, LATE)}", f"{_pair(last, TRAJECTORY, '{:.2f}')} · {_pair(last, LATE, '{:.2f}')}"]
+
+
+def _verdict_row(ex: dict) -> list[str]:
+    r, b, v = ex["reproduction"], ex["error_bound_rad"], ex["verdicts"]
+    dist = {q: abs(b[j] - r[q]) for j, q in enumerate(LATE)}
+    flips = "; ".join(f"{CLAIM_LABELS[c]} at {', '.join(v[c]['flips'])}" for c in CLAIMS if v[c]["flips"]) or "none"
+    return [_pair(r, LATE, "{:.4f}"), _pair(dist, LATE, "{:.4f}"), _pair(ex["late_error_shift_rad"], LATE),
+            " · ".join(f"{v[c]['ratio']:.1e}" for c in CLAIMS), flips]
+
+
+def _tables(study: dict, steps) -> list[str]:
+    """The late errors per step, the orders and the verdicts' margins, one row per experiment."""
+    names = list(study)
+    late = _table(["experiment", *(f"h = {h:g} s" for h in steps), "h → 0"],
+                  [[n, *_late_row(study[n], steps)] for n in names])
+    h0, finest = f"{REPRODUCTION_STEP:g} s", ", ".join(f"{h:g}" for h in steps[-3:])
+    orders = _table(["experiment", f"integration error at {h0}, θ [rad]", f"integration order at {h0}: θ · late",
+                     f"sampling shift {h0} → 0: θ · late [rad]", f"sampling order ({finest} s): θ · late"],
+                    [[n, *_order_row(study[n])] for n in names])
+    verdicts = _table(["experiment", f"late error at {h0} [rad]", "distance to Γ/μ [rad]", "shift over the steps [rad]",
+                       "shift / margin: bound · elbow > shoulder · band", "flips"],
+                      [[n, *_verdict_row(study[n])] for n in names])
+    return [*late, "", *orders, "", *verdicts]
 
 
 def _orders_sentence(summary: dict) -> str:
@@ -89,27 +93,29 @@ def markdown_section(refine: dict) -> list[str]:
     steps = refine["steps_s"]
     L = ["## Dependence on the step: integration and controller sampling", ""]
     L.append(f"Every experiment ran again on the in-process reference at h = {', '.join(f'{h:g}' for h in steps)} s, each with "
-             f"{', '.join(str(n) for n in refine['substeps'])} RK4 substeps requested (at least ceil(h / 0.01 s) taken). "
+             f"{', '.join(str(n) for n in refine['substeps'])} RK4 substeps requested (at least ceil(h / {MAX_INTERNAL_STEP:g} s) taken). "
              "Integration: at a fixed h (a fixed sampling) against the RK4 step, limit by Richardson extrapolation (order 4). "
              "Sampling: the integration-converged values against h, limit h → 0 by Richardson extrapolation (order 1). "
              "θ: the joint angles' largest difference over the run between two solutions; late: the late errors. "
              f"An order needs a shift above {refine['resolution']:g} rad (and a finer difference above {refine['roundoff']:g} rad); "
              "– marks one below. Shift / margin: the largest change of a claim's signed margin over every run and h → 0, "
-             "over its distance from the threshold at h = 0.01 s; a verdict flips only where that ratio reaches 1. "
+             f"over its distance from the threshold at h = {REPRODUCTION_STEP:g} s; a verdict flips only where that ratio reaches 1. "
              "Numbers: `refine.json`.")
     for lu, d in refine["length_units"].items():
         study, s = d["experiments"], d["summary"]
         L += ["", f"### Coefficients' length unit: {lu}", ""]
         L.append("Late errors shoulder / elbow [rad] with 1 substep requested, and the limit h → 0:")
-        L += ["", *_late_table(study, steps), "", *_order_table(study), "", *_verdict_table(study), ""]
+        L += ["", *_tables(study, steps), ""]
         r = s["largest_ratio"]
         L.append(f"Orders — {_orders_sentence(s)} Largest shift / margin: {r['ratio']:.2e} ({r['experiment']}, "
                  f"{CLAIM_LABELS[r['claim']]}); verdicts that flip: {len(s['flips'])}.")
         L += ["", "The late error is the largest |θ̃| over the communication points after the transient: on the spline "
               "mostly the value at its last point, on the line and the circle an interior peak sampled on the grid of h, "
-              "which adds a term of order h² that depends on where the grid falls on the peak. Where the first-order "
-              "shift is small against that term, or σ leaves the boundary layer (the control saturates), three steps "
-              "give no clean order of a late error; the orders of θ are those of the method."]
+              "which adds a term of order h² that depends on where the grid falls on the peak: where the first-order "
+              "shift is small against that term, three steps give no clean order of a late error, while θ's orders "
+              "measure the method. Where σ leaves the boundary layer after the transient (the control saturates and "
+              "switches; the section on the claims gives the fraction of the time), the sampled switching makes the "
+              "dependence on h irregular, of θ too."]
         if "cross_check" in d:
             c = d["cross_check"]
             L += ["", f"Cross-check on the harness engine (the three FMUs) at h = {', '.join(f'{h:g}' for h in c['steps_s'])} s, "

@@ -9,8 +9,9 @@ the band, and the largest and the 99th percentile of the plants' |Δ| of a late 
 the committed map's counts exactly (``reproduces_map``).
 
 ``python -m harness.reproduce.step_map DOCS [--step 0.005]`` reads DOCS/map.json and
-writes DOCS/step_map.json (run it under ``nice``: the 135 cells of the committed study
-are 270,000 plants at each step).
+writes DOCS/step_map.json, then prints the per-cell counts of "within the bound" as a
+markdown table (run it under ``nice``: the 135 cells of the committed study are 270,000
+plants at each step).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["FLAGS", "path_mass_changes", "step_changes", "main"]
+__all__ = ["FLAGS", "path_mass_changes", "step_changes", "markdown_table", "main"]
 
 FLAGS = ("within_bound", "elbow_error_exceeds_shoulder", "pressures_in_band")
 LATE = ("late_error_shoulder_rad", "late_error_elbow_rad")
@@ -94,6 +95,19 @@ def step_changes(committed: dict, step: float = 0.005, base_step: float = 0.01,
     }
 
 
+def markdown_table(result: dict, flag: str = "within_bound") -> str:
+    """Plants per cell whose ``flag`` changes: one row per (path, mass), one column per spread."""
+    sw = result["sweep"]
+    by = {(c["path"], c["mass_kg"], c["spread"]): c["changed"][flag] for c in result["cells"]}
+    L = ["| path | mass [kg] | " + " | ".join(f"±{100 * s:.0f} %" for s in sw["spreads"]) + " | all |",
+         "|---|---|" + "---|" * (len(sw["spreads"]) + 1)]
+    for p in sw["paths"]:
+        for m in sw["masses_kg"]:
+            row = [by[(p, float(m), float(s))] for s in sw["spreads"]]
+            L.append(f"| {p} | {m:g} | " + " | ".join(str(v) for v in row) + f" | {sum(row)} |")
+    return "\n".join(L) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m harness.reproduce.step_map", description=__doc__.split("\n\n")[0])
     ap.add_argument("docs", type=Path, help=f"the folder with the committed {MAP_NAME}; {OUT_NAME} is written there")
@@ -110,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
 
     write_json(args.docs / OUT_NAME, out)
     print(f"{args.docs / OUT_NAME}: {out['changed']} of {out['plants']} plants change; "
-          f"the base step reproduces the committed map: {out['reproduces_map']}")
+          f"the base step reproduces the committed map: {out['reproduces_map']}\n")
+    print(markdown_table(out), end="")
     return 0
 
 
