@@ -136,9 +136,15 @@ def test_the_committed_report_is_what_reproduce_refine_writes():
     assert (DOCS / "report.md").read_text() == markdown(rep, study)
     assert (DOCS / "figures" / "step_late_errors.png").is_file()
     for lu, d in study["length_units"].items():  # the study's acceptance, as committed
-        assert d["summary"]["order_violations"]["headline"]["trajectory"] == [], lu
         assert d["summary"]["flips"] == [], lu
         assert max(d["cross_check"]["worst_abs_difference"][q] for q in LATE) <= 1e-12, lu
+        assert d["summary"]["orders"]["headline"]["integration"]["trajectory"]["within_tolerance"] == 24, lu
+        # θ's sampling order is 1 ± 0.3 except where σ leaves the boundary layer after the transient
+        irregular = {v.split(":")[0] for v in d["summary"]["order_violations"]["headline"]["trajectory"]}
+        switching = {n for n, r in rep["length_units"][lu]["runs"].items()
+                     if max(r["assumptions"]["late"]["fraction_outside_boundary_layer"]) > 0}
+        assert irregular <= switching, (lu, irregular - switching)
+    assert study["length_units"]["m"]["summary"]["order_violations"]["headline"]["trajectory"] == []
 
 
 def test_the_map_rerun_at_the_same_step_changes_nothing_and_a_missing_map_is_one_line(tmp_path, capsys):
