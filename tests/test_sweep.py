@@ -24,10 +24,9 @@ from harness.scenario import scenario_from_dict
 from harness.cli import cli
 from harness.errors import StoreMismatch, SweepError
 from harness.sweep.analysis import spearman
-from harness.sweep.execute import run_sweep
 from harness.sweep.plan import draw_plant, plan_sweep
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
-from sweep_faults import ExitAlways, ExitOnce, Unstable
+from sweep_faults import ExitAlways, ExitOnce, Unstable, committed_rows, sweep, with_faults
 from pmarm_models.muscle import IDEAL
 
 REPO = Path(__file__).resolve().parents[1]
@@ -168,16 +167,15 @@ def test_store_rows_are_committed_one_by_one_in_wal_mode(tmp_path):
 def test_in_process_sweep_resumes_and_records_a_failure(tmp_path):
     plan = _plan(samples=5)
 
-    def stop_after_two(spec, outcome, seen=[]):
-        seen.append(spec.key)
-        if len(seen) == 2:
+    def stop_after_two(done, total, status):
+        if done == 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(plan, tmp_path, workers=0, on_row=stop_after_two, fault=Unstable(3), plots=False)
+        sweep(with_faults(plan, Unstable(3)), tmp_path, workers=0, progress=stop_after_two, plots=False)
     first = _by_key(_rows(tmp_path))
     assert sorted(k[0] for k in first) == [0, 1]
-    report = run_sweep(plan, tmp_path, workers=0, fault=Unstable(3), plots=False)
+    report = sweep(with_faults(plan, Unstable(3)), tmp_path, workers=0, plots=False)
     assert (report.computed, report.skipped) == (3, 2)
     rows = _by_key(_rows(tmp_path))
     assert sorted(k[0] for k in rows) == [0, 1, 2, 3, 4]
@@ -190,13 +188,13 @@ def test_in_process_sweep_resumes_and_records_a_failure(tmp_path):
     assert (s["count"], s["completed"], s["failed"], s["missing"]) == (5, 4, 1, 0)
     assert s["failures"][0]["sample_id"] == 3 and "non-finite" in s["failures"][0]["error"]
     # a failed row is final: the same command computes nothing
-    assert run_sweep(plan, tmp_path, workers=0, fault=Unstable(3), plots=False).computed == 0
+    assert sweep(with_faults(plan, Unstable(3)), tmp_path, workers=0, plots=False).computed == 0
     # unless asked to retry the failures
-    assert run_sweep(plan, tmp_path, workers=0, retry_failed=True, plots=False).computed == 1
+    assert sweep(plan, tmp_path, workers=0, retry_failed=True, plots=False).computed == 1
 
 
 def test_summary_and_figures(tmp_path):
-    report = run_sweep(_plan(samples=6), tmp_path, workers=0)
+    report = sweep(_plan(samples=6), tmp_path, workers=0)
     s = report.summary
     assert s == json.loads((tmp_path / "summary.json").read_text())
     assert s["count"] == 6 and s["fraction_within_bound"] == s["claims"]["within_bound"]["fraction"]
@@ -222,8 +220,8 @@ def test_summary_and_figures(tmp_path):
 # -- on a LocalCluster ----------------------------------------------------------------------
 @pytest.mark.integration
 def test_same_metrics_whatever_the_workers_and_n(tmp_path, no_stray_workers):
-    a = run_sweep(_plan(samples=4), tmp_path / "w1", workers=1, plots=False)
-    b = run_sweep(_plan(samples=8), tmp_path / "w2", workers=2, plots=False)
+    a = sweep(_plan(samples=4), tmp_path / "w1", workers=1, plots=False)
+    b = sweep(_plan(samples=8), tmp_path / "w2", workers=2, plots=False)
     assert (a.workers, b.workers) == (1, 2)
     ra, rb = _by_key(_rows(tmp_path / "w1")), _by_key(_rows(tmp_path / "w2"))
     assert len(ra) == 4 and len(rb) == 8
@@ -237,20 +235,18 @@ def test_same_metrics_whatever_the_workers_and_n(tmp_path, no_stray_workers):
 @pytest.mark.integration
 def test_interrupted_sweep_resumes_with_exactly_n_rows(tmp_path, no_stray_workers):
     plan = _plan(samples=8)
-    stored = []
 
-    def interrupt(spec, outcome):  # Ctrl-C in the client after three committed rows
-        stored.append(spec.key)
-        if len(stored) == 3:
+    def interrupt(done, total, status):  # Ctrl-C in the client after three committed rows
+        if done == 3:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(plan, tmp_path, workers=2, on_row=interrupt, plots=False)
+        sweep(plan, tmp_path, workers=2, progress=interrupt, plots=False)
     no_stray_workers()  # the cluster did not outlive the interruption
     first = _by_key(_rows(tmp_path))
-    assert set(first) == set(stored)
+    assert len(first) == 3
 
-    report = run_sweep(plan, tmp_path, workers=2, plots=False)
+    report = sweep(plan, tmp_path, workers=2, plots=False)
     assert (report.computed, report.skipped) == (5, 3)
     rows = _rows(tmp_path)
     assert len(rows) == 8 and len({(r["sample_id"], r["path"], r["mass"]) for r in rows}) == 8
@@ -264,7 +260,7 @@ def test_interrupted_sweep_resumes_with_exactly_n_rows(tmp_path, no_stray_worker
 @pytest.mark.integration
 def test_failed_sample_is_stored_with_its_message_and_not_retried(tmp_path, no_stray_workers):
     plan = _plan(samples=4)
-    report = run_sweep(plan, tmp_path, workers=2, fault=Unstable(1), plots=False)
+    report = sweep(with_faults(plan, Unstable(1)), tmp_path, workers=2, plots=False)
     rows = _by_key(_rows(tmp_path))
     failed = rows[(1, "spline", 10.0, 0.5)]
     assert failed["status"] == "failed"
@@ -283,7 +279,7 @@ def test_a_dying_worker_has_its_sample_retried(tmp_path, no_stray_workers):
     sc = scenario_from_dict({"path": {"csv": "p.csv"}}, base_dir=tmp_path)
     plan = plan_sweep(sc, 3, 0.5, 7, engine="reference")
     marker = tmp_path / "killed"
-    report = run_sweep(plan, tmp_path / "out", workers=1, fault=ExitOnce(1, str(marker)), plots=False)
+    report = sweep(with_faults(plan, ExitOnce(1, str(marker))), tmp_path / "out", workers=1, plots=False)
     assert marker.exists(), "the fault did not kill the worker"
     rows = _rows(tmp_path / "out")
     assert [(r["path"], r["status"]) for r in rows] == [("csv:p.csv", "ok")] * 3, [r["error"] for r in rows]
@@ -295,12 +291,12 @@ def test_a_dying_worker_has_its_sample_retried(tmp_path, no_stray_workers):
 @pytest.mark.integration
 def test_a_row_that_keeps_killing_workers_is_lost_then_retried_by_the_next_run(tmp_path, no_stray_workers):
     plan = _plan(samples=2)
-    report = run_sweep(plan, tmp_path, workers=2, fault=ExitAlways(1), plots=False)
+    report = sweep(with_faults(plan, ExitAlways(1)), tmp_path, workers=2, plots=False)
     rows = _by_key(_rows(tmp_path))
     assert rows[(1, "spline", 10.0, 0.5)]["status"] == "lost"
     assert "KilledWorker" in rows[(1, "spline", 10.0, 0.5)]["error"]
     assert report.missing >= 1 and report.summary["lost_rows"][-1]["sample_id"] == 1
-    again = run_sweep(plan, tmp_path, workers=2, plots=False)  # the crash is gone: compute what is missing
+    again = sweep(plan, tmp_path, workers=2, plots=False)  # the crash is gone: compute what is missing
     assert again.computed == report.missing and again.missing == 0
     assert [r["status"] for r in _rows(tmp_path)] == ["ok", "ok"]
 
@@ -315,7 +311,7 @@ def test_sweep_on_an_existing_scheduler(tmp_path, no_stray_workers):
     plan = plan_sweep(scenario_from_dict({"path": {"csv": "p.csv"}}, base_dir=tmp_path), 3, 0.5, 7, engine="reference")
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
                       silence_logs=logging.CRITICAL) as cluster:
-        report = run_sweep(plan, tmp_path / "out", scheduler=cluster.scheduler_address, plots=False)
+        report = sweep(plan, tmp_path / "out", scheduler=cluster.scheduler_address, plots=False)
         with Client(cluster) as client:  # the shared cluster keeps no trace of the sweep
             assert not [n for n in client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.worker_plugins))
                         if n.startswith("pmarm-sweep-")]
@@ -324,11 +320,11 @@ def test_sweep_on_an_existing_scheduler(tmp_path, no_stray_workers):
 
 @pytest.mark.integration
 def test_harness_engine_ships_the_fmus_to_the_workers(tmp_path, no_stray_workers):
-    report = run_sweep(_plan(samples=2, engine="harness"), tmp_path / "h", workers=2, plots=False)
+    report = sweep(_plan(samples=2, engine="harness"), tmp_path / "h", workers=2, plots=False)
     rows = _by_key(_rows(tmp_path / "h"))
     assert [r["status"] for r in rows.values()] == ["ok", "ok"], [r["error"] for r in rows.values()]
     assert all(r["engine"] == "harness" and r["worker"].startswith("tcp://127.0.0.1:") for r in rows.values())
-    ref = _by_key(_rows_of(run_sweep(_plan(samples=2), tmp_path / "r", workers=0, plots=False)))
+    ref = _by_key(_rows_of(sweep(_plan(samples=2), tmp_path / "r", workers=0, plots=False)))
     for k, r in rows.items():
         for col in ("late_error_shoulder_rad", "late_error_elbow_rad", "pressure_min_kPa", "pressure_max_kPa"):
             assert r[col] == pytest.approx(ref[k][col], rel=1e-6, abs=1e-9), (k, col)
@@ -370,8 +366,14 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
             proc.wait()
     assert proc.returncode == 130, err.decode()[-2000:]
     assert b"run the same command to resume" in err
-    time.sleep(0.5)
-    alive = [p for p in family if psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
+    procs = []
+    for pid in family:
+        try:
+            procs.append(psutil.Process(pid))
+        except psutil.NoSuchProcess:
+            pass
+    _, alive = psutil.wait_procs(procs, timeout=10)  # their exits, observed (a few seconds allowed)
+    alive = [p.pid for p in alive if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
     assert not alive, f"processes outlived the interrupted sweep: {alive}"
     n_before = len(_rows(out))
     assert 10 <= n_before < 600
@@ -423,3 +425,123 @@ def test_cli_in_process_run(tmp_path):
     assert "3 of 3 rows" in result.stdout
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["sweep"]["paths"] == ["line"] and s["sweep"]["masses_kg"] == [20.0]
+
+
+# -- one writer per store ------------------------------------------------------------------
+@pytest.mark.integration
+def test_a_second_sweep_on_a_running_sweeps_folder_is_refused_and_the_first_completes(tmp_path):
+    """While a sweep runs (its store holds committed rows, observed), the same sweep and
+    another one on its --out are refused with exit 2 and touch nothing; the first ends
+    with every row, its own."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "harness.cli", "sweep", "--engine", "reference", "--workers", "0", "--no-plots",
+           "--samples", "600", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    first = subprocess.Popen([*cmd, "--seed", "1"], cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while first.poll() is None and committed_rows(out / STORE_NAME) < 1 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert first.poll() is None, "the first sweep ended before the second started"
+        for seed in ("1", "2"):  # the same sweep (it would resume), and another one
+            second = subprocess.run([*cmd, "--seed", seed], cwd=REPO, env=env, capture_output=True, timeout=120)
+            assert second.returncode == 2, second.stderr.decode()[-2000:]
+            lines = second.stderr.decode().strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith(f"error: {out / STORE_NAME} is in use by another sweep (pid "), lines
+        assert first.poll() is None, "the first sweep ended before the second was refused"
+        _, err = first.communicate(timeout=600)
+    finally:
+        if first.poll() is None:
+            os.killpg(first.pid, signal.SIGKILL)
+            first.wait()
+    assert first.returncode == 0, err.decode()[-2000:]
+    rows = _rows(out)
+    assert sorted(r["sample_id"] for r in rows) == list(range(600))
+    assert {(r["seed"], r["status"], r["worker"]) for r in rows} == {(1, "ok", "in-process")}
+    assert json.loads((out / "summary.json").read_text())["count"] == 600
+    assert sorted(p.name for p in out.iterdir()) == ["sensitivity.csv", "summary.json", "sweep.sqlite"]  # no lock left
+
+
+def test_a_held_store_is_refused_before_anything_is_touched(tmp_path):
+    from harness.sweep.lock import StoreLock
+
+    report = sweep(_plan(samples=2), tmp_path, plots=False)
+    assert report.computed == 2
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    with StoreLock(tmp_path / STORE_NAME):  # another sweep's, for as long as it runs
+        for plan in (_plan(samples=3), _plan(samples=3, seed=8)):
+            with pytest.raises(SweepError, match=r"sweep.sqlite is in use by another sweep \(pid \d+\)"):
+                sweep(plan, tmp_path, plots=False)
+    after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert after == before  # the store, its rows and the outputs as they were; no lock file left
+    assert len(_rows(tmp_path)) == 2
+
+
+def test_a_store_is_removed_only_by_the_sweep_that_created_it_and_left_it_empty(tmp_path, monkeypatch):
+    """A refused sweep never removes a store it did not make, even one without rows; a
+    sweep that made the store and failed before its first row removes it."""
+    from harness.sweep import execute
+
+    with SweepStore(tmp_path / "a" / STORE_NAME) as store:  # made by another sweep, no row yet
+        store.claim(_plan(seed=1).identity())
+    with pytest.raises(SweepError, match="was made by another sweep"):
+        sweep(_plan(seed=2), tmp_path / "a", plots=False)
+    assert (tmp_path / "a" / STORE_NAME).exists()
+    with SweepStore(tmp_path / "a" / STORE_NAME) as store:
+        assert store.meta()["seed"] == 1
+
+    def broken(*args):
+        raise SweepError("the FMUs cannot be built")
+
+    monkeypatch.setattr(execute, "_payload_files", broken)
+    with pytest.raises(SweepError, match="cannot be built"):
+        sweep(_plan(), tmp_path / "b", plots=False)
+    assert list((tmp_path / "b").iterdir()) == []
+
+
+# -- the closed loop, once per path ---------------------------------------------------------------
+@pytest.mark.parametrize("engine, kw", [("reference", {}), ("batch", {"chunk": 3, "check_every": 4})])
+def test_a_sweep_builds_each_paths_closed_loop_once(tmp_path, monkeypatch, engine, kw):
+    """From the scenario's validation to the summary: one closed loop per path (the
+    scenario's own path's is the one its validation built)."""
+    from harness.scenario import Scenario
+
+    built = []
+    original = Scenario._build_loop
+
+    def counting(self):
+        built.append(self.path.kind or "spline")
+        return original(self)
+
+    monkeypatch.setattr(Scenario, "_build_loop", counting)
+    plan = plan_sweep(scenario_from_dict({}), 3, 0.5, 7, paths="spline,line", masses="10,20", engine=engine)
+    report = sweep(plan, tmp_path, plots=False, **kw)
+    assert report.computed == 12 and report.summary["completed"] == 12
+    assert sorted(built) == ["line", "spline"]
+    assert [c["path"] for c in report.summary["map"]] == ["line"] * 2 + ["spline"] * 2
+
+
+def test_a_rows_loop_is_the_loop_of_its_own_scenario(tmp_path):
+    """Each row's closed loop (its path's, built once, with the row's plant) runs to the
+    metrics of the scenario that states the row in full (its path, masses and custom
+    coefficients), read from a TOML-shaped dict."""
+    from harness.engines import run_scenario
+    from harness.results import summarize
+    from harness.sweep.store import JOINTS
+
+    sc = scenario_from_dict({"path": {"time_offset": 0.2}, "experiment": {"stop_time": 3.0}})
+    plan = plan_sweep(sc, 2, 0.6, 3, paths="circle,line,spline", masses="15", engine="reference")
+    assert {p: (type(loop.path).__name__, loop.path.kind) for p, loop in plan.loops.items()} == {
+        p: ("OffsetPath", p) for p in ("circle", "line", "spline")}
+    stored = _by_key(_rows_of(sweep(plan, tmp_path, plots=False)))
+    for spec in plan.rows():
+        c = spec.coefficient_map()
+        data = {"path": {"kind": spec.path, "time_offset": 0.2}, "experiment": {"stop_time": 3.0},
+                "arm": {"m1": spec.mass, "m2": spec.mass},
+                **{j: {"set": "custom", **{k.split("_", 1)[1]: v for k, v in c.items() if k.startswith(j)}} for j in JOINTS}}
+        own = scenario_from_dict(data)
+        m = summarize(run_scenario(own, engine="reference"), own.closed_loop(), {})
+        row = stored[spec.key]
+        assert [row["late_error_shoulder_rad"], row["late_error_elbow_rad"]] == list(m["max_error_after_transient_rad"])
+        assert [row["pressure_min_kPa"], row["pressure_max_kPa"]] == [m["pressure_min_kPa"], m["pressure_max_kPa"]]

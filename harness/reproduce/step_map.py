@@ -27,7 +27,6 @@ import numpy as np
 __all__ = ["FLAGS", "path_mass_changes", "step_changes", "markdown_table", "main"]
 
 FLAGS = ("within_bound", "elbow_error_exceeds_shoulder", "pressures_in_band")
-LATE = ("late_error_shoulder_rad", "late_error_elbow_rad")
 MAP_NAME, OUT_NAME = "map.json", "step_map.json"
 
 
@@ -53,15 +52,15 @@ def path_mass_changes(path: str, mass: float, spreads, samples: int, seed: int, 
         sc = scenario_from_dict({"path": {"kind": path}, "experiment": {"step": h}})
         runs.append(run_chunk(sc, C, M))
     rows = []
+    a, b = runs
     for j, s in enumerate(spreads):
         cut = slice(j * samples, (j + 1) * samples)
-        a, b = ({k: v[cut] for k, v in r.items()} for r in runs)
-        ok = (a["status"] == "ok") & (b["status"] == "ok")
+        ok = a.ok[cut] & b.ok[cut]
         row = {"path": path, "mass_kg": float(mass), "spread": float(s), "n": samples,
-               "failed": [int(np.sum(r["status"] != "ok")) for r in (a, b)]}
-        row["counts_at_base_step"] = {f: int(np.sum(a[f])) for f in FLAGS}
-        row["changed"] = {f: int(np.sum(ok & (a[f] != b[f]))) for f in FLAGS}
-        delta = np.max([np.abs(a[q] - b[q]) for q in LATE], axis=0)[ok]  # per plant, the larger joint's
+               "failed": [int(np.sum(~r.ok[cut])) for r in runs]}
+        row["counts_at_base_step"] = {f: int(np.sum(a.flags[f][cut])) for f in FLAGS}
+        row["changed"] = {f: int(np.sum(ok & (a.flags[f][cut] != b.flags[f][cut]))) for f in FLAGS}
+        delta = np.max(np.abs(a.late_error[cut] - b.late_error[cut]), axis=1)[ok]  # per plant, the larger joint's
         row["max_abs_late_difference_rad"] = float(np.max(delta, initial=0.0))
         row["p99_abs_late_difference_rad"] = float(np.quantile(delta, 0.99)) if delta.size else 0.0
         rows.append(row)
