@@ -27,14 +27,13 @@ from .arm import ArmParameters
 from .equilibrium import THETA_EQ, nominal_pressures
 from .errors import ModelError, NonFiniteStateError, ParameterError
 from . import signals
-from .metrics import metrics
 from .muscle import coefficient_set
 from .paths import DesiredPath, joint_reference, make_path
 from .plant import PlantModel, State, rk4_substeps
 from .sliding_mode import ControllerModel, SlidingModeParameters, control_values
 from .timegrid import grid_steps
 
-__all__ = ["COUPLINGS", "COLUMNS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "simulate_until_stop", "metrics"]
+__all__ = ["COUPLINGS", "COLUMNS", "Experiment", "ClosedLoop", "paper_loop", "simulate", "simulate_until_stop"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 
@@ -69,6 +68,12 @@ class Experiment:
     def time(self, k: int) -> float:
         """t_k = t0 + k h (integer step counting, no drift)."""
         return self.start_time + k * self.step
+
+    @property
+    def rk4_steps(self) -> int:
+        """The RK4 steps the plant takes per communication step: ``substeps``, or more so
+        that none is longer than plant.MAX_INTERNAL_STEP (plant.rk4_substeps)."""
+        return rk4_substeps(self.step, self.substeps)
 
 
 @dataclass(frozen=True)
@@ -144,7 +149,7 @@ def _simulate(loop: ClosedLoop, record) -> None:
     exp, plant, ctrl, model = loop.experiment, loop.plant, loop.controller, loop.model
     arm_ref = plant.arm  # the reference uses the true link lengths (known exactly)
     n, h = exp.n_steps, exp.step
-    substeps = rk4_substeps(h, exp.substeps)
+    substeps = exp.rk4_steps
 
     t0 = exp.time(0)
     p0, ref0 = joint_reference(loop.path, t0, arm_ref)
