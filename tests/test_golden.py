@@ -1,7 +1,7 @@
 """The reference closed loop against golden results (tests/golden/section_vi.json.gz).
 
 The golden file holds what ``pmarm_models.reference.simulate`` — the reference engine —
-computed for the 12 Section VI experiments (harness.paper.PAPER_EXPERIMENTS) and for
+computed for the 12 Section VI experiments (harness.experiments.PAPER_EXPERIMENTS) and for
 variants the examples do not reach (Jacobi coupling, (5.9) gains, N/cm coefficients,
 clamping, substeps, a start off the path, a time-shifted path, a sampled path, a 20 kg
 controller model), and the messages of two blow-ups. Per case and column: the values at
