@@ -59,7 +59,8 @@ def _timed(f, *args):
 
 
 def _reference(loops) -> list:
-    from pmarm_models.reference import metrics, simulate
+    from pmarm_models.metrics import metrics
+    from pmarm_models.reference import simulate
 
     rows = []
     for lp in loops:
