@@ -7,8 +7,8 @@ from typing import Callable
 from .. import interrupts
 from ..cosim.checks import plan_system
 from ..cosim.execution import Master
-from ..cosim.system import System
 from ..cosim.observers import RECORDABLE_TYPES
+from ..cosim.system import System
 from ..results import Result
 
 __all__ = ["NAME", "available", "run", "run_system", "record_list"]
