@@ -25,7 +25,8 @@ from harness.reproduce.step_map import main as step_map_main, path_mass_changes
 from harness.sweep.plan import draw_plant
 from harness.sweep.store import COEFFICIENT_COLUMNS
 from pmarm_models.plant import MAX_INTERNAL_STEP
-from pmarm_models.reference import Experiment, metrics, paper_loop, simulate
+from pmarm_models.metrics import metrics
+from pmarm_models.reference import Experiment, paper_loop, simulate
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "docs" / "reproduction"

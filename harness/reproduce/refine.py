@@ -41,9 +41,10 @@ from typing import Callable, Sequence
 import numpy as np
 
 from pmarm_models.muscle import P_MAX_KPA, P_MIN_KPA
-from pmarm_models.reference import metrics, simulate
+from pmarm_models.metrics import metrics
+from pmarm_models.reference import simulate
 
-from ..paper import PAPER_EXPERIMENTS, experiment_data
+from ..experiments import PAPER_EXPERIMENTS, experiment_data
 from ..scenario import scenario_from_dict
 
 __all__ = [
