@@ -53,7 +53,8 @@ class _Transfer:
 
     def __init__(self, src: Port, dst: Port, pairs: list[tuple[int, int]]):
         self.src, self.dst, self.pairs = src, dst, pairs
-        if pairs == [(i, i) for i in range(len(pairs))] and len(src.values) == len(pairs):
+        if (pairs == [(i, i) for i in range(len(pairs))] and len(src.values) == len(pairs)
+                and type(src.values) is type(dst.values)):  # (an FMI 2.0 and an FMI 3.0 Boolean are not)
             dst.values = src.values  # same order: one shared buffer, no copy per step
             self.pairs = []
 
@@ -75,15 +76,18 @@ class _Transfer:
 
 
 def _transfers(slaves: dict[str, Slave], order) -> list[_Transfer]:
-    """One transfer per run of consecutive connections with the same source and target unit."""
-    groups: list[tuple[str, str, list]] = []
+    """One transfer per run of consecutive connections with the same source and target unit
+    and types (a port holds one type)."""
+    groups: list[tuple[tuple, list]] = []
     for c in order:
-        if groups and groups[-1][0] == c.source and groups[-1][1] == c.target:
-            groups[-1][2].append(c)
+        key = (c.source, c.target, slaves[c.source].variables[c.source_variable].type,
+               slaves[c.target].variables[c.target_variable].type)
+        if groups and groups[-1][0] == key:
+            groups[-1][1].append(c)
         else:
-            groups.append((c.source, c.target, [c]))
+            groups.append((key, [c]))
     out = []
-    for src, dst, conns in groups:
+    for (src, dst, _, _), conns in groups:
         s_names = list(dict.fromkeys(c.source_variable for c in conns))
         pairs = [(s_names.index(c.source_variable), j) for j, c in enumerate(conns)]
         out.append(_Transfer(slaves[src].port(s_names), slaves[dst].port([c.target_variable for c in conns]), pairs))
