@@ -100,7 +100,8 @@ class ValueAccess:
     The host class provides ``params``, ``inputs``, ``_outputs`` (the cache, None when
     stale), ``_current_outputs()`` and ``_current_state_outputs()`` (the outputs without
     direct feedthrough, kept when an input is set), ``_invalidate()``,
-    ``_set_parameter_value(name, type, value)`` and ``_refuse(message)``.
+    ``_set_parameter_value(name, type, value)``, ``_parameter_problem(name, type, value)`` (why
+    a value cannot be that parameter, or None) and ``_refuse(message)``.
     """
 
     _tables: dict[str, dict[int, tuple[str, str]]]
@@ -181,6 +182,10 @@ class ValueAccess:
             entries.append(entry)
         if len(values) != len(entries):
             return self._refuse(f"set{fmi_type}: {len(entries)} value references but {len(values)} values")
+        for (source, name), value in zip(entries, values):
+            problem = self._parameter_problem(name, fmi_type, value) if source is _PARAMETER else None
+            if problem:
+                return self._refuse(f"set{fmi_type}: {problem}; refused, nothing was set")
         for (source, name), value in zip(entries, values):
             if source is _INPUT:
                 self.inputs[name] = float(value)

@@ -58,7 +58,7 @@ from ._access import (
     value_tables,
 )
 from .interface import Interface, Variable
-from .parameters import Value
+from .parameters import Parameter, Value, check_value
 
 __all__ = ["PmarmSlave", "STATE_FORMAT", "pythonfmu_entry"]
 
@@ -129,6 +129,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
     """
 
     interface: ClassVar[Interface]
+    parameter_table: ClassVar[dict[str, Parameter]]  # the unit's parameters (fmus.parameters)
     author = "pmarm"
     license = "MIT"
     version = PMARM_VERSION
@@ -150,9 +151,6 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         self.config: Any = None  # model objects built from self.params
         self._outputs: dict[str, Value] | _Failed | None = None  # cache of _evaluate()
         self._state_out: dict[str, Value] | _Failed | None = None  # cache of _evaluate_state()
-        self._warned_time = False
-        self._discarded = False  # the last doStep failed (fmi2Discard): the master must repeat it
-        self._abandoned: str | None = None  # why the outputs are undefined (NaN) from now on
         for v in self.interface.variables:
             self.register_variable(self._fmi_variable(v))
         cls = type(self)
@@ -185,12 +183,23 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
     def _set_parameter(self, name: str, fmi_type: str, value: Any) -> None:
         if self.initialized:
             return self._refuse(f"parameter {name} is fixed: it can only be set before exitInitializationMode")
+        problem = self._parameter_problem(name, fmi_type, value)
+        if problem:
+            return self._refuse(f"set{fmi_type}: {problem}; refused, {name} stays {self.params[name]!r}")
         self._set_parameter_value(name, fmi_type, value)
         self._invalidate()
 
     def _set_parameter_value(self, name: str, fmi_type: str, value: Any) -> None:
         self.params[name] = _COERCE[fmi_type](value)
         self.config = None
+
+    def _parameter_problem(self, name: str, fmi_type: str, value: Any) -> str | None:
+        """Why ``value`` cannot be the parameter ``name`` (type, range, choices), or None."""
+        try:
+            check_value(self.parameter_table[name], _COERCE[fmi_type](value))
+        except (ModelError, ValueError, TypeError) as exc:
+            return str(exc)
+        return None
 
     def _set_input(self, name: str, value: float) -> None:
         self.inputs[name] = float(value)
@@ -201,10 +210,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         return out[name] if out else _NAN_OF[fmi_type]
 
     def _current_outputs(self) -> dict[str, Value]:
-        """The output cache, computed if stale; {} when the evaluation failed or the unit
-        was abandoned (read as NaN)."""
-        if self._abandoned:
-            return {}
+        """The output cache, computed if stale; {} when the evaluation failed (read as NaN)."""
         out = self._outputs
         if out is None:
             out = self._outputs = self._evaluate_safely()
@@ -212,9 +218,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
 
     def _current_state_outputs(self) -> dict[str, Value]:
         """The outputs without direct feedthrough (``_evaluate_state``), kept when an input
-        is set; {} when the evaluation failed or the unit was abandoned."""
-        if self._abandoned:
-            return {}
+        is set; {} when the evaluation failed."""
         out = self._state_out
         if out is None:
             out = self._state_out = self._evaluate_safely(self._evaluate_state)
@@ -268,42 +272,40 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
             self.config = self._configure(self.params)
             self._reset_unit()
         except _MODEL_FAILURES as exc:
+            self.config = None
             self._error(f"initialization at t = {self.time:.6g} s failed: {exc}")
-            raise
+            report_refusal(self._reporter, None)  # fmi2Error; the shim puts the instance in the error state
+            return
         self.initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if not self.initialized:
-            self._error("doStep before exitInitializationMode")
-            return False
-        if not (step_size > 0 and math.isfinite(step_size) and math.isfinite(current_time)):
-            self._error(f"doStep from t = {current_time!r} s with step {step_size!r} s: expected a finite "
-                        "time and a positive finite step")
-            return False
-        if self._abandoned:
-            self._refuse(f"doStep from t = {current_time:.9g} s refused: {self._abandoned}")  # fmi2Error
-            return True
-        if abs(current_time - self.time) > 1e-9 * max(1.0, abs(current_time)):
-            if self._discarded:  # the master went on past a discarded step: what follows has no meaning
-                self._abandoned = (f"the step from t = {self.time:.9g} s was discarded and the master went on from "
-                                   f"t = {current_time:.9g} s instead of repeating it (FMI 2.0: repeat it with a "
-                                   "smaller step, restore a state, or stop); the outputs are undefined (NaN)")
-                self._refuse(f"doStep from t = {current_time:.9g} s refused: {self._abandoned}")  # fmi2Error
-                return True
-            if not self._warned_time:
-                self._warning(f"doStep from t = {current_time:.9g} s but the unit is at t = {self.time:.9g} s "
-                              "(FMI: currentCommunicationPoint must be the end of the previous step)")
-                self._warned_time = True
+        problem = self._step_problem(current_time, step_size)
+        if problem:
+            self._refuse(f"doStep from t = {current_time!r} s with step {step_size!r} s refused: {problem}")
+            return True  # fmi2Error through the shim; nothing changed
         try:
             self._step(current_time, step_size)
         except _MODEL_FAILURES as exc:
-            self._discarded = True
             self._error(f"doStep from t = {current_time:.6g} s to {current_time + step_size:.6g} s failed: {exc}")
             return False
-        self._discarded = False
         self.time = current_time + step_size
         self._invalidate()
         return True
+
+    def _step_problem(self, t: float, h: float) -> str | None:
+        """Why doStep(t, h) is refused (an illegal call, not a failed step), or None."""
+        if not self.initialized:
+            return "the unit is not initialized (fmi2ExitInitializationMode)"
+        if not (h > 0 and math.isfinite(h) and math.isfinite(t)):
+            return "expected a finite time and a positive finite step"
+        if abs(t - self.time) > 1e-9 * max(1.0, abs(t)):
+            return (f"the unit is at t = {self.time:.9g} s; FMI 2.0: currentCommunicationPoint must be the "
+                    "end of the previous step (or the start time), communication points neither go back nor skip")
+        return self._step_limit(h)
+
+    def _step_limit(self, h: float) -> str | None:
+        """Why the unit cannot take a step of h seconds (e.g. too much work), or None."""
+        return None
 
     # -- FMU state (pythonfmu calls these for fmi2Get/Set/SerializeFMUstate) ------------------
     def _get_fmu_state(self) -> dict[str, Any]:
@@ -341,7 +343,6 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         self.time = float(state["time"])
         self.initialized = bool(state["initialized"])
         self._restore_unit_state(state["unit"])
-        self._discarded, self._abandoned = False, None  # the master went back to a state it trusts
         self._invalidate()
 
     @classmethod

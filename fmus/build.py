@@ -59,6 +59,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RUNTIME_MODULES = bundle.RUNTIME_MODULES  # of fmus, bundled
 GENERATION_TOOL_SUFFIX = " + pmarm fmus.build"
+_MARKER_NAME = "pmarm_shim.txt"  # fmus.native.shim.MARKER_NAME (holds the GUID the shim checks)
 CO_SIMULATION = {  # capability flags, in the order of the FMI 2.0 schema
     "needsExecutionTool": "false",
     "canHandleVariableCommunicationStepSize": "true",
@@ -119,7 +120,7 @@ def _shim_parts() -> tuple[bytes, str]:
     with tempfile.TemporaryDirectory(prefix="pmarm-shim-") as tmp:
         try:
             so = shim.build_shim(Path(tmp) / "shim.so").read_bytes()
-            marker = shim.marker_text(shim.python_config(sys.executable))
+            marker = shim.marker_text(shim.python_config(sys.executable), guid=bundle.GUID_PLACEHOLDER)
         except shim.ShimBuildError as exc:
             raise BuildError(f"native shim: {exc}") from None
     return so, marker
@@ -134,8 +135,8 @@ def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, ex
     model_id = etree.fromstring(xml).find("CoSimulation").get("modelIdentifier")
     entries.update(_binaries(model_id, shim))
     entries["modelDescription.xml"] = xml
-    guid = bundle.content_guid(entries)
-    entries["modelDescription.xml"] = xml.replace(f'guid="{bundle.GUID_PLACEHOLDER}"'.encode(), f'guid="{guid}"'.encode(), 1)
+    marker = f"binaries/linux64/{_MARKER_NAME}" if shim is not None else None
+    entries = bundle.with_guid(entries, bundle.content_guid(entries), marker)
     libraries = frozenset(n for n in entries if n.startswith("binaries/") and n.endswith((".so", ".dll")))
     return bundle.write_fmu(work / f"{model}.fmu", entries, executables=libraries)
 

@@ -15,8 +15,9 @@ So every bundled module gets a name derived from the hash of all bundled sources
 
 and every absolute import of ``pmarm_models``, ``fmus`` and ``pythonfmu`` is rewritten
 to those names (:func:`rewrite_imports`, token-exact, then checked on the syntax tree).
-Units built from the same sources share their modules in a process (the same code);
-units built from different sources never meet, and the host's modules are never used.
+Units built from the same sources share their modules in a process (the same code), each
+instantiation importing from the folders that exist then (:func:`fmus.unit_entry`); units
+built from different sources never meet, and the host's modules are never used.
 The interpreter needs nothing but its standard library.
 
 :func:`write_fmu` writes an archive whose bytes depend only on its entries: fixed
@@ -35,7 +36,7 @@ from pathlib import Path
 
 __all__ = [
     "BuildError", "PYTHONFMU_MODULES", "RUNTIME_MODULES", "source_paths", "source_files", "sources_digest",
-    "module_names", "rewrite_imports", "bundle_entries", "write_fmu", "content_guid", "GUID_PLACEHOLDER",
+    "module_names", "rewrite_imports", "bundle_entries", "write_fmu", "content_guid", "with_guid", "GUID_PLACEHOLDER",
 ]
 
 HERE = Path(__file__).resolve().parent
@@ -165,10 +166,11 @@ def rewrite_imports(source: str, names: dict[str, str], origin: str = "<source>"
 
 
 # The slave module pythonfmu loads (resources/<slave module>.py): one statement that binds
-# the bundled adapter; see fmus._slave.pythonfmu_entry for why it defines no class itself
+# the bundled adapter, imported from the folders that exist at that instantiation
+# (fmus.unit_entry); see fmus._slave.pythonfmu_entry for why it defines no class itself
 # (pythonfmu 0.7 re-executes it at every fmi2Instantiate and leaks the classes it binds).
 ENTRY_SOURCE = '''"""pythonfmu entry of {model}: the adapter is {fmus}.{stem}, bundled beside this file."""
-__import__("{fmus}._slave", fromlist=["pythonfmu_entry"]).pythonfmu_entry(globals(), "{fmus}.{stem}", "{model}")
+__import__("{fmus}").unit_entry(globals(), "{fmus}.{stem}", "{model}", ("{models}", "{fmus}", "{pythonfmu}"))
 '''
 
 
@@ -183,20 +185,39 @@ def bundle_entries(files: dict[str, bytes], digest: str, adapter: str, model: st
         package, name = path.split("/", 1)
         text = rewrite_imports(data.decode("utf-8"), names, path)
         out[f"resources/{names[package]}/{name}"] = text.encode("utf-8")
-    entry = ENTRY_SOURCE.format(model=model, fmus=names["fmus"], stem=Path(adapter).stem)
+    entry = ENTRY_SOURCE.format(model=model, stem=Path(adapter).stem, models=names["pmarm_models"],
+                                fmus=names["fmus"], pythonfmu=names["pythonfmu"])
     out[f"resources/{slave_module_name(digest, adapter)}.py"] = entry.encode("utf-8")
     out["resources/slavemodule.txt"] = slave_module_name(digest, adapter).encode()
     return out
 
 
 def content_guid(entries: dict[str, bytes]) -> str:
-    """A GUID from the archive's entries (modelDescription.xml holding GUID_PLACEHOLDER)."""
+    """A GUID from the archive's entries: every name and every byte (modelDescription.xml
+    and the shim's marker holding GUID_PLACEHOLDER), so that any change of the content,
+    the variables and value references included, gives another GUID."""
     h = hashlib.sha256(b"pmarm fmu guid 1\0")
     for name in sorted(entries):
         data = entries[name]
         h.update(f"{name}\0{len(data)}\0".encode())
         h.update(data)
     return str(uuid.UUID(bytes=h.digest()[:16], version=5))
+
+
+def with_guid(entries: dict[str, bytes], guid: str, marker: str | None = None) -> dict[str, bytes]:
+    """``entries`` with GUID_PLACEHOLDER replaced by ``guid`` in modelDescription.xml and in
+    the ``guid=`` line of the shim's ``marker`` (if given: the GUID the shim checks)."""
+    out = dict(entries)
+    placeholder = f'guid="{GUID_PLACEHOLDER}"'.encode()
+    if out["modelDescription.xml"].count(placeholder) != 1:
+        raise BuildError("modelDescription.xml must hold the GUID placeholder once")
+    out["modelDescription.xml"] = out["modelDescription.xml"].replace(placeholder, f'guid="{guid}"'.encode())
+    if marker is not None:
+        line = f"guid={GUID_PLACEHOLDER}\n".encode()
+        if out[marker].count(line) != 1:
+            raise BuildError(f"{marker} must hold the GUID placeholder once")
+        out[marker] = out[marker].replace(line, f"guid={guid}\n".encode())
+    return out
 
 
 def write_fmu(path: Path, entries: dict[str, bytes], executables: frozenset[str] = frozenset()) -> Path:

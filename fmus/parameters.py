@@ -69,6 +69,8 @@ __all__ = [
     "TRAJECTORY_PARAMETERS",
     "defaults",
     "check_values",
+    "check_value",
+    "FMI_INTEGER_RANGE",
     "arm_from",
     "coefficients_from",
     "actuator_from",
@@ -274,31 +276,40 @@ def defaults(table: dict[str, Parameter]) -> dict[str, Value]:
 # ---------------------------------------------------------------------------------------
 
 
+FMI_INTEGER_RANGE = (-2**31, 2**31 - 1)  # fmi2Integer is a 32-bit int
+
+
 def check_values(values: dict[str, Value], table: dict[str, Parameter]) -> None:
     """Raise ParameterError naming the first parameter of the wrong type or out of range."""
     missing = [n for n in table if n not in values]
     if missing:
         raise ParameterError(f"missing parameter(s) {', '.join(missing)}")
     for p in table.values():
-        v = values[p.name]
-        if p.type == "Real":
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            what = "a finite number"
-        elif p.type == "Integer":
-            ok, what = isinstance(v, int) and not isinstance(v, bool), "a whole number"
-        elif p.type == "Boolean":
-            ok, what = isinstance(v, bool), "true or false"
-        else:
-            ok, what = isinstance(v, str), "a string"
-        if not ok:
-            raise ParameterError(f"parameter {p.name} must be {what}, got {v!r}")
-        if p.choices is not None and v not in p.choices:
-            raise ParameterError(f"parameter {p.name} must be one of {', '.join(p.choices)}, got {v!r}")
-        if p.min is not None and v < p.min or p.max is not None and v > p.max:
-            lo = "-inf" if p.min is None else f"{p.min:.6g}"
-            hi = "inf" if p.max is None else f"{p.max:.6g}"
-            unit = f" {p.unit}" if p.unit else ""
-            raise ParameterError(f"parameter {p.name} must lie in [{lo}, {hi}]{unit}, got {v!r}")
+        check_value(p, values[p.name])
+
+
+def check_value(p: Parameter, v: Value) -> None:
+    """Raise ParameterError if ``v`` is not a value of ``p``: its FMI type (an Integer is
+    32-bit), its choices, its declared [min, max]."""
+    if p.type == "Real":
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        what = "a finite number"
+    elif p.type == "Integer":
+        ok = isinstance(v, int) and not isinstance(v, bool) and FMI_INTEGER_RANGE[0] <= v <= FMI_INTEGER_RANGE[1]
+        what = f"a whole number in [{FMI_INTEGER_RANGE[0]}, {FMI_INTEGER_RANGE[1]}] (FMI Integer, 32 bits)"
+    elif p.type == "Boolean":
+        ok, what = isinstance(v, bool), "true or false"
+    else:
+        ok, what = isinstance(v, str), "a string"
+    if not ok:
+        raise ParameterError(f"parameter {p.name} must be {what}, got {v!r}")
+    if p.choices is not None and v not in p.choices:
+        raise ParameterError(f"parameter {p.name} must be one of {', '.join(p.choices)}, got {v!r}")
+    if p.min is not None and v < p.min or p.max is not None and v > p.max:
+        lo = "-inf" if p.min is None else f"{p.min:.6g}"
+        hi = "inf" if p.max is None else f"{p.max:.6g}"
+        unit = f" {p.unit}" if p.unit else ""
+        raise ParameterError(f"parameter {p.name} must lie in [{lo}, {hi}]{unit}, got {v!r}")
 
 
 def arm_from(values: dict[str, Value]) -> ArmParameters:

@@ -16,6 +16,8 @@ semantics (those of ``pmarm_models.reference``):
 * Commanded pressures outside [206.844, 620.532] kPa: pressure_in_band is false and the
   log gets one warning per excursion (at the step where it starts); with
   ``clamp_pressures`` the applied pressures are limited to the band.
+* A doStep that would take more than ``MAX_RK4_STEPS_PER_DOSTEP`` RK4 steps is refused
+  (fmi2Error, nothing done), so that no host waits hours for one call.
 * A non-finite input or state fails the step (fmi2Discard, error logged with the time);
   the unit stays at the step's start.
 """
@@ -37,10 +39,13 @@ from fmus.interface import PLANT
 from fmus._slave import PmarmSlave
 
 _PRESSURES = ("P_bs", "P_ts", "P_be", "P_te")
+#: The most RK4 steps one doStep may take (~10 s of work here): a longer step is refused
+MAX_RK4_STEPS_PER_DOSTEP = 1_000_000
 
 
 class PMArmPlant(PmarmSlave):
     interface = PLANT
+    parameter_table = parameters.PLANT_PARAMETERS
     description = PLANT.description
 
     def __init__(self, **kwargs: Any):
@@ -83,6 +88,14 @@ class PMArmPlant(PmarmSlave):
             "theta1": s[0], "theta2": s[1], "dtheta1": s[2], "dtheta2": s[3], "x": x, "y": y,
             "P0ts_used": model.nominal.P0ts, "P0be_used": model.nominal.P0be,
         }
+
+    def _step_limit(self, h: float) -> str | None:
+        _, _, substeps, max_step = self.config
+        n = rk4_substeps(h, substeps, max_step)
+        if n > MAX_RK4_STEPS_PER_DOSTEP:
+            return (f"it would take {n} RK4 steps (max_internal_step = {max_step:.6g} s, substeps = {substeps}), "
+                    f"more than the {MAX_RK4_STEPS_PER_DOSTEP} one doStep may take: use shorter communication steps")
+        return None
 
     def _step(self, t: float, h: float) -> None:
         model, _, substeps, max_step = self.config

@@ -33,6 +33,7 @@ from fmus._slave import PmarmSlave
 
 class SlidingModeController(PmarmSlave):
     interface = CONTROLLER
+    parameter_table = parameters.CONTROLLER_PARAMETERS
     description = CONTROLLER.description
 
     def __init__(self, **kwargs: Any):

@@ -22,6 +22,7 @@ from fmus._slave import PmarmSlave
 
 class TrajectorySource(PmarmSlave):
     interface = TRAJECTORY
+    parameter_table = parameters.TRAJECTORY_PARAMETERS
     description = TRAJECTORY.description
 
     def __init__(self, **kwargs: Any):

@@ -57,6 +57,7 @@
 #include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
@@ -140,40 +141,6 @@ static struct {
 
 static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 
-/* Instances whose Python side pythonfmu has released (see "Statuses" above). */
-#define PMARM_MAX_BROKEN 256
-static fmi2Component broken[PMARM_MAX_BROKEN];
-static size_t n_broken;
-static pthread_mutex_t broken_lock = PTHREAD_MUTEX_INITIALIZER;
-
-static int is_broken(fmi2Component c)
-{
-    int found = 0;
-    pthread_mutex_lock(&broken_lock);
-    for (size_t i = 0; i < n_broken && !found; ++i) found = broken[i] == c;
-    pthread_mutex_unlock(&broken_lock);
-    return found;
-}
-
-static void mark_broken(fmi2Component c)
-{
-    pthread_mutex_lock(&broken_lock);
-    if (n_broken < PMARM_MAX_BROKEN) broken[n_broken++] = c;
-    pthread_mutex_unlock(&broken_lock);
-}
-
-/* Forget c (after its free): the allocator may hand its address out again. */
-static void forget_broken(fmi2Component c)
-{
-    pthread_mutex_lock(&broken_lock);
-    for (size_t i = 0; i < n_broken; ++i) {
-        if (broken[i] == c) {
-            broken[i] = broken[--n_broken];
-            break;
-        }
-    }
-    pthread_mutex_unlock(&broken_lock);
-}
 /* The refusal of the call being forwarded on this thread (see "Refused calls"). */
 static __thread int call_failed;
 static __thread char call_failure[1024];
@@ -182,60 +149,6 @@ FMI2_Export void pmarm_shim_call_failed(const char* message)
 {
     call_failed = 1;
     snprintf(call_failure, sizeof call_failure, "%s", message ? message : "");
-}
-
-/* Each live instance's logger, for the messages the shim logs itself. */
-#define PMARM_MAX_LOGGERS 1024
-static struct logger_record {
-    fmi2Component c;
-    fmi2CallbackLogger logger;
-    fmi2ComponentEnvironment env;
-    char name[128];
-} loggers[PMARM_MAX_LOGGERS];
-static size_t n_loggers;
-
-static void remember_logger(fmi2Component c, fmi2String name, const fmi2CallbackFunctions* f)
-{
-    if (!c || !f || !f->logger) return;
-    pthread_mutex_lock(&broken_lock);
-    if (n_loggers < PMARM_MAX_LOGGERS) {
-        struct logger_record* r = &loggers[n_loggers++];
-        r->c = c;
-        r->logger = f->logger;
-        r->env = f->componentEnvironment;
-        snprintf(r->name, sizeof r->name, "%s", name ? name : "");
-    }
-    pthread_mutex_unlock(&broken_lock);
-}
-
-static void forget_logger(fmi2Component c)
-{
-    pthread_mutex_lock(&broken_lock);
-    for (size_t i = 0; i < n_loggers; ++i) {
-        if (loggers[i].c == c) {
-            loggers[i] = loggers[--n_loggers];
-            break;
-        }
-    }
-    pthread_mutex_unlock(&broken_lock);
-}
-
-/* fmi2Error for a refused call, its message (if any) logged for instance c. */
-static fmi2Status refused(fmi2Component c, fmi2Status s)
-{
-    call_failed = 0;
-    if (call_failure[0]) {
-        struct logger_record r = {0};
-        pthread_mutex_lock(&broken_lock);
-        for (size_t i = 0; i < n_loggers; ++i)
-            if (loggers[i].c == c) r = loggers[i];
-        pthread_mutex_unlock(&broken_lock);
-        /* the message is the format (its '%' doubled by the caller): hosts such as fmpy
-         * show the format without applying the arguments */
-        if (r.logger) r.logger(r.env, r.name, fmi2Error, "logStatusError", call_failure);
-        call_failure[0] = '\0';
-    }
-    return s < fmi2Error ? fmi2Error : s;
 }
 
 static int loaded;            /* 1 once the original library is usable */
@@ -517,84 +430,4 @@ static void load_all(void)
     loaded = 1;
 }
 
-/* ---- exported FMI 2.0 co-simulation API ------------------------------- */
-
-/* Answered locally before any instance exists (no need to load Python). */
-FMI2_Export const char* fmi2GetTypesPlatform(void)
-{
-    return loaded ? orig.GetTypesPlatform() : fmi2TypesPlatform;
-}
-
-FMI2_Export const char* fmi2GetVersion(void)
-{
-    return loaded ? orig.GetVersion() : fmi2Version;
-}
-
-FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
-                                          fmi2String fmuGUID, fmi2String fmuResourceLocation,
-                                          const fmi2CallbackFunctions* functions,
-                                          fmi2Boolean visible, fmi2Boolean loggingOn)
-{
-    pthread_once(&load_once, load_all);
-    if (!loaded) {
-        if (functions && functions->logger) {
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
-                              "logStatusFatal", "%s", load_error);
-        } else {
-            fprintf(stderr, "%s\n", load_error);
-        }
-        return NULL;
-    }
-    if (embedded && loggingOn && functions && functions->logger) {
-        const char* home = getenv("PYTHONHOME");
-        functions->logger(functions->componentEnvironment, instanceName, fmi2OK, "logAll",
-                          "pmarm shim: embedded Python from '%s' (%s), PYTHONHOME=%s", loaded_lib,
-                          found_by, home ? home : "");
-    }
-    fmi2Component c = orig.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
-                                       functions, visible, loggingOn);
-    remember_logger(c, instanceName, functions);
-    if (!c && embedded && functions && functions->logger) {
-        /* pythonfmu 0.7 reports no reason (e.g. an ImportError) here. */
-        const char* home = getenv("PYTHONHOME");
-        const char* path = getenv("PYTHONPATH");
-        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "pmarm shim: pythonfmu could not instantiate the model; often a module "
-                          "it imports is missing for the embedded Python (libpython %s, PYTHONHOME=%s, "
-                          "PYTHONPATH=%s; .pth files there are not read)",
-                          loaded_lib, home ? home : "", path ? path : "");
-    }
-    return c;
-}
-
-FMI2_Export void fmi2FreeInstance(fmi2Component c)
-{
-    if (!loaded || !c) return;
-    forget_logger(c);
-    if (is_broken(c)) {
-        forget_broken(c); /* its Python objects are gone: freeing would release them again */
-        return;
-    }
-    orig.FreeInstance(c);
-}
-
-/* An instance exists only if loading succeeded, hence the fmi2Error fallback;
- * pythonfmu's per-instance fmi2Fatal becomes fmi2Error (see "Statuses"). */
-static fmi2Status instance_status(fmi2Component c, fmi2Status s)
-{
-    if (s != fmi2Fatal) return s;
-    mark_broken(c);
-    return fmi2Error;
-}
-
-#define PMARM_FORWARD(name, params, args)                                   \
-    FMI2_Export fmi2Status fmi2##name params                                \
-    {                                                                       \
-        if (!loaded || is_broken(c)) return fmi2Error;                      \
-        call_failed = 0;                                                    \
-        call_failure[0] = '\0';                                             \
-        fmi2Status status_ = instance_status(c, orig.name args);            \
-        return call_failed ? refused(c, status_) : status_;                 \
-    }
-PMARM_STATUS_FUNCTIONS(PMARM_FORWARD)
-#undef PMARM_FORWARD
+#include "pmarm_states.c" /* the exported API and the calling sequence */

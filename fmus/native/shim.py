@@ -33,7 +33,7 @@ __all__ = ["ShimBuildError", "install_shim", "has_shim", "python_config", "build
            "shim_entries", "recorded_libpython"]
 
 HERE = pathlib.Path(__file__).resolve().parent
-SHIM_SOURCE = HERE / "pmarm_shim.c"
+SHIM_SOURCE = HERE / "pmarm_shim.c"  # #includes pmarm_states.c
 FMI2_HEADERS = HERE / "fmi2"
 #: Name under which pythonfmu's original library is kept in the FMU.
 ORIGINAL_NAME = "pythonfmu-export.so"
@@ -134,12 +134,14 @@ def build_shim(output: pathlib.Path, config: dict | None = None) -> pathlib.Path
     return output
 
 
-def marker_text(config: dict, site_packages: bool = False) -> str:
+def marker_text(config: dict, site_packages: bool = False, guid: str | None = None) -> str:
     """The content of MARKER_NAME: ``libpython=`` (the hint the shim tries after
-    $PMARM_LIBPYTHON), ``version=`` and, with ``site_packages``, ``site_packages=``
-    (appended to PYTHONPATH when the recorded libpython is the one loaded)."""
+    $PMARM_LIBPYTHON), ``version=``, with ``site_packages``, ``site_packages=`` (appended to
+    PYTHONPATH when the recorded libpython is the one loaded), and with ``guid`` the
+    ``guid=`` the shim's fmi2Instantiate requires of the host."""
     keys = ("libpython", "version", "site_packages") if site_packages else ("libpython", "version")
-    return "".join(f"{k}={config[k]}\n" for k in keys)
+    text = "".join(f"{k}={config[k]}\n" for k in keys)
+    return text + (f"guid={guid}\n" if guid is not None else "")
 
 
 def shim_entries(model_id: str, original: bytes, shim_so: bytes, marker: str) -> dict[str, bytes]:
@@ -209,7 +211,8 @@ def install_shim(fmu_path: pathlib.Path, python_executable: str | None = None, *
         source_info = zf.getinfo(source)
         with tempfile.TemporaryDirectory(prefix="pmarm_shim_") as tmp:
             shim_so = build_shim(pathlib.Path(tmp) / "shim.so").read_bytes()
-        new = shim_entries(model_id, zf.read(source_info), shim_so, marker_text(config, site_packages))
+        guid = ET.fromstring(zf.read("modelDescription.xml")).get("guid")
+        new = shim_entries(model_id, zf.read(source_info), shim_so, marker_text(config, site_packages, guid))
         fd, tmp_fmu = tempfile.mkstemp(prefix=f".{fmu_path.name}.", suffix=".tmp", dir=fmu_path.parent)
         os.close(fd)
         try:
