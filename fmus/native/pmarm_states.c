@@ -650,15 +650,53 @@ FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c)
     return PMARM_CALL(orig.CancelStep(i->orig));
 }
 
-#define PMARM_STATUS_GETTER(Kind, ctype)                                                          \
-    FMI2_Export fmi2Status fmi2Get##Kind##Status(fmi2Component c, const fmi2StatusKind s, ctype* v) \
-    {                                                                                           \
-        PMARM_ENTER("fmi2Get" #Kind "Status", M_STATUS);                                        \
-        return PMARM_CALL(orig.Get##Kind##Status(i->orig, s, v));                               \
+/* The status inquiries, answered here (FMI 2.0 section 4.2.3): with no asynchronous step
+ * and no wish to terminate, every kind but fmi2LastSuccessfulTime (pythonfmu's) and
+ * fmi2Terminated (false) is information the slave does not have: fmi2Discard. */
+FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* v)
+{
+    PMARM_ENTER("fmi2GetStatus", M_STATUS);
+    (void)s;
+    (void)v;
+    say(i, fmi2Discard, "fmi2GetStatus: no asynchronous step (canRunAsynchronuously=\"false\"): no status");
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* v)
+{
+    PMARM_ENTER("fmi2GetRealStatus", M_STATUS);
+    if (s != fmi2LastSuccessfulTime) {
+        say(i, fmi2Discard, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is a real status");
+        return fmi2Discard;
     }
-PMARM_STATUS_GETTER(, fmi2Status)
-PMARM_STATUS_GETTER(Real, fmi2Real)
-PMARM_STATUS_GETTER(Integer, fmi2Integer)
-PMARM_STATUS_GETTER(Boolean, fmi2Boolean)
-PMARM_STATUS_GETTER(String, fmi2String)
-#undef PMARM_STATUS_GETTER
+    return PMARM_CALL(orig.GetRealStatus(i->orig, s, v));
+}
+
+FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer* v)
+{
+    PMARM_ENTER("fmi2GetIntegerStatus", M_STATUS);
+    (void)s;
+    (void)v;
+    say(i, fmi2Discard, "fmi2GetIntegerStatus: FMI 2.0 defines no integer status");
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v)
+{
+    PMARM_ENTER("fmi2GetBooleanStatus", M_STATUS);
+    if (s != fmi2Terminated || !v) {
+        say(i, fmi2Discard, "fmi2GetBooleanStatus: only fmi2Terminated is a boolean status");
+        return fmi2Discard;
+    }
+    *v = fmi2False; /* the units never ask to end the simulation */
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String* v)
+{
+    PMARM_ENTER("fmi2GetStringStatus", M_STATUS);
+    (void)s;
+    (void)v;
+    say(i, fmi2Discard, "fmi2GetStringStatus: no asynchronous step, hence no pending status");
+    return fmi2Discard;
+}
