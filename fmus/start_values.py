@@ -21,12 +21,12 @@ from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
 
 from .parameters import (
     _COEFF_NUMBERS, _SMC_RENAME, CONTROLLER_PARAMETERS, DEFAULT_EXPERIMENT, JOINTS, PLANT_PARAMETERS, SAMPLED,
-    SAMPLED_PATH_FILE, TRAJECTORY_PARAMETERS, Parameter, Value, _set_name,
+    SAMPLED_PATH_FILE, TRAJECTORY_PARAMETERS, Parameter, Value, _set_name, check_value,
 )
 
 __all__ = [
     "arm_values", "actuator_values", "nominal_values", "plant_values", "controller_values", "trajectory_values",
-    "start_values",
+    "start_values", "check_start_values",
 ]
 
 
@@ -117,6 +117,20 @@ def start_values(loop: ClosedLoop, sampled_path_file: str | None = None) -> dict
         "controller": controller_values(loop.controller, loop.model),
         "plant": plant_values(loop.plant, s0, exp.substeps),
     }
+
+
+_TABLES = {"trajectory": TRAJECTORY_PARAMETERS, "controller": CONTROLLER_PARAMETERS, "plant": PLANT_PARAMETERS}
+
+
+def check_start_values(values: dict[str, dict[str, Value]]) -> None:
+    """ParameterError naming the first ``instance.parameter`` of :func:`start_values` that the
+    unit would refuse: not of its FMI type (an Integer is 32-bit), not a choice, outside [min, max]."""
+    for instance, given in values.items():
+        for name, value in given.items():
+            try:
+                check_value(_TABLES[instance][name], value)
+            except ParameterError as exc:
+                raise ParameterError(f"{instance}.{name}: {exc}") from None
 
 
 def _ordered(values: dict[str, Value], table: dict[str, Parameter]) -> dict[str, Value]:

@@ -38,6 +38,7 @@ from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficien
 from pmarm_models.paths import PATH_KINDS, DesiredPath, OffsetPath, make_path
 
 from fmus.path_csv import read_path_csv
+from fmus.start_values import check_start_values, start_values
 from pmarm_models.plant import PlantModel
 from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
@@ -220,13 +221,15 @@ class Scenario(BaseModel):
             path = self.model_path()
             if self.path.time_offset:
                 path = OffsetPath(path, self.path.time_offset)
-            return ClosedLoop(
+            loop = ClosedLoop(
                 plant=PlantModel(plant_arm, plant_act, nominal, clamp=n.clamp_pressures),
                 controller=SlidingModeParameters(**c),
                 model=ControllerModel(model_arm, model_act, nominal),
                 path=path,
                 experiment=exp,
             )
+            check_start_values(start_values(loop))  # what the units accept: FMI types, ranges
+            return loop
         except ModelError as exc:
             raise ScenarioError(str(exc)) from None
         except TypeError as exc:

@@ -10,17 +10,25 @@
   ModelStructure). Checkers other packages register under the toolbox's entry point
   group run too.
 
+* ``binaries``: the shared library of this platform (``binaries/<platform>/<modelIdentifier>``)
+  is in the archive and loads (dlopen in a child process, so a library that crashes on
+  load cannot take the caller with it); when it is missing, the message names the
+  platforms the FMU has.
+
 A checker that is not installed gives a ``skipped`` result saying what to install; it is
 never left out silently.
 """
 from __future__ import annotations
 
 import logging
+import subprocess
+import sys
+import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["CheckResult", "CHECKERS", "check_fmpy", "check_toolbox", "validate"]
+__all__ = ["CheckResult", "CHECKERS", "check_binaries", "check_fmpy", "check_toolbox", "validate"]
 
 TOOLBOX = "fmu-manipulation-toolbox"
 TOOLBOX_INSTALL = "pip install 'pmarm[container]'"
@@ -104,7 +112,55 @@ def check_toolbox(fmu: Path) -> CheckResult:
     return CheckResult(TOOLBOX, "valid", tuple(r.getMessage() for r in handler.records), tuple(checks))
 
 
-CHECKERS = {"fmpy": check_fmpy, TOOLBOX: check_toolbox}
+_LOAD = ("import ctypes, sys\n"
+         "lib = ctypes.CDLL(sys.argv[1])\n"
+         "missing = [f for f in ('fmi2Instantiate', 'fmi2DoStep', 'fmi2FreeInstance') if not hasattr(lib, f)]\n"
+         "sys.exit('does not export ' + ', '.join(missing) if missing else 0)\n")
+
+
+def _platform() -> tuple[str, str]:
+    """(FMI 2.0 platform folder, library suffix) of this machine."""
+    from fmpy import platform, sharedLibraryExtension
+
+    return platform, sharedLibraryExtension
+
+
+def check_binaries(fmu: Path) -> CheckResult:
+    """This platform's library of ``fmu``: present, and loadable in a child process."""
+    from xml.etree import ElementTree
+
+    checks = ("binaries",)
+    platform, suffix = _platform()
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            names = z.namelist()
+            root = ElementTree.fromstring(z.read("modelDescription.xml"))
+            cs = root.find("CoSimulation")
+            identifier = cs.get("modelIdentifier") if cs is not None else None
+            if not identifier:
+                return CheckResult("binaries", "invalid", ("no CoSimulation modelIdentifier",), checks)
+            library = f"binaries/{platform}/{identifier}{suffix}"
+            if library not in names:
+                have = sorted({n.split("/")[1] for n in names
+                               if n.count("/") == 2 and n.startswith("binaries/") and n.split("/")[2].startswith(f"{identifier}.")})
+                return CheckResult("binaries", "invalid", (
+                    f"no {library}: the FMU cannot run on this platform ({platform}); it has binaries for "
+                    f"{', '.join(have) if have else 'no platform'}",), checks)
+            with tempfile.TemporaryDirectory(prefix="pmarm-validate-") as tmp:
+                folder = f"binaries/{platform}/"
+                z.extractall(tmp, [n for n in names if n.startswith(folder)])
+                proc = subprocess.run([sys.executable, "-c", _LOAD, str(Path(tmp) / library)],
+                                      capture_output=True, text=True, timeout=120)
+    except (zipfile.BadZipFile, OSError, KeyError, ElementTree.ParseError) as exc:
+        return CheckResult("binaries", "invalid", (f"{type(exc).__name__}: {exc}",), checks)
+    if proc.returncode != 0:
+        status = f"killed by signal {-proc.returncode}" if proc.returncode < 0 else f"exit status {proc.returncode}"
+        why = (proc.stderr.strip().splitlines() or [status])[-1]
+        return CheckResult("binaries", "invalid", (f"{library} does not load: {why}",), checks)
+    return CheckResult("binaries", "valid", (), checks)
+
+
+CHECKERS = {"fmpy": check_fmpy, TOOLBOX: check_toolbox, "binaries": check_binaries}
 
 
 def validate(fmu: Path) -> list[CheckResult]:

@@ -3,18 +3,22 @@
 :func:`plan_system` rejects, with a message that names the variables: unknown
 instances or variables, a source that is not an output, a target that is not an input,
 type mismatches, an input fed twice, unconnected inputs, start values for unknown or
-non-settable variables, and algebraic loops (a cycle through direct-feedthrough
+non-settable variables or that do not fit the variable (its FMI type: a finite Real, a
+32-bit Integer, a Boolean, a String; its declared min and max), and algebraic loops (a cycle through direct-feedthrough
 dependencies). It returns the connections in dependency order (harness.cosim.execution).
 """
 from __future__ import annotations
 
+import math
 from graphlib import CycleError, TopologicalSorter
 
 from ..errors import SystemCheckError
 from .slave import VariableInfo
 from .system import Connection, System
 
-__all__ = ["SystemCheckError", "plan_system"]
+__all__ = ["SystemCheckError", "plan_system", "start_value_problem"]
+
+FMI_INTEGER = (-2**31, 2**31 - 1)  # fmi2Integer is a 32-bit int
 
 
 def plan_system(
@@ -62,6 +66,9 @@ def plan_system(
                 raise SystemCheckError(
                     f"start value for {comp.name}.{name}: a {v.variability} {v.causality} cannot be set"
                 )
+            problem = start_value_problem(v, comp.start_values[name])
+            if problem:
+                raise SystemCheckError(f"start value for {comp.name}.{name}: {problem}")
 
     # variable graph: a connection into A.u must precede any connection out of A.y
     # when y depends directly on u
@@ -82,6 +89,28 @@ def plan_system(
         ) from None
     # keep connections of one (source, target) pair adjacent where the order allows
     return _group(order, graph)
+
+
+def start_value_problem(v: VariableInfo, value) -> str | None:
+    """Why ``value`` cannot be given to the variable ``v`` (its FMI type, its min/max), or None."""
+    if v.type == "Real":
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        what = "a finite Real"
+    elif v.type in ("Integer", "Enumeration"):
+        ok = isinstance(value, int) and not isinstance(value, bool) and FMI_INTEGER[0] <= value <= FMI_INTEGER[1]
+        what = f"a 32-bit {v.type} in [{FMI_INTEGER[0]}, {FMI_INTEGER[1]}]"
+    elif v.type == "Boolean":
+        ok, what = isinstance(value, bool), "a Boolean"
+    else:
+        ok, what = isinstance(value, str), "a String"
+    if not ok:
+        return f"{value!r} is not {what}"
+    if v.type != "Boolean" and v.type != "String":
+        if v.min is not None and value < v.min or v.max is not None and value > v.max:
+            lo = "-inf" if v.min is None else f"{v.min:.6g}"
+            hi = "inf" if v.max is None else f"{v.max:.6g}"
+            return f"{value!r} is outside the declared range [{lo}, {hi}]"
+    return None
 
 
 def _group(order: list[Connection], graph: dict[Connection, set[Connection]]) -> list[Connection]:

@@ -23,6 +23,8 @@ class VariableInfo:
     unit: str = ""
     start: str | None = None
     depends_on: tuple[str, ...] = ()  # inputs this output depends on directly
+    min: float | None = None  # the declared range (modelDescription.xml), None when not given
+    max: float | None = None
 
 
 def unit_of(variable) -> str:
@@ -48,9 +50,21 @@ def variable_infos(model_description) -> dict[str, VariableInfo]:
             unit=unit_of(v),
             start=v.start,
             depends_on=deps.get(v.name, ()),
+            min=_number(getattr(v, "min", None)),
+            max=_number(getattr(v, "max", None)),
         )
         for v in model_description.modelVariables
     }
+
+
+def _number(text) -> float | None:
+    """A declared min or max (fmpy keeps the attribute's text) as a number; None when absent."""
+    if text is None or text == "":
+        return None
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return None
 
 
 class Port(Protocol):
