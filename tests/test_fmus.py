@@ -577,6 +577,7 @@ def test_out_of_reach_point_fails_the_step_with_time_and_point(unit, built_fmus)
     for t in times[:-1]:
         u.step(t)
     before = u.reals(list(TRAJECTORY_OUTPUTS))
+    saved = u.fmu.getFMUstate()  # FMI 2.0: a step is redone from a state saved before it
     with pytest.raises(FMICallException) as exc:
         u.step(t_last)
     # pythonfmu 0.7: do_step returning False is fmi2Discard (a smaller step can succeed)
@@ -587,6 +588,8 @@ def test_out_of_reach_point_fails_the_step_with_time_and_point(unit, built_fmus)
     assert len(errors) == 1 and "out of reach" in errors[0]
     assert f"t = {t_bad:.6g} s" in errors[0] and f"({p.x:.6g}, {p.y:.6g}) m" in errors[0]
     assert u.reals(list(TRAJECTORY_OUTPUTS)) == before  # nothing committed
+    u.fmu.setFMUstate(saved)
+    u.fmu.freeFMUstate(saved)
     u.step(t_last, H / 10)  # a smaller step succeeds
     assert math.isfinite(u.reals(["theta1_ref"])[0])
 
