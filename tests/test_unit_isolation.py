@@ -1,7 +1,7 @@
 """Units of one build, one after another in one process, each from a folder the host
 deletes after use (fmpy.simulate_fmu extracts every run into a temporary folder and
-removes it): every order of the three units, and each unit after the closed-loop FMU
-(which carries the same units inside). Each order runs in a fresh interpreter, so that
+removes it): every order of the three units, and the closed-loop FMU (which carries the
+same units inside) after each unit and before the other two. Each order runs in a fresh interpreter, so that
 the first unit is really the first to import the build's private packages.
 """
 from __future__ import annotations
@@ -60,9 +60,12 @@ def closed_loop(built_fmus, tmp_path_factory) -> Path:
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_a_unit_after_the_closed_loop_fmu(built_fmus, closed_loop, tmp_path, model):
-    proc = _run([closed_loop, built_fmus[model], closed_loop], tmp_path)
+def test_the_closed_loop_fmu_between_units(built_fmus, closed_loop, tmp_path, model):
+    """One unit, then the closed loop (the three units inside), then the other two units."""
+    order = [built_fmus[model], closed_loop, *(built_fmus[m] for m in MODELS if m != model)]
+    proc = _run(order, tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "ModuleNotFoundError" not in proc.stderr
     assert [line.split()[1] for line in proc.stdout.splitlines() if line.startswith("ran")] == [
-        closed_loop.stem, model, closed_loop.stem]
+        Path(p).stem for p in order]
+    assert proc.stdout.splitlines()[-1] == "left 0"
