@@ -21,13 +21,15 @@ refusal raises :class:`CallRefused` instead: fmi2Fatal, as before.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import math
 import os
+import re
 import sys
 from typing import Any, Callable
 
-__all__ = ["CallRefused", "ValueAccess", "input_names", "report_refusal", "report_refusal_to_all", "shim_reporter",
-           "value_tables"]
+__all__ = ["CallRefused", "ValueAccess", "description_problem", "input_names", "report_refusal",
+           "report_refusal_to_all", "shim_reporter", "value_tables"]
 
 _OUTPUT, _STATE, _PARAMETER, _INPUT = "output", "state", "parameter", "input"
 _COERCE: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
@@ -57,6 +59,36 @@ def shim_reporter(resources: str | None, model_identifier: str):
                 report.argtypes, report.restype = [ctypes.c_char_p], None
         _REPORTERS[path] = report
     return _REPORTERS[path]
+
+
+GUID_PLACEHOLDER = "00000000-0000-0000-0000-000000000000"  # the GUID while the build hashes the content
+_GUID = re.compile(rb'guid="[^"]*"')
+
+
+def description_digest(xml: bytes) -> str:
+    """sha256 of a modelDescription.xml with its GUID replaced by the placeholder."""
+    return hashlib.sha256(_GUID.sub(f'guid="{GUID_PLACEHOLDER}"'.encode(), xml, count=1)).hexdigest()
+
+
+def description_problem(resources: str | None, model_identifier: str) -> str | None:
+    """Why the modelDescription.xml beside ``resources`` is not the one the unit was built
+    with (its digest, recorded by the build in the shim's marker), or None (also when
+    either file is absent: nothing to compare)."""
+    if not resources:
+        return None
+    root = os.path.dirname(os.path.abspath(resources))
+    marker = os.path.join(root, "binaries", "linux64", "pmarm_shim.txt")
+    try:
+        with open(marker, encoding="utf-8") as f:
+            recorded = next((line.split("=", 1)[1].strip() for line in f if line.startswith("description_sha256=")), None)
+        with open(os.path.join(root, "modelDescription.xml"), "rb") as f:
+            xml = f.read()
+    except OSError:
+        return None
+    if recorded is None or description_digest(xml) == recorded:
+        return None
+    return (f"{model_identifier}: the modelDescription.xml in {root} is not the one this unit was built with "
+            "(changed after the build: its variables and value references cannot be trusted); refused")
 
 
 def report_refusal(reporter, message: str | None) -> None:

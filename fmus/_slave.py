@@ -51,6 +51,7 @@ from pmarm_models.reference import Experiment
 from ._access import (
     CallRefused,
     ValueAccess,
+    description_problem,
     input_names,
     report_refusal,
     report_refusal_to_all,
@@ -162,6 +163,9 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
             cls._tables = value_tables(self.interface.variables, frozenset(state))
             cls._input_names = input_names(cls._tables)
         self._reporter = shim_reporter(self.resources, self.modelName)
+        problem = description_problem(self.resources, self.modelName)
+        if problem:  # fmi2Instantiate answers NULL (the shim frees the instance)
+            report_refusal(self._reporter, problem)
 
     # -- registration ------------------------------------------------------------------------
     def _fmi_variable(self, v: Variable):

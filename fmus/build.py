@@ -47,6 +47,7 @@ from pmarm_models.errors import ModelError
 from pmarm_models.reference import Experiment
 
 from . import bundle, parameters
+from ._access import description_digest
 from .bundle import BuildError
 from .cache_key import BINARIES, MODELS, build_key, fmu_binding_ok  # noqa: F401 (the build's API)
 from .path_csv import read_path_csv
@@ -136,6 +137,8 @@ def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, ex
     entries.update(_binaries(model_id, shim))
     entries["modelDescription.xml"] = xml
     marker = f"binaries/linux64/{_MARKER_NAME}" if shim is not None else None
+    if marker is not None:  # the units refuse a modelDescription.xml changed after the build
+        entries[marker] += f"description_sha256={description_digest(xml)}\n".encode()
     entries = bundle.with_guid(entries, bundle.content_guid(entries), marker)
     libraries = frozenset(n for n in entries if n.startswith("binaries/") and n.endswith((".so", ".dll")))
     return bundle.write_fmu(work / f"{model}.fmu", entries, executables=libraries)

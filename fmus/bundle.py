@@ -34,6 +34,8 @@ import uuid
 import zipfile
 from pathlib import Path
 
+from ._access import GUID_PLACEHOLDER
+
 __all__ = [
     "BuildError", "PYTHONFMU_MODULES", "RUNTIME_MODULES", "source_paths", "source_files", "sources_digest",
     "module_names", "rewrite_imports", "bundle_entries", "write_fmu", "content_guid", "with_guid", "GUID_PLACEHOLDER",
@@ -47,7 +49,6 @@ RUNTIME_MODULES = ("__init__.py", "_access.py", "_slave.py", "interface.py", "pa
 PYTHONFMU_MODULES = ("__init__.py", "_version.py", "builder.py", "default_experiment.py", "enums.py",
                      "fmi2slave.py", "logmsg.py", "osutil.py", "variables.py")
 PACKAGES = ("pmarm_models", "fmus", "pythonfmu")  # the names that are made private
-GUID_PLACEHOLDER = "00000000-0000-0000-0000-000000000000"
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip entry can hold
 
 

@@ -10,10 +10,12 @@
   ModelStructure). Checkers other packages register under the toolbox's entry point
   group run too.
 
-* ``binaries``: the shared library of this platform (``binaries/<platform>/<modelIdentifier>``)
+* ``archive``: the shared library of this platform (``binaries/<platform>/<modelIdentifier>``)
   is in the archive and loads (dlopen in a child process, so a library that crashes on
-  load cannot take the caller with it); when it is missing, the message names the
-  platforms the FMU has.
+  load cannot take the caller with it; when it is missing, the message names the
+  platforms the FMU has); and for a unit built by pmarm, its GUID is still the hash of
+  its content (fmus.bundle.content_guid): an archive changed after the build (e.g. a
+  modelDescription.xml edited by hand) is invalid.
 
 A checker that is not installed gives a ``skipped`` result saying what to install; it is
 never left out silently.
@@ -28,7 +30,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["CheckResult", "CHECKERS", "check_binaries", "check_fmpy", "check_toolbox", "validate"]
+__all__ = ["CheckResult", "CHECKERS", "check_archive", "check_fmpy", "check_toolbox", "validate"]
 
 TOOLBOX = "fmu-manipulation-toolbox"
 TOOLBOX_INSTALL = "pip install 'pmarm[container]'"
@@ -125,11 +127,30 @@ def _platform() -> tuple[str, str]:
     return platform, sharedLibraryExtension
 
 
-def check_binaries(fmu: Path) -> CheckResult:
-    """This platform's library of ``fmu``: present, and loadable in a child process."""
+def _guid_problem(z: zipfile.ZipFile, root) -> str | None:
+    """For a unit built by pmarm: why its GUID is not the hash of its content, or None."""
+    from fmus.build import GENERATION_TOOL_SUFFIX
+    from fmus.bundle import GUID_PLACEHOLDER, content_guid
+
+    if not (root.get("generationTool") or "").endswith(GENERATION_TOOL_SUFFIX):
+        return None
+    guid = root.get("guid") or ""
+    entries = {i.filename: z.read(i) for i in z.infolist() if not i.is_dir()}
+    for name, data in entries.items():
+        if name == "modelDescription.xml" or name.endswith("/pmarm_shim.txt"):
+            entries[name] = data.replace(guid.encode(), GUID_PLACEHOLDER.encode(), 1)
+    if content_guid(entries) != guid:
+        return (f"the GUID {guid} is not the hash of the archive's content: the FMU was changed after "
+                "the build (its units refuse a modelDescription.xml that is not theirs)")
+    return None
+
+
+def check_archive(fmu: Path) -> CheckResult:
+    """This platform's library of ``fmu``: present, and loadable in a child process; a
+    pmarm unit's GUID: the hash of its content."""
     from xml.etree import ElementTree
 
-    checks = ("binaries",)
+    checks = ("binaries", "GUID")
     platform, suffix = _platform()
     try:
         with zipfile.ZipFile(fmu) as z:
@@ -138,29 +159,32 @@ def check_binaries(fmu: Path) -> CheckResult:
             cs = root.find("CoSimulation")
             identifier = cs.get("modelIdentifier") if cs is not None else None
             if not identifier:
-                return CheckResult("binaries", "invalid", ("no CoSimulation modelIdentifier",), checks)
+                return CheckResult("archive", "invalid", ("no CoSimulation modelIdentifier",), checks)
             library = f"binaries/{platform}/{identifier}{suffix}"
             if library not in names:
                 have = sorted({n.split("/")[1] for n in names
                                if n.count("/") == 2 and n.startswith("binaries/") and n.split("/")[2].startswith(f"{identifier}.")})
-                return CheckResult("binaries", "invalid", (
+                return CheckResult("archive", "invalid", (
                     f"no {library}: the FMU cannot run on this platform ({platform}); it has binaries for "
                     f"{', '.join(have) if have else 'no platform'}",), checks)
+            guid_problem = _guid_problem(z, root)
             with tempfile.TemporaryDirectory(prefix="pmarm-validate-") as tmp:
                 folder = f"binaries/{platform}/"
                 z.extractall(tmp, [n for n in names if n.startswith(folder)])
                 proc = subprocess.run([sys.executable, "-c", _LOAD, str(Path(tmp) / library)],
                                       capture_output=True, text=True, timeout=120)
     except (zipfile.BadZipFile, OSError, KeyError, ElementTree.ParseError) as exc:
-        return CheckResult("binaries", "invalid", (f"{type(exc).__name__}: {exc}",), checks)
+        return CheckResult("archive", "invalid", (f"{type(exc).__name__}: {exc}",), checks)
     if proc.returncode != 0:
         status = f"killed by signal {-proc.returncode}" if proc.returncode < 0 else f"exit status {proc.returncode}"
         why = (proc.stderr.strip().splitlines() or [status])[-1]
-        return CheckResult("binaries", "invalid", (f"{library} does not load: {why}",), checks)
-    return CheckResult("binaries", "valid", (), checks)
+        return CheckResult("archive", "invalid", (f"{library} does not load: {why}",), checks)
+    if guid_problem:
+        return CheckResult("archive", "invalid", (guid_problem,), checks)
+    return CheckResult("archive", "valid", (), checks)
 
 
-CHECKERS = {"fmpy": check_fmpy, TOOLBOX: check_toolbox, "binaries": check_binaries}
+CHECKERS = {"fmpy": check_fmpy, TOOLBOX: check_toolbox, "archive": check_archive}
 
 
 def validate(fmu: Path) -> list[CheckResult]:
