@@ -318,8 +318,8 @@ def test_closed_loop_validates_with_both_checkers(closed_loop_fmu):
     from harness.validation import validate
 
     results = validate(closed_loop_fmu)
-    assert [r.checker for r in results] == ["fmpy", "fmu-manipulation-toolbox"]
-    assert [r.status for r in results] == ["valid", "valid"], results
+    assert [r.checker for r in results] == ["fmpy", "fmu-manipulation-toolbox", "archive"]
+    assert [r.status for r in results] == ["valid", "valid", "valid"], results
     assert "FMU Semantic Checks" in results[1].checks
 
 
@@ -343,7 +343,7 @@ def test_toolbox_names_a_semantic_error(closed_loop_fmu, tmp_path):
             if item.filename == "modelDescription.xml":
                 data = data.replace(b'causality="output"', b'causality="parameter"', 1)
             zout.writestr(item, data)
-    fmpy_result, toolbox = validate(bad)
+    fmpy_result, toolbox, _ = validate(bad)
     assert toolbox.status == "invalid"
     assert any("plant.theta1" in m for m in toolbox.messages), toolbox.messages
     assert fmpy_result.status == "invalid"
@@ -369,7 +369,8 @@ def test_not_an_fmu_is_invalid_for_both_checkers(tmp_path):
     junk = tmp_path / "junk.fmu"
     junk.write_text("not a zip archive")
     results = validate(junk)
-    assert [(r.checker, r.status) for r in results] == [("fmpy", "invalid"), ("fmu-manipulation-toolbox", "invalid")]
+    assert [(r.checker, r.status) for r in results] == [
+        ("fmpy", "invalid"), ("fmu-manipulation-toolbox", "invalid"), ("archive", "invalid")]
     assert "not a zip file" in results[0].messages[0] and "not a ZIP archive" in results[1].messages[0]
 
 

@@ -503,7 +503,7 @@ def test_validate_names_the_problem_of_a_broken_fmu(corrupt, message, fmus, tmp_
 
 
 def test_c_host_sees_fmi2error_for_a_bad_parameter(c_host, fmus, tmp_path):
-    """No Python in the host: a parameter out of range fails the initialization with the
+    """No Python in the host: a parameter out of range is refused when set, with the
     standard fmi2Error (3), not a crash and not fmi2Fatal (host.c runs with logging off)."""
     fmu = fmus["PMArmPlant"]
     md = fmpy.read_model_description(str(fmu))
@@ -512,4 +512,4 @@ def test_c_host_sees_fmi2error_for_a_bad_parameter(c_host, fmus, tmp_path):
            f"{vr['m1']}=-1.0", str(vr["theta1"])]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=native_env())
     assert proc.returncode == 1, (proc.returncode, proc.stderr)
-    assert "exitInit(c) returned status 3" in proc.stderr
+    assert "setReal(c, set_vr, nset, set_val) returned status 3" in proc.stderr

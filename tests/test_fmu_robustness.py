@@ -160,11 +160,14 @@ def _state_bytes(fmu) -> bytes:
     return blob
 
 
+HEADER = 8  # the shim's header of a serialized state (the calling-sequence state), then the unit's JSON
+
+
 def _foreign(blob: bytes) -> bytes:
     import json
-    d = json.loads(blob)
+    d = json.loads(blob[HEADER:])
     d["model"] = "SomeOtherModel"
-    return json.dumps(d).encode()
+    return blob[:HEADER] + json.dumps(d).encode()
 
 
 def _refusals(md):
@@ -224,9 +227,10 @@ def test_a_state_of_the_wrong_shape_is_refused_and_the_unit_is_unchanged(built_f
     fmu, md, log = _logged_unit(built_fmus["PMArmPlant"], tmp_path, "PMArmPlant")
     try:
         theta = [v.valueReference for v in md.modelVariables if v.name in ("theta1", "theta2")]
-        good = json.loads(_state_bytes(fmu))
+        blob = _state_bytes(fmu)
+        good = json.loads(blob[HEADER:])
         good["unit"]["s"] = ["not", "a", "state", "!"]
-        bad = fmu.deSerializeFMUstate(json.dumps(good).encode())  # the shape is checked here, values on set
+        bad = fmu.deSerializeFMUstate(blob[:HEADER] + json.dumps(good).encode())  # the shape is checked here, values on set
         before = fmu.getReal(theta)
         with pytest.raises(FMICallException) as exc:
             fmu.setFMUstate(bad)
@@ -284,9 +288,11 @@ def test_fast_value_access_equals_pythonfmu_generic_access(model):
 
 @pytest.mark.integration
 def test_a_master_that_goes_on_past_a_discarded_step_gets_an_error_and_nan(built_fmus, tmp_path):
-    """Ecos ignores fmi2Discard and steps on; the plant then refuses (fmi2Error) and its
-    outputs read NaN, so such a result can never pass for a good one. A master that goes
-    back to a saved state may go on."""
+    """Ecos ignores fmi2Discard and steps on; the plant then refuses (fmi2Error) and is in
+    the error state, where its outputs are undefined: fmi2Error with NaN values, so such a
+    result can never pass for a good one. A master that goes back to a saved state may go on."""
+    import ctypes
+
     from fmpy.fmi1 import FMICallException
 
     fmu, md, log = _logged_unit(built_fmus["PMArmPlant"], tmp_path, "PMArmPlant")
@@ -296,14 +302,16 @@ def test_a_master_that_goes_on_past_a_discarded_step_gets_an_error_and_nan(built
     fmu.setReal([vr["dp_s"]], [1e308])  # an input that makes the step non-finite
     with pytest.raises(FMICallException) as discarded:
         fmu.doStep(0.01, 0.01)
-    assert discarded.value.status == 2  # fmi2Discard: repeat it smaller, or stop
-    fmu.setReal([vr["dp_s"]], [10.0])
+    assert discarded.value.status == 2  # fmi2Discard: repeat it from a saved state, or stop
     with pytest.raises(FMICallException) as refused:
         fmu.doStep(0.02, 0.01)  # on from the end of the discarded step, as Ecos does
     assert refused.value.status == 3
     assert any("was discarded and the master went on" in m for _, m in log)
-    assert all(v != v for v in fmu.getReal([vr["theta1"], vr["x"]]))  # NaN
+    refs, values = (ctypes.c_uint * 2)(vr["theta1"], vr["x"]), (ctypes.c_double * 2)()
+    assert fmu._functions["fmi2GetReal"](fmu.component, refs, 2, values) == 3
+    assert all(v != v for v in values)  # NaN
     fmu.setFMUstate(saved)  # back to a trusted state: the unit goes on
+    fmu.setReal([vr["dp_s"]], [10.0])
     fmu.doStep(0.01, 0.01)
     assert all(v == v for v in fmu.getReal([vr["theta1"], vr["x"]]))
     fmu.freeFMUstate(saved)

@@ -606,18 +606,20 @@ def test_out_of_reach_at_the_start_fails_the_initialization(unit):
 
 
 @pytest.mark.integration
-def test_parameter_out_of_range_fails_the_initialization(unit):
-    u = unit("PMArmPlant", m1=-1.0)
+def test_parameter_out_of_range_is_refused_when_set(unit):
+    u = unit("PMArmPlant")
     with pytest.raises(FMICallException) as exc:
-        u.exit()
+        u.set(m1=-1.0)
     assert exc.value.status == fmi2Error
     assert any("parameter m1 must lie in [0, inf] kg, got -1.0" in m for m in u.messages(3))
-    _assert_instance_unusable(u)
+    u.exit()  # nothing was set: the unit initializes with its m1
+    assert u.get("m1") == 10.0
 
 
 def _assert_instance_unusable(u) -> None:
-    """After fmi2Error every call says fmi2Error (the unit's Python side is gone), and
-    fmi2Terminate / fmi2FreeInstance are safe (the fixture calls them)."""
+    """After a failed initialization the instance is in the error state: its values are
+    undefined and it does not step (fmi2Error); fmi2Terminate / fmi2FreeInstance are safe
+    (the fixture calls them)."""
     with pytest.raises(FMICallException) as exc:
         u.fmu.getReal([0])
     assert exc.value.status == fmi2Error
@@ -628,6 +630,10 @@ def _assert_instance_unusable(u) -> None:
 
 @pytest.mark.integration
 def test_non_finite_state_fails_the_step_without_nan_outputs(unit):
+    u = unit("PMArmPlant", dp_s=math.nan).exit()
+    with pytest.raises(FMICallException):
+        u.step(0.0)
+    assert any("is not finite" in m for m in u.messages(3))
     u = unit("PMArmPlant", dp_s=1e300).exit()
     before = u.reals(["theta1", "theta2", "dtheta1", "dtheta2"])
     with pytest.raises(FMICallException) as exc:
@@ -635,10 +641,8 @@ def test_non_finite_state_fails_the_step_without_nan_outputs(unit):
     assert exc.value.status == fmi2Discard
     assert any("non-finite" in m and "t = 0 s" in m for m in u.messages(3))
     assert u.reals(["theta1", "theta2", "dtheta1", "dtheta2"]) == before
-    u.set(dp_s=math.nan)
-    with pytest.raises(FMICallException):
-        u.step(0.0)
-    assert any("is not finite" in m for m in u.messages(3))
+    with pytest.raises(FMICallException):  # stepFailed: an input cannot be set (FMI 2.0 section 4.2.4)
+        u.set(dp_s=math.nan)
 
 
 @pytest.mark.integration
@@ -697,7 +701,8 @@ def test_fmu_state_get_set_serialize_round_trip(unit, model):
     from_bytes = _record(u, t_n, xs[n:], names)
     assert first == again == from_bytes  # exactly
     assert len({tuple(r) for r in first}) > 1  # the unit did move
-    assert json.loads(blob)["model"] == model
+    assert bytes(blob[:5]) == b"pmst\x01"  # the shim's header: the calling-sequence state
+    assert json.loads(bytes(blob[8:]))["model"] == model
     u.fmu.freeFMUstate(state)
     u.fmu.freeFMUstate(restored)
 
