@@ -208,6 +208,7 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         for inst, name in _FILES.items():
             shutil.copyfile(units[inst], work / name)
         _assemble(desc, work, loop)
+        _guard_calling_sequence(work / FMU_NAME)
         dest = out_dir / FMU_NAME
         os.replace(work / FMU_NAME, dest)
     except (FMUContainerError, AssemblyError) as exc:
@@ -221,6 +222,19 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         shutil.rmtree(work, ignore_errors=True)
     return ClosedLoopFmu(dest, dest.stat().st_size, "sequential" if sequential else COUPLING,
                          loop.experiment.step, tuple(collect.messages))
+
+
+def _guard_calling_sequence(fmu: Path) -> None:
+    """The toolbox's container answers some calls the FMI 2.0 calling sequence forbids
+    (getters before initialization, setters after fmi2Terminate, any GUID): the units'
+    native shim goes in front of its linux64 library as the guard of the sequence
+    (fmus.native.shim.install_guard); the container's resources hold container.txt."""
+    from fmus.native.shim import ShimBuildError, install_guard
+
+    try:
+        install_guard(fmu, "container.txt")
+    except ShimBuildError as exc:
+        raise FmuError(f"the calling-sequence guard of {FMU_NAME}: {exc}") from None
 
 
 def crosscheck_result(trial):

@@ -232,3 +232,62 @@ def table_markdown() -> str:
                 cells.append("**Error** (refused)")
         rows.append(f"| fmi2{call} | " + " | ".join(cells) + " |")
     return head + "\n".join(rows) + "\n"
+
+
+# -- the closed-loop FMU (fmu-manipulation-toolbox's container behind the shim's guard) ------
+CONTAINER_STATES = ("instantiated", "initialization", "stepComplete", "terminated")  # no discard, no error reachable
+CONTAINER_ROWS = [(state, call) for call in TABLE for state in CONTAINER_STATES]
+STATE_CALLS = {"GetFMUstate", "SetFMUstate", "FreeFMUstate", "SerializedFMUstateSize", "SerializeFMUstate",
+               "DeSerializeFMUstate"}  # canGetAndSetFMUstate="false" in the container
+
+
+@pytest.fixture(scope="module")
+def container_fmu(built_fmus, tmp_path_factory):
+    from pathlib import Path
+
+    from harness import container
+
+    if container.available():
+        pytest.skip(container.available())
+    from harness.scenario import load_scenario
+
+    loop = load_scenario(path_kind="circle", coefficients="set1").closed_loop()
+    out = tmp_path_factory.mktemp("container")
+    fmu = container.build_closed_loop(loop, out, fmu_dir=Path(built_fmus["PMArmPlant"]).parent).path
+    return fmu, extract(str(fmu), str(out / "unpacked"))
+
+
+@pytest.mark.parametrize("state,call", CONTAINER_ROWS, ids=[f"{s}-{c}" for s, c in CONTAINER_ROWS])
+def test_the_closed_loop_fmu_in_every_state(container_fmu, state, call):
+    u = RawUnit(*container_fmu)
+    try:
+        REACH[state](u)
+        before = len(u.messages)
+        if call in STATE_CALLS and call != "GetFMUstate":
+            status = u.call(call, *_NO_STATE[call])  # no state can be taken: a NULL one
+        else:
+            status, _ = CALLS[call](u)
+        refused = [m for _, m in u.messages[before:] if "is not allowed in the" in m]
+        if state in TABLE[call]:
+            assert not refused, refused
+            assert status == (ERROR if call in STATE_CALLS else _expected(state, call))
+        else:
+            assert status == ERROR and len(refused) == 1, u.messages[before:]
+            assert PROBES[state](u), u.messages
+    finally:
+        u.free()
+
+
+_NO_STATE = {
+    "SetFMUstate": (None,), "FreeFMUstate": (None,), "SerializedFMUstateSize": (None, ctypes.byref(ctypes.c_size_t())),
+    "SerializeFMUstate": (None, None, 0), "DeSerializeFMUstate": (b"", 0, ctypes.byref(ctypes.c_void_p())),
+}
+
+
+def test_the_closed_loop_fmu_checks_the_guid_and_its_resources(container_fmu):
+    u = RawUnit(*container_fmu, instantiate=False)
+    assert not u.instantiate(guid="d2a720aa-0704-4058-b07f-43c2696394ca")
+    assert not u.instantiate(location="file:///nonexistent/resources")
+    assert any("GUID" in m for _, m in u.messages) and any("no such folder" in m for _, m in u.messages)
+    assert u.instantiate()
+    u.free()

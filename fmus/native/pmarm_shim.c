@@ -25,6 +25,8 @@
  *      appended to PYTHONPATH only when the recorded libpython is the one loaded,
  *   3. dlopens pythonfmu's original library, kept beside the shim under
  *      PMARM_ORIGINAL_NAME, and forwards every FMI 2.0 co-simulation call.
+ * With the marker line python=no the original is another FMU's library (the shim is
+ * then only the guard of the calling sequence, pmarm_states.c): steps 1-2 are skipped.
  * When no candidate is usable, fmi2Instantiate returns NULL after logging one
  * line that says what was tried and how to fix it.
  * Nothing is ever unloaded (see release_python_state for the exit path).
@@ -394,8 +396,10 @@ static void release_python_state(void)
 /* Runs once: load Python, then the original library and its entry points. */
 static void load_all(void)
 {
-    char path[4096];
-    if (load_python() != 0) return;
+    char path[4096], python[16];
+    /* python=no: the original is not pythonfmu's (a guard in front of another library) */
+    int needs_python = !(read_marker("python", python, sizeof python) == 0 && strcmp(python, "no") == 0);
+    if (needs_python && load_python() != 0) return;
 
     if (shim_dir(path, sizeof path - strlen(PMARM_ORIGINAL_NAME)) != 0) {
         snprintf(load_error, sizeof load_error, "pmarm shim: cannot locate its own directory");

@@ -19,7 +19,8 @@
  * Before anything is loaded, fmi2Instantiate refuses (NULL, one logged line): a missing
  * instance name, fmi2ModelExchange (the units are co-simulation only), a GUID other
  * than the FMU's own (the guid= line of PMARM_MARKER_NAME), and a resource location
- * that is not a file URI of an existing folder holding the unit's slavemodule.txt.
+ * that is not a file URI of an existing folder holding the unit's slavemodule.txt (or the
+ * resources_file= of the marker).
  *
  * FMU states: the shim records each state it hands out (fmi2GetFMUstate,
  * fmi2DeSerializeFMUstate) with the calling-sequence state it was taken in; setting,
@@ -299,15 +300,17 @@ static int check_resources(const char* uri, char* path, size_t size, char* why, 
         snprintf(why, why_size, "fmuResourceLocation '%s' is not a file URI (file:///...)", uri ? uri : "(null)");
         return -1;
     }
-    char probe[PMARM_PATH_MAX + 32];
-    snprintf(probe, sizeof probe, "%s/slavemodule.txt", path);
+    char probe[PMARM_PATH_MAX + 160], expected[128] = "slavemodule.txt";
+    if (read_marker("resources_file", expected, sizeof expected) != 0 || !*expected)
+        snprintf(expected, sizeof expected, "slavemodule.txt");
+    snprintf(probe, sizeof probe, "%s/%s", path, expected);
     if (access(path, F_OK) != 0) {
         snprintf(why, why_size, "fmuResourceLocation '%s': no such folder '%s'", uri, path);
         return -1;
     }
     if (access(probe, R_OK) != 0) {
-        snprintf(why, why_size, "fmuResourceLocation '%s': '%s' has no slavemodule.txt, it is not the "
-                 "resources folder of this FMU", uri, path);
+        snprintf(why, why_size, "fmuResourceLocation '%s': '%s' has no %s, it is not the "
+                 "resources folder of this FMU", uri, path, expected);
         return -1;
     }
     return 0;

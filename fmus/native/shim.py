@@ -29,7 +29,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 
-__all__ = ["ShimBuildError", "install_shim", "has_shim", "python_config", "build_shim", "marker_text",
+__all__ = ["ShimBuildError", "install_shim", "install_guard", "has_shim", "python_config", "build_shim", "marker_text",
            "shim_entries", "recorded_libpython"]
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -144,9 +144,10 @@ def marker_text(config: dict, site_packages: bool = False, guid: str | None = No
     return text + (f"guid={guid}\n" if guid is not None else "")
 
 
-def shim_entries(model_id: str, original: bytes, shim_so: bytes, marker: str) -> dict[str, bytes]:
-    """The linux64 entries of a shimmed FMU: {archive name: bytes}."""
-    if b"Py_IsInitialized" not in original:
+def shim_entries(model_id: str, original: bytes, shim_so: bytes, marker: str, python: bool = True) -> dict[str, bytes]:
+    """The linux64 entries of a shimmed FMU: {archive name: bytes} (``python``: the library
+    wrapped is pythonfmu's)."""
+    if python and b"Py_IsInitialized" not in original:
         raise ShimBuildError(f"{model_id}: the library to wrap is not pythonfmu's (no Python symbols)")
     return {
         f"{PLATFORM_DIR}/{model_id}.so": shim_so,
@@ -198,8 +199,20 @@ def install_shim(fmu_path: pathlib.Path, python_executable: str | None = None, *
     ``os.replace``).  Re-installing on a shimmed FMU replaces the shim and
     keeps the original pythonfmu library.
     """
-    fmu_path = pathlib.Path(fmu_path)
     config = python_config(python_executable)
+    _install(pathlib.Path(fmu_path), lambda guid: marker_text(config, site_packages, guid), python=True)
+
+
+def install_guard(fmu_path: pathlib.Path, resources_file: str) -> None:
+    """Put the shim, as the guard of the FMI 2.0 calling sequence only, in front of the
+    linux64 library of any FMU (e.g. a container the toolbox made): no Python is loaded;
+    fmi2Instantiate requires the FMU's GUID and a resources folder holding
+    ``resources_file``. Atomic, as :func:`install_shim`."""
+    _install(pathlib.Path(fmu_path), lambda guid: f"python=no\nresources_file={resources_file}\nguid={guid}\n",
+             python=False)
+
+
+def _install(fmu_path: pathlib.Path, marker, python: bool) -> None:
     with zipfile.ZipFile(fmu_path) as zf:
         model_id = _model_identifier(zf)
         binary = f"{PLATFORM_DIR}/{model_id}.so"
@@ -212,7 +225,7 @@ def install_shim(fmu_path: pathlib.Path, python_executable: str | None = None, *
         with tempfile.TemporaryDirectory(prefix="pmarm_shim_") as tmp:
             shim_so = build_shim(pathlib.Path(tmp) / "shim.so").read_bytes()
         guid = ET.fromstring(zf.read("modelDescription.xml")).get("guid")
-        new = shim_entries(model_id, zf.read(source_info), shim_so, marker_text(config, site_packages, guid))
+        new = shim_entries(model_id, zf.read(source_info), shim_so, marker(guid), python=python)
         fd, tmp_fmu = tempfile.mkstemp(prefix=f".{fmu_path.name}.", suffix=".tmp", dir=fmu_path.parent)
         os.close(fd)
         try:
