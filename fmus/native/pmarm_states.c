@@ -124,24 +124,12 @@ static void say(struct pmarm_instance* i, fmi2Status status, const char* fmt, ..
     __attribute__((format(printf, 3, 4)));
 static void say(struct pmarm_instance* i, fmi2Status status, const char* fmt, ...)
 {
-    char text[1024];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(text, sizeof text, fmt, ap);
-    va_end(ap);
-    emit(i->logger, i->env, i->name, status, text);
-}
-
-static void say_to(const fmi2CallbackFunctions* f, fmi2String name, const char* fmt, ...)
-    __attribute__((format(printf, 3, 4)));
-static void say_to(const fmi2CallbackFunctions* f, fmi2String name, const char* fmt, ...)
-{
     char text[2048];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(text, sizeof text, fmt, ap);
     va_end(ap);
-    emit(f ? f->logger : NULL, f ? f->componentEnvironment : NULL, name ? name : "", fmi2Error, text);
+    emit(i->logger, i->env, i->name, status, text);
 }
 
 static struct pmarm_instance* instance_of(fmi2Component c)
@@ -334,23 +322,27 @@ static int check_instantiate(fmi2String name, fmi2Type type, fmi2String guid, fm
                              const fmi2CallbackFunctions* f, char* path, size_t size)
 {
     char own_guid[128] = "", why[PMARM_PATH_MAX + 256];
+    struct pmarm_instance who = {0}; /* not an instance yet: only its logger, for the messages */
+    who.logger = f ? f->logger : NULL;
+    who.env = f ? f->componentEnvironment : NULL;
+    snprintf(who.name, sizeof who.name, "%s", name ? name : "");
     if (!name || !*name) {
-        say_to(f, "", "fmi2Instantiate: no instance name");
+        say(&who, fmi2Error, "fmi2Instantiate: no instance name");
         return -1;
     }
     if (type != fmi2CoSimulation) {
-        say_to(f, name, "fmi2Instantiate: fmuType %d refused: this FMU is for co-simulation only "
+        say(&who, fmi2Error, "fmi2Instantiate: fmuType %d refused: this FMU is for co-simulation only "
                "(fmi2CoSimulation = %d); it has no model-exchange interface", (int)type, (int)fmi2CoSimulation);
         return -1;
     }
     if (read_marker("guid", own_guid, sizeof own_guid) == 0 && *own_guid
         && (!guid || strcmp(guid, own_guid) != 0)) {
-        say_to(f, name, "fmi2Instantiate: GUID '%s' refused: this FMU's GUID is '%s' (the host read "
+        say(&who, fmi2Error, "fmi2Instantiate: GUID '%s' refused: this FMU's GUID is '%s' (the host read "
                "another FMU's modelDescription.xml, or another build's)", guid ? guid : "(null)", own_guid);
         return -1;
     }
     if (check_resources(location, path, size, why, sizeof why) != 0) {
-        say_to(f, name, "fmi2Instantiate: %s", why);
+        say(&who, fmi2Error, "fmi2Instantiate: %s", why);
         return -1;
     }
     return 0;
@@ -441,35 +433,25 @@ FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, 
     return PMARM_CALL(orig.SetupExperiment(i->orig, tolDef, tol, t0, stopDef, t1));
 }
 
-FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
-{
-    PMARM_ENTER("fmi2EnterInitializationMode", ST_INSTANTIATED);
-    fmi2Status s = PMARM_CALL(orig.EnterInitializationMode(i->orig));
-    if (s <= fmi2Warning) i->state = ST_INITIALIZATION;
-    return s;
-}
+/* A call that moves to `next` when it succeeds. */
+#define PMARM_TRANSITION(name, mask, next)                                                  \
+    FMI2_Export fmi2Status fmi2##name(fmi2Component c)                                     \
+    {                                                                                      \
+        PMARM_ENTER("fmi2" #name, mask);                                                   \
+        fmi2Status s = PMARM_CALL(orig.name(i->orig));                                     \
+        if (s <= fmi2Warning) i->state = next;                                             \
+        return s;                                                                          \
+    }
+PMARM_TRANSITION(EnterInitializationMode, ST_INSTANTIATED, ST_INITIALIZATION)
+PMARM_TRANSITION(Terminate, M_TERMINATE, ST_TERMINATED)
+PMARM_TRANSITION(Reset, M_FREE, ST_INSTANTIATED)
+#undef PMARM_TRANSITION
 
 FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     PMARM_ENTER("fmi2ExitInitializationMode", ST_INITIALIZATION);
     fmi2Status s = PMARM_CALL(orig.ExitInitializationMode(i->orig));
     i->state = s <= fmi2Warning ? ST_STEP_COMPLETE : ST_ERROR;
-    return s;
-}
-
-FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
-{
-    PMARM_ENTER("fmi2Terminate", M_TERMINATE);
-    fmi2Status s = PMARM_CALL(orig.Terminate(i->orig));
-    if (s <= fmi2Warning) i->state = ST_TERMINATED;
-    return s;
-}
-
-FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
-{
-    PMARM_ENTER("fmi2Reset", M_FREE);
-    fmi2Status s = PMARM_CALL(orig.Reset(i->orig));
-    if (s <= fmi2Warning) i->state = ST_INSTANTIATED;
     return s;
 }
 
@@ -656,14 +638,20 @@ FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c)
 /* The status inquiries, answered here (FMI 2.0 section 4.2.3): with no asynchronous step
  * and no wish to terminate, every kind but fmi2LastSuccessfulTime (pythonfmu's) and
  * fmi2Terminated (false) is information the slave does not have: fmi2Discard. */
-FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* v)
-{
-    PMARM_ENTER("fmi2GetStatus", M_STATUS);
-    (void)s;
-    (void)v;
-    say(i, fmi2Discard, "fmi2GetStatus: no asynchronous step (canRunAsynchronuously=\"false\"): no status");
-    return fmi2Discard;
-}
+/* A status the slave does not have: fmi2Discard with why. */
+#define PMARM_NO_STATUS(Kind, ctype, why)                                                     \
+    FMI2_Export fmi2Status fmi2Get##Kind##Status(fmi2Component c, const fmi2StatusKind s, ctype* v) \
+    {                                                                                       \
+        PMARM_ENTER("fmi2Get" #Kind "Status", M_STATUS);                                    \
+        (void)s;                                                                            \
+        (void)v;                                                                            \
+        say(i, fmi2Discard, "fmi2Get" #Kind "Status: %s", why);                             \
+        return fmi2Discard;                                                                 \
+    }
+PMARM_NO_STATUS(, fmi2Status, "no asynchronous step (canRunAsynchronuously=\"false\"): no status")
+PMARM_NO_STATUS(Integer, fmi2Integer, "FMI 2.0 defines no integer status")
+PMARM_NO_STATUS(String, fmi2String, "no asynchronous step, hence no pending status")
+#undef PMARM_NO_STATUS
 
 FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* v)
 {
@@ -673,15 +661,6 @@ FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s
         return fmi2Discard;
     }
     return PMARM_CALL(orig.GetRealStatus(i->orig, s, v));
-}
-
-FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer* v)
-{
-    PMARM_ENTER("fmi2GetIntegerStatus", M_STATUS);
-    (void)s;
-    (void)v;
-    say(i, fmi2Discard, "fmi2GetIntegerStatus: FMI 2.0 defines no integer status");
-    return fmi2Discard;
 }
 
 FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v)
@@ -695,11 +674,3 @@ FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKin
     return fmi2OK;
 }
 
-FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String* v)
-{
-    PMARM_ENTER("fmi2GetStringStatus", M_STATUS);
-    (void)s;
-    (void)v;
-    say(i, fmi2Discard, "fmi2GetStringStatus: no asynchronous step, hence no pending status");
-    return fmi2Discard;
-}
