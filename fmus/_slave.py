@@ -18,20 +18,23 @@ with fmpy):
   (only when the instance was created with loggingOn); the message is a printf format
   for the host, hence '%' is doubled here.
 
-So the adapters never raise in ``do_step``, getters or setters: a failed step logs an
-error naming the cause and the time and returns False (nothing is committed, the unit
-stays at the step's start time, where a smaller step may succeed); a failed output
+So the adapters never raise: a failed step logs an error naming the cause and the time
+and returns False (fmi2Discard; nothing is committed, the unit stays at the step's start
+time, from where a master that saved a state may redo it smaller); a failed output
 evaluation logs an error and reads as NaN (and the next ``do_step`` fails). A call the
 unit refuses (an unknown value reference, a variable of another type, setting an output
-or a fixed parameter, a state that is not the unit's) logs why and answers fmi2Error
-through the native shim, the instance staying usable (fmus/_access.py). Values are read
-and written through value-reference tables over the output cache (fmus._access), the
-same values pythonfmu's generic accessors give. Only ``exit_initialization_mode`` raises
-(pmarm_models.ParameterError / WorkspaceError with the parameter, or the time and the
-point): pythonfmu reports that as fmi2Fatal, and the native shim in every built FMU
-(fmus/native/pmarm_shim.c) turns this one-instance failure into the standard fmi2Error,
-keeping the broken instance safe to free. The unit's entry module inside the FMU is one
-statement (:func:`pythonfmu_entry`), so that an instance leaves nothing behind.
+or a fixed parameter, a parameter value outside its type or range, a doStep whose
+communication point is not the end of the previous step or that would take too much
+work, a state that is not the unit's, a modelDescription.xml that is not the one it was
+built with) logs why and answers fmi2Error through the native shim, the instance staying
+as it was (fmus/_access.py); a failed ``exit_initialization_mode`` (ParameterError,
+WorkspaceError at the start time) logs the error and answers fmi2Error the same way,
+which puts the instance into the error state. The shim (fmus/native/pmarm_states.c)
+owns the FMI 2.0 calling sequence in front of all of this. Values are read and written
+through value-reference tables over the output cache (fmus._access), the same values
+pythonfmu's generic accessors give. The unit's entry module inside the FMU is one
+statement (:func:`pythonfmu_entry`, through :func:`fmus.unit_entry`), so that an
+instance leaves nothing behind.
 """
 from __future__ import annotations
 

@@ -36,19 +36,22 @@
  * the pointers, so even its fmi2FreeInstance would release them twice). The
  * other instances and the interpreter are unharmed: by FMI 2.0 this is
  * fmi2Error ("the simulation cannot be continued with this FMU instance").
- * The shim reports it so, answers fmi2Error to every later call on that
- * instance without entering pythonfmu, and makes its fmi2FreeInstance safe
- * (the broken instance is left to the process, a small leak).
+ * The shim reports it so, puts the instance into the error state, answers
+ * fmi2Error to every later call on it without entering pythonfmu, and makes its
+ * fmi2FreeInstance safe (the broken instance is left to the process, a small leak).
  *
  * Refused calls. pythonfmu 0.7 has no way for the Python side to answer
  * fmi2Error and keep the instance: a call the unit refuses (unknown value
- * reference, setting an output or a fixed parameter, a state buffer that is
- * not the unit's; see fmus/_access.py) returns normally and calls
+ * reference, setting an output or a fixed parameter, a value out of range, a state
+ * buffer that is not the unit's; see fmus/_access.py) returns normally and calls
  * pmarm_shim_call_failed(message) (ctypes) during the forwarded call. The
- * shim then answers that call fmi2Error and leaves the instance usable; a
- * non-NULL message (a printf format without arguments) is logged by the shim
- * through the instance's logger (the unit logs its own otherwise). The flag is per thread and cleared before
- * every forwarded call.
+ * shim then answers that call fmi2Error; a non-NULL message (a printf format
+ * without arguments) is logged by the shim through the instance's logger (the
+ * unit logs its own otherwise). The flag is per thread and cleared before every
+ * forwarded call.
+ *
+ * The calling sequence of FMI 2.0 (which call in which state) and the exported API
+ * are pmarm_states.c, #included at the end of this file.
  *
  * Build (see shim.py; the library is the same for every interpreter):
  *   cc -shared -fPIC -O2 -fvisibility=hidden -Ifmi2 pmarm_shim.c -o shim.so \
