@@ -107,24 +107,30 @@ def start_values(loop: ClosedLoop, sampled_path_file: str | None = None) -> dict
     substeps are the experiment's. For a SampledPath, ``sampled_path_file`` names its
     CSV inside the TrajectorySource's resources.
     """
-    exp = loop.experiment
     s0 = loop.initial_state
     if s0 is None:
-        _, ref0 = joint_reference(loop.path, exp.time(0), loop.plant.arm)
+        _, ref0 = joint_reference(loop.path, loop.experiment.time(0), loop.plant.arm)
         s0 = (ref0.theta[0], ref0.theta[1], 0.0, 0.0)
+    return _values(loop, s0, sampled_path_file)
+
+
+def _values(loop: ClosedLoop, s0: State, sampled_path_file: str | None = None) -> dict[str, dict[str, Value]]:
     return {
         "trajectory": trajectory_values(loop.path, loop.plant.arm, sampled_path_file),
         "controller": controller_values(loop.controller, loop.model),
-        "plant": plant_values(loop.plant, s0, exp.substeps),
+        "plant": plant_values(loop.plant, s0, loop.experiment.substeps),
     }
 
 
 _TABLES = {"trajectory": TRAJECTORY_PARAMETERS, "controller": CONTROLLER_PARAMETERS, "plant": PLANT_PARAMETERS}
 
 
-def check_start_values(values: dict[str, dict[str, Value]]) -> None:
+def check_start_values(loop: ClosedLoop) -> None:
     """ParameterError naming the first ``instance.parameter`` of :func:`start_values` that the
-    unit would refuse: not of its FMI type (an Integer is 32-bit), not a choice, outside [min, max]."""
+    unit would refuse: not of its FMI type (an Integer is 32-bit), not a choice, outside
+    [min, max]. The plant's initial state, free Reals, is not computed here (where the
+    path starts out of reach, the run says so itself)."""
+    values = _values(loop, loop.initial_state or (0.0, 0.0, 0.0, 0.0))
     for instance, given in values.items():
         for name, value in given.items():
             try:

@@ -38,7 +38,7 @@ from pmarm_models.muscle import COEFFICIENT_SETS, MuscleCoefficients, coefficien
 from pmarm_models.paths import PATH_KINDS, DesiredPath, OffsetPath, make_path
 
 from fmus.path_csv import read_path_csv
-from fmus.start_values import check_start_values, start_values
+from fmus.start_values import check_start_values
 from pmarm_models.plant import PlantModel
 from pmarm_models.reference import COUPLINGS, ClosedLoop, Experiment
 from pmarm_models.sliding_mode import ControllerModel, SlidingModeParameters
@@ -228,7 +228,7 @@ class Scenario(BaseModel):
                 path=path,
                 experiment=exp,
             )
-            check_start_values(start_values(loop))  # what the units accept: FMI types, ranges
+            check_start_values(loop)  # what the units accept: FMI types, ranges
             return loop
         except ModelError as exc:
             raise ScenarioError(str(exc)) from None

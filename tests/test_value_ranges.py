@@ -23,15 +23,16 @@ _VARS = {
     "u": VariableInfo("u", 4, "Real", "input", "continuous"),
 }
 SYSTEM_CASES = {  # case: (variable, value, what the message says)
-    "integer wraps at 32 bits": ("n", 4294967302, "is not a 32-bit Integer"),
+    "integer wraps at 32 bits": ("n", 4294967302, "does not fit a 32-bit Integer"),
     "integer below min": ("n", 0, "outside the declared range [1, inf]"),
-    "integer as a bool": ("n", True, "is not a 32-bit Integer"),
+    "integer as a bool": ("n", True, "is not integral"),
+    "integer with a fraction": ("n", 1.5, "is not integral"),
     "real above max": ("x", 2.5, "outside the declared range [0, 2]"),
-    "real not finite": ("x", float("inf"), "is not a finite Real"),
-    "real as a string": ("x", "1.0", "is not a finite Real"),
+    "real not finite": ("x", float("inf"), "is non-finite"),
+    "real as a string": ("x", "1.0", "is not a Real"),
     "boolean as a number": ("b", 1, "is not a Boolean"),
     "string as a number": ("s", 3, "is not a String"),
-    "input not finite": ("u", float("nan"), "is not a finite Real"),
+    "input not finite": ("u", float("nan"), "is non-finite"),
 }
 
 

@@ -93,18 +93,21 @@ def plan_system(
 
 def start_value_problem(v: VariableInfo, value) -> str | None:
     """Why ``value`` cannot be given to the variable ``v`` (its FMI type, its min/max), or None."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
     if v.type == "Real":
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        what = "a finite Real"
+        if not number:
+            return f"{value!r} is not a Real"
+        if not math.isfinite(value):
+            return f"{value!r} is non-finite (a Real start value must be finite)"
     elif v.type in ("Integer", "Enumeration"):
-        ok = isinstance(value, int) and not isinstance(value, bool) and FMI_INTEGER[0] <= value <= FMI_INTEGER[1]
-        what = f"a 32-bit {v.type} in [{FMI_INTEGER[0]}, {FMI_INTEGER[1]}]"
-    elif v.type == "Boolean":
-        ok, what = isinstance(value, bool), "a Boolean"
-    else:
-        ok, what = isinstance(value, str), "a String"
-    if not ok:
-        return f"{value!r} is not {what}"
+        if not (number and isinstance(value, int)):
+            return f"{value!r} is not integral: an {v.type} start value is a whole number (32-bit)"
+        if not FMI_INTEGER[0] <= value <= FMI_INTEGER[1]:
+            return f"{value!r} does not fit a 32-bit {v.type} [{FMI_INTEGER[0]}, {FMI_INTEGER[1]}]"
+    elif v.type == "Boolean" and not isinstance(value, bool):
+        return f"{value!r} is not a Boolean"
+    elif v.type == "String" and not isinstance(value, str):
+        return f"{value!r} is not a String"
     if v.type != "Boolean" and v.type != "String":
         if v.min is not None and value < v.min or v.max is not None and value > v.max:
             lo = "-inf" if v.min is None else f"{v.min:.6g}"
