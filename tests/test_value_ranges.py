@@ -23,7 +23,7 @@ _VARS = {
     "u": VariableInfo("u", 4, "Real", "input", "continuous"),
 }
 SYSTEM_CASES = {  # case: (variable, value, what the message says)
-    "integer wraps at 32 bits": ("n", 4294967302, "does not fit a 32-bit Integer"),
+    "integer wraps at 32 bits": ("n", 4294967302, "does not fit an Integer [-2147483648, 2147483647]"),
     "integer below min": ("n", 0, "outside the declared range [1, inf]"),
     "integer as a bool": ("n", True, "is not integral"),
     "integer with a fraction": ("n", 1.5, "is not integral"),

@@ -1,6 +1,7 @@
 """Checks of a system before anything runs, and the dependency order of its connections.
 
-:func:`plan_system` rejects, with a message that names the variables: unknown
+:func:`plan_system` rejects, with a message that names the variables: what the master
+cannot exchange (:func:`check_supported`: FMI 3.0 arrays, clocks, Binary), unknown
 instances or variables, a source that is not an output, a target that is not an input,
 type mismatches, an input fed twice, unconnected inputs, start values for unknown or
 non-settable variables or that do not fit the variable (its FMI type: a finite Real, a
@@ -13,12 +14,41 @@ import math
 from graphlib import CycleError, TopologicalSorter
 
 from ..errors import SystemCheckError
-from .slave import VariableInfo
+from .slave import VariableInfo, exchange_type
 from .system import Connection, System
 
-__all__ = ["SystemCheckError", "plan_system", "start_value_problem"]
+__all__ = ["SystemCheckError", "plan_system", "check_supported", "start_value_problem"]
 
-FMI_INTEGER = (-2**31, 2**31 - 1)  # fmi2Integer is a 32-bit int
+# the integer ranges of the FMI types (fmi2Integer, an Enumeration and fmi3Int32 are 32-bit)
+INTEGER_RANGES = {"Integer": (-2**31, 2**31 - 1), "Enumeration": (-2**31, 2**31 - 1),
+                  **{f"Int{n}": (-2**(n - 1), 2**(n - 1) - 1) for n in (8, 16, 32, 64)},
+                  **{f"UInt{n}": (0, 2**n - 1) for n in (8, 16, 32, 64)}}
+REALS = ("Real", "Float32", "Float64")
+
+
+def _unsupported(v: VariableInfo) -> str | None:
+    """What makes ``v`` something the master cannot run, None when it can."""
+    if v.type == "Clock":
+        return "a clock (the unit needs Event Mode)"
+    if v.clocked:
+        return "a clocked variable"
+    if v.causality in ("local", "independent"):
+        return None
+    if v.type == "Binary":
+        return "a Binary variable"
+    if v.dimensions:
+        return "an array variable"
+    return None
+
+
+def check_supported(instance: str, variables: dict[str, VariableInfo]) -> None:
+    """SystemCheckError naming the instance and the first variable the master cannot exchange:
+    a clock or clocked variable (any causality), a Binary or array parameter, input or output."""
+    for name, v in variables.items():
+        what = _unsupported(v)
+        if what:
+            raise SystemCheckError(f"{instance}.{name}: {what} is not supported "
+                                   "(pmarm exchanges scalar variables of co-simulation units without clocks)")
 
 
 def plan_system(
@@ -33,6 +63,9 @@ def plan_system(
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         raise SystemCheckError(f"duplicate instance name(s): {', '.join(sorted(dup))}")
+    for inst in names:
+        if inst in variables:
+            check_supported(inst, variables[inst])
 
     def var(inst: str, name: str, role: str) -> VariableInfo:
         if inst not in variables:
@@ -49,7 +82,7 @@ def plan_system(
             raise SystemCheckError(f"connection {c}: source {c.source}.{c.source_variable} is a {s.causality}, not an output")
         if t.causality != "input":
             raise SystemCheckError(f"connection {c}: target {c.target}.{c.target_variable} is a {t.causality}, not an input")
-        if s.type != t.type:
+        if exchange_type(s.type) != exchange_type(t.type):
             raise SystemCheckError(f"connection {c}: type mismatch, {s.type} output to {t.type} input")
         key = (c.target, c.target_variable)
         if key in fed:
@@ -94,25 +127,25 @@ def plan_system(
 def start_value_problem(v: VariableInfo, value) -> str | None:
     """Why ``value`` cannot be given to the variable ``v`` (its FMI type, its min/max), or None."""
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    if v.type == "Real":
+    if v.type in REALS:
         if not number:
             return f"{value!r} is not a Real"
         if not math.isfinite(value):
             return f"{value!r} is non-finite (a Real start value must be finite)"
-    elif v.type in ("Integer", "Enumeration"):
+    elif v.type in INTEGER_RANGES:
+        lo, hi = INTEGER_RANGES[v.type]
         if not (number and isinstance(value, int)):
-            return f"{value!r} is not integral: an {v.type} start value is a whole number (32-bit)"
-        if not FMI_INTEGER[0] <= value <= FMI_INTEGER[1]:
-            return f"{value!r} does not fit a 32-bit {v.type} [{FMI_INTEGER[0]}, {FMI_INTEGER[1]}]"
+            return f"{value!r} is not integral: an {v.type} start value is a whole number"
+        if not lo <= value <= hi:
+            return f"{value!r} does not fit an {v.type} [{lo}, {hi}]"
     elif v.type == "Boolean" and not isinstance(value, bool):
         return f"{value!r} is not a Boolean"
     elif v.type == "String" and not isinstance(value, str):
         return f"{value!r} is not a String"
-    if v.type != "Boolean" and v.type != "String":
-        if v.min is not None and value < v.min or v.max is not None and value > v.max:
-            lo = "-inf" if v.min is None else f"{v.min:.6g}"
-            hi = "inf" if v.max is None else f"{v.max:.6g}"
-            return f"{value!r} is outside the declared range [{lo}, {hi}]"
+    if number and (v.min is not None and value < v.min or v.max is not None and value > v.max):
+        lo = "-inf" if v.min is None else f"{v.min:.6g}"
+        hi = "inf" if v.max is None else f"{v.max:.6g}"
+        return f"{value!r} is outside the declared range [{lo}, {hi}]"
     return None
 
 

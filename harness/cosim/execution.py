@@ -29,8 +29,7 @@ Coupling semantics (proved by tests/test_master.py with mock slaves):
   keeps the rows computed until then and names the unit, the function, the status,
   the time and the unit's last log message.
 * Ctrl-C (under :func:`harness.interrupts.deferred`) is taken between steps, never inside
-  a unit: the run stops with :class:`harness.interrupts.Interrupted` carrying the rows
-  computed until then.
+  a unit: the run stops and returns the rows computed until then, marked ``interrupted``.
 """
 from __future__ import annotations
 
@@ -54,7 +53,8 @@ class _Transfer:
 
     def __init__(self, src: Port, dst: Port, pairs: list[tuple[int, int]]):
         self.src, self.dst, self.pairs = src, dst, pairs
-        if pairs == [(i, i) for i in range(len(pairs))] and len(src.values) == len(pairs):
+        if (pairs == [(i, i) for i in range(len(pairs))] and len(src.values) == len(pairs)
+                and type(src.values) is type(dst.values)):  # (an FMI 2.0 and an FMI 3.0 Boolean are not)
             dst.values = src.values  # same order: one shared buffer, no copy per step
             self.pairs = []
 
@@ -76,15 +76,18 @@ class _Transfer:
 
 
 def _transfers(slaves: dict[str, Slave], order) -> list[_Transfer]:
-    """One transfer per run of consecutive connections with the same source and target unit."""
-    groups: list[tuple[str, str, list]] = []
+    """One transfer per run of consecutive connections with the same source and target unit
+    and types (a port holds one type)."""
+    groups: list[tuple[tuple, list]] = []
     for c in order:
-        if groups and groups[-1][0] == c.source and groups[-1][1] == c.target:
-            groups[-1][2].append(c)
+        key = (c.source, c.target, slaves[c.source].variables[c.source_variable].type,
+               slaves[c.target].variables[c.target_variable].type)
+        if groups and groups[-1][0] == key:
+            groups[-1][1].append(c)
         else:
-            groups.append((c.source, c.target, [c]))
+            groups.append((key, [c]))
     out = []
-    for src, dst, conns in groups:
+    for (src, dst, _, _), conns in groups:
         s_names = list(dict.fromkeys(c.source_variable for c in conns))
         pairs = [(s_names.index(c.source_variable), j) for j, c in enumerate(conns)]
         out.append(_Transfer(slaves[src].port(s_names), slaves[dst].port([c.target_variable for c in conns]), pairs))
@@ -98,14 +101,15 @@ class Master:
     order: connections in dependency order (harness.cosim.checks.plan_system).
     record: "instance.variable" names of the variables to record (numbers: Real, Integer,
         Boolean, Enumeration).
-    algorithm: a name of :data:`ALGORITHMS`; record_every: steps between recorded rows.
+    algorithm: a name of :data:`ALGORITHMS`; record_every: steps between recorded rows;
+    on_step(k, values): sees the recorded variables at every step (Recorder).
     """
 
     def __init__(self, system: System, slaves: dict[str, Slave], order, record: list[str],
-                 algorithm: str = "gauss-seidel", record_every: int = 1):
+                 algorithm: str = "gauss-seidel", record_every: int = 1, on_step=None):
         self._algorithm = _algorithm(algorithm)
         self.system, self.slaves, self.algorithm = system, slaves, algorithm
-        self.recorder = Recorder(slaves, list(record), system.experiment.n_steps, record_every)
+        self.recorder = Recorder(slaves, list(record), system.experiment.n_steps, record_every, on_step)
         self.loop_seconds: float | None = None  # wall time of the stepping loop, after a run
         self._order = list(order)
 
@@ -173,8 +177,7 @@ class Master:
             for s in self.slaves.values():
                 s.free()
         if interrupted:
-            at = f"interrupted at t = {t_now:.6g} s"
-            raise interrupts.Interrupted(at, result=rec.result(t0, h, "harness", at))
+            return rec.result(t0, h, "harness", f"interrupted at t = {t_now:.6g} s", interrupted=True)
         return rec.result(t0, h, "harness", error)
 
 

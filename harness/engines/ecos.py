@@ -56,12 +56,13 @@ import numpy as np
 from ..errors import EngineError, EngineUnavailable
 from ..results import Result
 from ..ssp import parameter_set_names
+from . import capabilities
 from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
 ENGINE = NAME = "ecos"
-RECORDS = ("Real", "Integer", "Boolean")  # the variable types it can record
+RECORDS = capabilities(NAME).record_types  # the variable types it can record
 
 
 def _pip_tbb() -> Path | None:
@@ -118,7 +119,7 @@ def run_ssp(
     Returns a Result (time from t = start, one row per communication point, engine
     "ecos", units from the FMUs). Raises SspError for unknown or unsupported
     variables and EngineError for anything Ecos reports; on a failure during the run
-    the EngineError carries the partial Result (``.result``, with ``error`` set).
+    the Result holds the rows until then, ``error`` set.
 
     in_process: run in this process instead of a child process (see
         :mod:`harness.engines.foreign` for why the child is the default).
@@ -155,7 +156,6 @@ def run_ssp(
         {column: data[:, j].copy() for j, (column, _, _) in enumerate(readers)},
         {column: unit_of(v) for column, _, _, v in table},
         error,
-        f"step from t={float(times[-1])!r}" if times else "the start",
     )
 
 
