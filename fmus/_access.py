@@ -21,13 +21,15 @@ refusal raises :class:`CallRefused` instead: fmi2Fatal, as before.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import math
 import os
+import re
 import sys
 from typing import Any, Callable
 
-__all__ = ["CallRefused", "ValueAccess", "input_names", "report_refusal", "report_refusal_to_all", "shim_reporter",
-           "value_tables"]
+__all__ = ["CallRefused", "ValueAccess", "description_problem", "input_names", "report_refusal",
+           "report_refusal_to_all", "shim_reporter", "value_tables"]
 
 _OUTPUT, _STATE, _PARAMETER, _INPUT = "output", "state", "parameter", "input"
 _COERCE: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
@@ -57,6 +59,36 @@ def shim_reporter(resources: str | None, model_identifier: str):
                 report.argtypes, report.restype = [ctypes.c_char_p], None
         _REPORTERS[path] = report
     return _REPORTERS[path]
+
+
+GUID_PLACEHOLDER = "00000000-0000-0000-0000-000000000000"  # the GUID while the build hashes the content
+_GUID = re.compile(rb'guid="[^"]*"')
+
+
+def description_digest(xml: bytes) -> str:
+    """sha256 of a modelDescription.xml with its GUID replaced by the placeholder."""
+    return hashlib.sha256(_GUID.sub(f'guid="{GUID_PLACEHOLDER}"'.encode(), xml, count=1)).hexdigest()
+
+
+def description_problem(resources: str | None, model_identifier: str) -> str | None:
+    """Why the modelDescription.xml beside ``resources`` is not the one the unit was built
+    with (its digest, recorded by the build in the shim's marker), or None (also when
+    either file is absent: nothing to compare)."""
+    if not resources:
+        return None
+    root = os.path.dirname(os.path.abspath(resources))
+    marker = os.path.join(root, "binaries", "linux64", "pmarm_shim.txt")
+    try:
+        with open(marker, encoding="utf-8") as f:
+            recorded = next((line.split("=", 1)[1].strip() for line in f if line.startswith("description_sha256=")), None)
+        with open(os.path.join(root, "modelDescription.xml"), "rb") as f:
+            xml = f.read()
+    except OSError:
+        return None
+    if recorded is None or description_digest(xml) == recorded:
+        return None
+    return (f"{model_identifier}: the modelDescription.xml in {root} is not the one this unit was built with "
+            "(changed after the build: its variables and value references cannot be trusted); refused")
 
 
 def report_refusal(reporter, message: str | None) -> None:
@@ -100,7 +132,8 @@ class ValueAccess:
     The host class provides ``params``, ``inputs``, ``_outputs`` (the cache, None when
     stale), ``_current_outputs()`` and ``_current_state_outputs()`` (the outputs without
     direct feedthrough, kept when an input is set), ``_invalidate()``,
-    ``_set_parameter_value(name, type, value)`` and ``_refuse(message)``.
+    ``_set_parameter_value(name, type, value)``, ``_parameter_problem(name, type, value)`` (why
+    a value cannot be that parameter, or None) and ``_refuse(message)``.
     """
 
     _tables: dict[str, dict[int, tuple[str, str]]]
@@ -181,6 +214,10 @@ class ValueAccess:
             entries.append(entry)
         if len(values) != len(entries):
             return self._refuse(f"set{fmi_type}: {len(entries)} value references but {len(values)} values")
+        for (source, name), value in zip(entries, values):
+            problem = self._parameter_problem(name, fmi_type, value) if source is _PARAMETER else None
+            if problem:
+                return self._refuse(f"set{fmi_type}: {problem}; refused, nothing was set")
         for (source, name), value in zip(entries, values):
             if source is _INPUT:
                 self.inputs[name] = float(value)

@@ -18,20 +18,23 @@ with fmpy):
   (only when the instance was created with loggingOn); the message is a printf format
   for the host, hence '%' is doubled here.
 
-So the adapters never raise in ``do_step``, getters or setters: a failed step logs an
-error naming the cause and the time and returns False (nothing is committed, the unit
-stays at the step's start time, where a smaller step may succeed); a failed output
+So the adapters never raise: a failed step logs an error naming the cause and the time
+and returns False (fmi2Discard; nothing is committed, the unit stays at the step's start
+time, from where a master that saved a state may redo it smaller); a failed output
 evaluation logs an error and reads as NaN (and the next ``do_step`` fails). A call the
 unit refuses (an unknown value reference, a variable of another type, setting an output
-or a fixed parameter, a state that is not the unit's) logs why and answers fmi2Error
-through the native shim, the instance staying usable (fmus/_access.py). Values are read
-and written through value-reference tables over the output cache (fmus._access), the
-same values pythonfmu's generic accessors give. Only ``exit_initialization_mode`` raises
-(pmarm_models.ParameterError / WorkspaceError with the parameter, or the time and the
-point): pythonfmu reports that as fmi2Fatal, and the native shim in every built FMU
-(fmus/native/pmarm_shim.c) turns this one-instance failure into the standard fmi2Error,
-keeping the broken instance safe to free. The unit's entry module inside the FMU is one
-statement (:func:`pythonfmu_entry`), so that an instance leaves nothing behind.
+or a fixed parameter, a parameter value outside its type or range, a doStep whose
+communication point is not the end of the previous step or that would take too much
+work, a state that is not the unit's, a modelDescription.xml that is not the one it was
+built with) logs why and answers fmi2Error through the native shim, the instance staying
+as it was (fmus/_access.py); a failed ``exit_initialization_mode`` (ParameterError,
+WorkspaceError at the start time) logs the error and answers fmi2Error the same way,
+which puts the instance into the error state. The shim (fmus/native/pmarm_states.c)
+owns the FMI 2.0 calling sequence in front of all of this. Values are read and written
+through value-reference tables over the output cache (fmus._access), the same values
+pythonfmu's generic accessors give. The unit's entry module inside the FMU is one
+statement (:func:`pythonfmu_entry`, through :func:`fmus.unit_entry`), so that an
+instance leaves nothing behind.
 """
 from __future__ import annotations
 
@@ -51,6 +54,7 @@ from pmarm_models.reference import Experiment
 from ._access import (
     CallRefused,
     ValueAccess,
+    description_problem,
     input_names,
     report_refusal,
     report_refusal_to_all,
@@ -58,7 +62,7 @@ from ._access import (
     value_tables,
 )
 from .interface import Interface, Variable
-from .parameters import Value
+from .parameters import Parameter, Value, check_value
 
 __all__ = ["PmarmSlave", "STATE_FORMAT", "pythonfmu_entry"]
 
@@ -129,6 +133,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
     """
 
     interface: ClassVar[Interface]
+    parameter_table: ClassVar[dict[str, Parameter]]  # the unit's parameters (fmus.parameters)
     author = "pmarm"
     license = "MIT"
     version = PMARM_VERSION
@@ -150,9 +155,6 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         self.config: Any = None  # model objects built from self.params
         self._outputs: dict[str, Value] | _Failed | None = None  # cache of _evaluate()
         self._state_out: dict[str, Value] | _Failed | None = None  # cache of _evaluate_state()
-        self._warned_time = False
-        self._discarded = False  # the last doStep failed (fmi2Discard): the master must repeat it
-        self._abandoned: str | None = None  # why the outputs are undefined (NaN) from now on
         for v in self.interface.variables:
             self.register_variable(self._fmi_variable(v))
         cls = type(self)
@@ -164,6 +166,9 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
             cls._tables = value_tables(self.interface.variables, frozenset(state))
             cls._input_names = input_names(cls._tables)
         self._reporter = shim_reporter(self.resources, self.modelName)
+        problem = description_problem(self.resources, self.modelName)
+        if problem:  # fmi2Instantiate answers NULL (the shim frees the instance)
+            report_refusal(self._reporter, problem)
 
     # -- registration ------------------------------------------------------------------------
     def _fmi_variable(self, v: Variable):
@@ -185,12 +190,23 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
     def _set_parameter(self, name: str, fmi_type: str, value: Any) -> None:
         if self.initialized:
             return self._refuse(f"parameter {name} is fixed: it can only be set before exitInitializationMode")
+        problem = self._parameter_problem(name, fmi_type, value)
+        if problem:
+            return self._refuse(f"set{fmi_type}: {problem}; refused, {name} stays {self.params[name]!r}")
         self._set_parameter_value(name, fmi_type, value)
         self._invalidate()
 
     def _set_parameter_value(self, name: str, fmi_type: str, value: Any) -> None:
         self.params[name] = _COERCE[fmi_type](value)
         self.config = None
+
+    def _parameter_problem(self, name: str, fmi_type: str, value: Any) -> str | None:
+        """Why ``value`` cannot be the parameter ``name`` (type, range, choices), or None."""
+        try:
+            check_value(self.parameter_table[name], _COERCE[fmi_type](value))
+        except (ModelError, ValueError, TypeError) as exc:
+            return str(exc)
+        return None
 
     def _set_input(self, name: str, value: float) -> None:
         self.inputs[name] = float(value)
@@ -201,10 +217,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         return out[name] if out else _NAN_OF[fmi_type]
 
     def _current_outputs(self) -> dict[str, Value]:
-        """The output cache, computed if stale; {} when the evaluation failed or the unit
-        was abandoned (read as NaN)."""
-        if self._abandoned:
-            return {}
+        """The output cache, computed if stale; {} when the evaluation failed (read as NaN)."""
         out = self._outputs
         if out is None:
             out = self._outputs = self._evaluate_safely()
@@ -212,9 +225,7 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
 
     def _current_state_outputs(self) -> dict[str, Value]:
         """The outputs without direct feedthrough (``_evaluate_state``), kept when an input
-        is set; {} when the evaluation failed or the unit was abandoned."""
-        if self._abandoned:
-            return {}
+        is set; {} when the evaluation failed."""
         out = self._state_out
         if out is None:
             out = self._state_out = self._evaluate_safely(self._evaluate_state)
@@ -268,42 +279,40 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
             self.config = self._configure(self.params)
             self._reset_unit()
         except _MODEL_FAILURES as exc:
+            self.config = None
             self._error(f"initialization at t = {self.time:.6g} s failed: {exc}")
-            raise
+            report_refusal(self._reporter, None)  # fmi2Error; the shim puts the instance in the error state
+            return
         self.initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if not self.initialized:
-            self._error("doStep before exitInitializationMode")
-            return False
-        if not (step_size > 0 and math.isfinite(step_size) and math.isfinite(current_time)):
-            self._error(f"doStep from t = {current_time!r} s with step {step_size!r} s: expected a finite "
-                        "time and a positive finite step")
-            return False
-        if self._abandoned:
-            self._refuse(f"doStep from t = {current_time:.9g} s refused: {self._abandoned}")  # fmi2Error
-            return True
-        if abs(current_time - self.time) > 1e-9 * max(1.0, abs(current_time)):
-            if self._discarded:  # the master went on past a discarded step: what follows has no meaning
-                self._abandoned = (f"the step from t = {self.time:.9g} s was discarded and the master went on from "
-                                   f"t = {current_time:.9g} s instead of repeating it (FMI 2.0: repeat it with a "
-                                   "smaller step, restore a state, or stop); the outputs are undefined (NaN)")
-                self._refuse(f"doStep from t = {current_time:.9g} s refused: {self._abandoned}")  # fmi2Error
-                return True
-            if not self._warned_time:
-                self._warning(f"doStep from t = {current_time:.9g} s but the unit is at t = {self.time:.9g} s "
-                              "(FMI: currentCommunicationPoint must be the end of the previous step)")
-                self._warned_time = True
+        problem = self._step_problem(current_time, step_size)
+        if problem:
+            self._refuse(f"doStep from t = {current_time!r} s with step {step_size!r} s refused: {problem}")
+            return True  # fmi2Error through the shim; nothing changed
         try:
             self._step(current_time, step_size)
         except _MODEL_FAILURES as exc:
-            self._discarded = True
             self._error(f"doStep from t = {current_time:.6g} s to {current_time + step_size:.6g} s failed: {exc}")
             return False
-        self._discarded = False
         self.time = current_time + step_size
         self._invalidate()
         return True
+
+    def _step_problem(self, t: float, h: float) -> str | None:
+        """Why doStep(t, h) is refused (an illegal call, not a failed step), or None."""
+        if not self.initialized:
+            return "the unit is not initialized (fmi2ExitInitializationMode)"
+        if not (h > 0 and math.isfinite(h) and math.isfinite(t)):
+            return "expected a finite time and a positive finite step"
+        if abs(t - self.time) > 1e-9 * max(1.0, abs(t)):
+            return (f"the unit is at t = {self.time:.9g} s; FMI 2.0: currentCommunicationPoint must be the "
+                    "end of the previous step (or the start time), communication points neither go back nor skip")
+        return self._step_limit(h)
+
+    def _step_limit(self, h: float) -> str | None:
+        """Why the unit cannot take a step of h seconds (e.g. too much work), or None."""
+        return None
 
     # -- FMU state (pythonfmu calls these for fmi2Get/Set/SerializeFMUstate) ------------------
     def _get_fmu_state(self) -> dict[str, Any]:
@@ -341,7 +350,6 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         self.time = float(state["time"])
         self.initialized = bool(state["initialized"])
         self._restore_unit_state(state["unit"])
-        self._discarded, self._abandoned = False, None  # the master went back to a state it trusts
         self._invalidate()
 
     @classmethod

@@ -178,7 +178,8 @@ def _reproducible(fmu: Path, unit: Path) -> None:
     import re
     from xml.sax.saxutils import quoteattr
 
-    from fmus.bundle import GUID_PLACEHOLDER, content_guid, write_fmu
+    from fmus.bundle import GUID_PLACEHOLDER, content_guid, with_guid, write_fmu
+    from fmus.native.shim import MARKER_NAME, PLATFORM_DIR
 
     with zipfile.ZipFile(fmu) as z:
         infos = [i for i in z.infolist() if not i.is_dir()]
@@ -196,8 +197,10 @@ def _reproducible(fmu: Path, unit: Path) -> None:
             root = re.sub(rf'\s{attr}="[^"]*"', lambda _: f" {attr}={quoteattr(value.group(1))}", root)
     xml = xml[:head.start()] + root + xml[head.end():]
     entries["modelDescription.xml"] = xml.encode("utf-8")
-    guid = content_guid(entries)
-    entries["modelDescription.xml"] = xml.replace(f'guid="{GUID_PLACEHOLDER}"', f'guid="{guid}"', 1).encode("utf-8")
+    marker = f"{PLATFORM_DIR}/{MARKER_NAME}"  # the calling-sequence guard checks this GUID too
+    if marker in entries:
+        entries[marker] = re.sub(rb"(?m)^guid=.*$", f"guid={GUID_PLACEHOLDER}".encode(), entries[marker])
+    entries = with_guid(entries, content_guid(entries), marker if marker in entries else None)
     write_fmu(fmu, entries, executables)
 
 
@@ -233,6 +236,7 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         for inst, name in _FILES.items():
             shutil.copyfile(units[inst], work / name)
         _assemble(desc, work, loop)
+        _guard_calling_sequence(work / FMU_NAME)
         _reproducible(work / FMU_NAME, units["plant"])
         dest = out_dir / FMU_NAME
         os.replace(work / FMU_NAME, dest)
@@ -247,3 +251,16 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         shutil.rmtree(work, ignore_errors=True)
     return ClosedLoopFmu(dest, dest.stat().st_size, "sequential" if sequential else COUPLING,
                          loop.experiment.step, tuple(collect.messages))
+
+
+def _guard_calling_sequence(fmu: Path) -> None:
+    """The toolbox's container answers some calls the FMI 2.0 calling sequence forbids
+    (getters before initialization, setters after fmi2Terminate, any GUID): the units'
+    native shim goes in front of its linux64 library as the guard of the sequence
+    (fmus.native.shim.install_guard); the container's resources hold container.txt."""
+    from fmus.native.shim import ShimBuildError, install_guard
+
+    try:
+        install_guard(fmu, "container.txt")
+    except ShimBuildError as exc:
+        raise FmuError(f"the calling-sequence guard of {FMU_NAME}: {exc}") from None

@@ -4,18 +4,26 @@
 cannot exchange (:func:`check_supported`: FMI 3.0 arrays, clocks, Binary), unknown
 instances or variables, a source that is not an output, a target that is not an input,
 type mismatches, an input fed twice, unconnected inputs, start values for unknown or
-non-settable variables, and algebraic loops (a cycle through direct-feedthrough
+non-settable variables or that do not fit the variable (its FMI type: a finite Real, a
+32-bit Integer, a Boolean, a String; its declared min and max), and algebraic loops (a cycle through direct-feedthrough
 dependencies). It returns the connections in dependency order (harness.cosim.execution).
 """
 from __future__ import annotations
 
+import math
 from graphlib import CycleError, TopologicalSorter
 
 from ..errors import SystemCheckError
 from .slave import VariableInfo, exchange_type
 from .system import Connection, System
 
-__all__ = ["SystemCheckError", "plan_system", "check_supported"]
+__all__ = ["SystemCheckError", "plan_system", "check_supported", "start_value_problem"]
+
+# the integer ranges of the FMI types (fmi2Integer, an Enumeration and fmi3Int32 are 32-bit)
+INTEGER_RANGES = {"Integer": (-2**31, 2**31 - 1), "Enumeration": (-2**31, 2**31 - 1),
+                  **{f"Int{n}": (-2**(n - 1), 2**(n - 1) - 1) for n in (8, 16, 32, 64)},
+                  **{f"UInt{n}": (0, 2**n - 1) for n in (8, 16, 32, 64)}}
+REALS = ("Real", "Float32", "Float64")
 
 
 def _unsupported(v: VariableInfo) -> str | None:
@@ -91,6 +99,9 @@ def plan_system(
                 raise SystemCheckError(
                     f"start value for {comp.name}.{name}: a {v.variability} {v.causality} cannot be set"
                 )
+            problem = start_value_problem(v, comp.start_values[name])
+            if problem:
+                raise SystemCheckError(f"start value for {comp.name}.{name}: {problem}")
 
     # variable graph: a connection into A.u must precede any connection out of A.y
     # when y depends directly on u
@@ -111,6 +122,31 @@ def plan_system(
         ) from None
     # keep connections of one (source, target) pair adjacent where the order allows
     return _group(order, graph)
+
+
+def start_value_problem(v: VariableInfo, value) -> str | None:
+    """Why ``value`` cannot be given to the variable ``v`` (its FMI type, its min/max), or None."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if v.type in REALS:
+        if not number:
+            return f"{value!r} is not a Real"
+        if not math.isfinite(value):
+            return f"{value!r} is non-finite (a Real start value must be finite)"
+    elif v.type in INTEGER_RANGES:
+        lo, hi = INTEGER_RANGES[v.type]
+        if not (number and isinstance(value, int)):
+            return f"{value!r} is not integral: an {v.type} start value is a whole number"
+        if not lo <= value <= hi:
+            return f"{value!r} does not fit an {v.type} [{lo}, {hi}]"
+    elif v.type == "Boolean" and not isinstance(value, bool):
+        return f"{value!r} is not a Boolean"
+    elif v.type == "String" and not isinstance(value, str):
+        return f"{value!r} is not a String"
+    if number and (v.min is not None and value < v.min or v.max is not None and value > v.max):
+        lo = "-inf" if v.min is None else f"{v.min:.6g}"
+        hi = "inf" if v.max is None else f"{v.max:.6g}"
+        return f"{value!r} is outside the declared range [{lo}, {hi}]"
+    return None
 
 
 def _group(order: list[Connection], graph: dict[Connection, set[Connection]]) -> list[Connection]:

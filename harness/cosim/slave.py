@@ -35,6 +35,8 @@ class VariableInfo:
     depends_on: tuple[str, ...] = ()  # inputs this output depends on directly
     dimensions: int = 0  # FMI 3.0 arrays: the number of dimensions (0: a scalar)
     clocked: bool = False  # FMI 3.0: the variable is clocked (has clocks)
+    min: float | None = None  # the declared range (modelDescription.xml), None when not given
+    max: float | None = None
 
 
 def unit_of(variable) -> str:
@@ -62,9 +64,21 @@ def variable_infos(model_description) -> dict[str, VariableInfo]:
             depends_on=deps.get(v.name, ()),
             dimensions=len(getattr(v, "dimensions", None) or ()),
             clocked=bool(getattr(v, "clocks", None)),
+            min=_number(getattr(v, "min", None)),
+            max=_number(getattr(v, "max", None)),
         )
         for v in model_description.modelVariables
     }
+
+
+def _number(text) -> float | None:
+    """A declared min or max (fmpy keeps the attribute's text) as a number; None when absent."""
+    if text is None or text == "":
+        return None
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return None
 
 
 class Port(Protocol):
