@@ -382,3 +382,32 @@ def test_build_without_the_toolbox_says_what_to_install(monkeypatch, tmp_path):
     assert r.exit_code == 2
     assert "pip install 'pmarm[container]'" in r.output
     assert not (tmp_path / "out").exists()
+
+
+def test_two_builds_of_the_closed_loop_are_byte_identical_and_keep_a_content_guid(closed_loop_fmu, loop, tmp_path):
+    """No date, no random GUID: the same loop gives the same bytes; the GUID is the content's
+    (the calling-sequence guard's marker holds the same one), and a changed loop changes it."""
+    import re
+
+    from fmus.bundle import GUID_PLACEHOLDER, content_guid
+    from fmus.native.shim import MARKER_NAME, PLATFORM_DIR
+
+    again = build_closed_loop(loop, tmp_path / "again").path
+    assert again.read_bytes() == closed_loop_fmu.read_bytes()
+    with zipfile.ZipFile(again) as z:
+        entries = {n: z.read(n) for n in z.namelist() if not n.endswith("/")}
+    xml = entries["modelDescription.xml"].decode()
+    assert "generationDateAndTime" not in xml
+    guid = re.search(r'\sguid="([^"]+)"', xml).group(1)
+    marker = f"{PLATFORM_DIR}/{MARKER_NAME}"
+    assert f"guid={guid}\n".encode() in entries[marker]
+    entries["modelDescription.xml"] = xml.replace(f'guid="{guid}"', f'guid="{GUID_PLACEHOLDER}"').encode()
+    entries[marker] = entries[marker].replace(f"guid={guid}".encode(), f"guid={GUID_PLACEHOLDER}".encode())
+    assert content_guid(entries) == guid
+    import dataclasses
+
+    heavier = dataclasses.replace(loop, plant=dataclasses.replace(
+        loop.plant, arm=dataclasses.replace(loop.plant.arm, m1=loop.plant.arm.m1 + 1.0)))
+    other = build_closed_loop(heavier, tmp_path / "other").path
+    with zipfile.ZipFile(other) as z:
+        assert re.search(r'\sguid="([^"]+)"', z.read("modelDescription.xml").decode()).group(1) != guid
