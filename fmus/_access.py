@@ -41,11 +41,12 @@ class CallRefused(ValueError):
     """A refused FMI call in an FMU without the native shim (pythonfmu: fmi2Fatal)."""
 
 
-def shim_reporter(resources: str | None, model_identifier: str):
-    """The shim's ``pmarm_shim_call_failed`` of the FMU unpacked around ``resources``, or None."""
+def shim_reporter(resources: str | None, model_identifier: str, platform: str = "linux64"):
+    """The shim's ``pmarm_shim_call_failed`` of the FMU unpacked around ``resources``, or None
+    (``platform``: the binaries folder, "x86_64-linux" for an FMI 3.0 unit)."""
     if not resources or not sys.platform.startswith("linux"):
         return None
-    path = os.path.join(os.path.dirname(os.path.abspath(resources)), "binaries", "linux64", model_identifier + ".so")
+    path = os.path.join(os.path.dirname(os.path.abspath(resources)), "binaries", platform, model_identifier + ".so")
     if path not in _REPORTERS:
         report = None
         if os.path.isfile(path):

@@ -46,7 +46,7 @@ from lxml import etree
 from pmarm_models.errors import ModelError
 from pmarm_models.reference import Experiment
 
-from . import bundle, parameters
+from . import build3, bundle, parameters
 from .bundle import BuildError
 from .cache_key import BINARIES, MODELS, build_key, fmu_binding_ok  # noqa: F401 (the build's API)
 from .path_csv import read_path_csv
@@ -73,8 +73,13 @@ CO_SIMULATION = {  # capability flags, in the order of the FMI 2.0 schema
 }
 
 
-def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None = None) -> dict[str, Path]:
+def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None = None,
+               fmi: int = 2) -> dict[str, Path]:
     """Build the three FMUs into ``out_dir``; returns {model name: path of the .fmu}.
+
+    fmi: 2 (the FMI 2.0 editions) or 3 (the FMI 3.0 ones, :mod:`fmus.build3`), from the same
+        sources; a folder holds one edition (the FMI 3.0 ones go to ``build3.FMI3_SUBDIR``
+        beside the FMI 2.0 ones in the CLI and the cache).
 
     native_shim: put ``fmus.native``'s shim in front of pythonfmu's linux64 library
         (non-Python hosts); BuildError when it cannot be built (no C compiler, no
@@ -82,6 +87,8 @@ def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None
     path_csv: a ``t,x,y`` CSV copied into TrajectorySource's resources as
         :data:`fmus.parameters.SAMPLED_PATH_FILE` (``path = "sampled"`` reads it).
     """
+    if fmi not in (2, 3):
+        raise BuildError(f"fmi: {fmi!r}: the units come in FMI 2 and FMI 3 editions")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     csv = None
@@ -91,15 +98,15 @@ def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None
         except ModelError as exc:
             raise BuildError(f"path_csv: {exc}") from None
         csv = Path(path_csv).read_bytes()
-    files = bundle.source_files(tuple(MODELS.values()))
+    files = bundle.source_files(tuple(MODELS.values()) + (build3.RUNTIME3 if fmi == 3 else ()))
     digest = bundle.sources_digest(files)
-    shim = _shim_parts() if native_shim else None
+    shim = _shim_parts(fmi) if native_shim else None
     work = Path(tempfile.mkdtemp(prefix=".pmarm-build-", dir=out_dir))
     try:
         built = {}
         for model, script in MODELS.items():
             extra = {f"resources/{parameters.SAMPLED_PATH_FILE}": csv} if model == "TrajectorySource" and csv else {}
-            built[model] = _build_one(model, script, files, digest, extra, shim, work)
+            built[model] = _build_one(model, script, files, digest, extra, shim, work, fmi)
         result = {}
         for model, fmu in built.items():
             dest = out_dir / f"{model}.fmu"
@@ -110,7 +117,7 @@ def build_fmus(out_dir: Path, *, native_shim: bool = True, path_csv: Path | None
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _shim_parts() -> tuple[bytes, str]:
+def _shim_parts(fmi: int = 2) -> tuple[bytes, str]:
     """(the compiled shim, the marker text recording this interpreter's libpython)."""
     try:
         from .native import shim
@@ -118,7 +125,7 @@ def _shim_parts() -> tuple[bytes, str]:
         raise BuildError(f"native_shim requested but fmus.native.shim cannot be imported: {exc}") from None
     with tempfile.TemporaryDirectory(prefix="pmarm-shim-") as tmp:
         try:
-            so = shim.build_shim(Path(tmp) / "shim.so").read_bytes()
+            so = shim.build_shim(Path(tmp) / "shim.so", fmi=fmi).read_bytes()
             marker = shim.marker_text(shim.python_config(sys.executable))
         except shim.ShimBuildError as exc:
             raise BuildError(f"native shim: {exc}") from None
@@ -126,16 +133,32 @@ def _shim_parts() -> tuple[bytes, str]:
 
 
 def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, extra: dict[str, bytes],
-               shim: tuple[bytes, str] | None, work: Path) -> Path:
-    """One .fmu in ``work``: bundle, modelDescription.xml, binaries, content GUID."""
-    entries = {**bundle.bundle_entries(files, digest, script, model), **extra}
+               shim: tuple[bytes, str] | None, work: Path, fmi: int = 2) -> Path:
+    """One .fmu in ``work``: bundle, modelDescription.xml, binaries, content GUID (FMI 3.0:
+    instantiation token)."""
+    entry = bundle.ENTRY_SOURCE if fmi == 2 else build3.ENTRY_SOURCE3
+    entries = {**bundle.bundle_entries(files, digest, script, model, entry), **extra}
     pythonfmu_xml = _pythonfmu_description(entries, digest, script, model, work / model)
-    xml = model_description(pythonfmu_xml, INTERFACES[model], guid=bundle.GUID_PLACEHOLDER)
-    model_id = etree.fromstring(xml).find("CoSimulation").get("modelIdentifier")
-    entries.update(_binaries(model_id, shim))
+    if fmi == 2:
+        xml = model_description(pythonfmu_xml, INTERFACES[model], guid=bundle.GUID_PLACEHOLDER)
+        model_id = etree.fromstring(xml).find("CoSimulation").get("modelIdentifier")
+        entries.update(_binaries(model_id, shim))
+        attr, placeholder = "guid", bundle.GUID_PLACEHOLDER
+    else:
+        src = etree.fromstring(pythonfmu_xml, etree.XMLParser(remove_blank_text=True))
+        _check_variables(src, INTERFACES[model])  # the bundled edition registers the interface's variables
+        slave = entries[f"resources/{bundle.slave_module_name(digest, script)}.py"].decode()
+        if build3.entry_class(slave) != model:
+            raise BuildError(f"{model}: pythonfmu3 would find class {build3.entry_class(slave)!r} in its entry module")
+        model_id = src.find("CoSimulation").get("modelIdentifier")
+        xml = build3.model_description(INTERFACES[model], model_id, author=src.get("author"),
+                                       version=src.get("version"), license=src.get("license"))
+        entries.update(build3.binaries(model_id, shim))
+        attr, placeholder = "instantiationToken", build3.TOKEN_PLACEHOLDER
     entries["modelDescription.xml"] = xml
     guid = bundle.content_guid(entries)
-    entries["modelDescription.xml"] = xml.replace(f'guid="{bundle.GUID_PLACEHOLDER}"'.encode(), f'guid="{guid}"'.encode(), 1)
+    value = guid if fmi == 2 else "{" + guid + "}"
+    entries["modelDescription.xml"] = xml.replace(f'{attr}="{placeholder}"'.encode(), f'{attr}="{value}"'.encode(), 1)
     libraries = frozenset(n for n in entries if n.startswith("binaries/") and n.endswith((".so", ".dll")))
     return bundle.write_fmu(work / f"{model}.fmu", entries, executables=libraries)
 
@@ -241,13 +264,7 @@ def model_description(pythonfmu_xml: bytes, iface: Interface, guid: str | None =
     its generationDateAndTime is dropped, so that a build is reproducible)."""
     src = etree.fromstring(pythonfmu_xml, etree.XMLParser(remove_blank_text=True))
     model = iface.model_name
-    svs = src.find("ModelVariables").findall("ScalarVariable")
-    if len(svs) != len(iface.variables):
-        raise BuildError(f"{model}: pythonfmu wrote {len(svs)} variables, the interface has {len(iface.variables)}")
-    for i, (sv, v) in enumerate(zip(svs, iface.variables)):
-        _check_against_pythonfmu(sv, v, model)
-        if int(sv.get("valueReference")) != i:
-            raise BuildError(f"{model}: variable {v.name} has value reference {sv.get('valueReference')}, expected {i}")
+    _check_variables(src, iface)
 
     root = etree.Element("fmiModelDescription")
     for attr in ("fmiVersion", "modelName"):
@@ -308,6 +325,18 @@ def model_description(pythonfmu_xml: bytes, iface: Interface, guid: str | None =
             if deps is not None:  # absent: depends on every known
                 unknown.set("dependencies", " ".join(str(index[d]) for d in deps))
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _check_variables(src: etree._Element, iface: Interface) -> None:
+    """pythonfmu's modelDescription ``src`` has the variables of ``iface``, value reference = position."""
+    model = iface.model_name
+    svs = src.find("ModelVariables").findall("ScalarVariable")
+    if len(svs) != len(iface.variables):
+        raise BuildError(f"{model}: pythonfmu wrote {len(svs)} variables, the interface has {len(iface.variables)}")
+    for i, (sv, v) in enumerate(zip(svs, iface.variables)):
+        _check_against_pythonfmu(sv, v, model)
+        if int(sv.get("valueReference")) != i:
+            raise BuildError(f"{model}: variable {v.name} has value reference {sv.get('valueReference')}, expected {i}")
 
 
 def _unit_and_type_definitions(root, iface: Interface) -> None:

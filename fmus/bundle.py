@@ -172,18 +172,21 @@ __import__("{fmus}._slave", fromlist=["pythonfmu_entry"]).pythonfmu_entry(global
 '''
 
 
-def bundle_entries(files: dict[str, bytes], digest: str, adapter: str, model: str) -> dict[str, bytes]:
+def bundle_entries(files: dict[str, bytes], digest: str, adapter: str, model: str,
+                   entry_source: str = ENTRY_SOURCE) -> dict[str, bytes]:
     """{path inside the FMU: bytes}: the private packages and the private slave module that
     binds ``adapter``'s (a script of fmus/) class ``model``, with its name in
     resources/slavemodule.txt. Every unit carries the whole private fmus package (all the
-    adapters): units of the same sources share it in a process, whichever loads first."""
+    adapters): units of the same sources share it in a process, whichever loads first.
+    ``entry_source``: the slave module's text (formatted with model, fmus and stem), the
+    pythonfmu 0.7 one by default (fmus.build3 has the pythonfmu3 one)."""
     names = module_names(digest)
     out: dict[str, bytes] = {}
     for path, data in files.items():
         package, name = path.split("/", 1)
         text = rewrite_imports(data.decode("utf-8"), names, path)
         out[f"resources/{names[package]}/{name}"] = text.encode("utf-8")
-    entry = ENTRY_SOURCE.format(model=model, fmus=names["fmus"], stem=Path(adapter).stem)
+    entry = entry_source.format(model=model, fmus=names["fmus"], stem=Path(adapter).stem)
     out[f"resources/{slave_module_name(digest, adapter)}.py"] = entry.encode("utf-8")
     out["resources/slavemodule.txt"] = slave_module_name(digest, adapter).encode()
     return out

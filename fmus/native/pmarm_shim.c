@@ -127,6 +127,7 @@
     X(GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v), (c, s, v)) \
     X(GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String* v), (c, s, v))
 
+#ifndef PMARM_SHIM_COMMON_ONLY
 /* Entry points of the original pythonfmu library. */
 static struct {
     fmi2GetTypesPlatformTYPE* GetTypesPlatform;
@@ -137,6 +138,7 @@ static struct {
     PMARM_STATUS_FUNCTIONS(PMARM_FIELD)
 #undef PMARM_FIELD
 } orig;
+#endif
 
 static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 
@@ -184,6 +186,7 @@ FMI2_Export void pmarm_shim_call_failed(const char* message)
     snprintf(call_failure, sizeof call_failure, "%s", message ? message : "");
 }
 
+#ifndef PMARM_SHIM_COMMON_ONLY
 /* Each live instance's logger, for the messages the shim logs itself. */
 #define PMARM_MAX_LOGGERS 1024
 static struct logger_record {
@@ -237,6 +240,7 @@ static fmi2Status refused(fmi2Component c, fmi2Status s)
     }
     return s < fmi2Error ? fmi2Error : s;
 }
+#endif
 
 static int loaded;            /* 1 once the original library is usable */
 static int embedded;          /* 1 if this shim set up the embedded interpreter */
@@ -456,6 +460,7 @@ static int load_python(void)
     return -1;
 }
 
+#ifndef PMARM_SHIM_COMMON_ONLY /* pmarm_shim3.c takes everything above but the FMI 2.0 parts */
 /*
  * Work around a pythonfmu shutdown bug (a use-after-free at process exit).
  * pythonfmu keeps its interpreter state in a static shared_ptr whose C++
@@ -598,3 +603,4 @@ static fmi2Status instance_status(fmi2Component c, fmi2Status s)
     }
 PMARM_STATUS_FUNCTIONS(PMARM_FORWARD)
 #undef PMARM_FORWARD
+#endif /* PMARM_SHIM_COMMON_ONLY */

@@ -35,11 +35,17 @@ __all__ = ["ShimBuildError", "install_shim", "has_shim", "python_config", "build
 HERE = pathlib.Path(__file__).resolve().parent
 SHIM_SOURCE = HERE / "pmarm_shim.c"
 FMI2_HEADERS = HERE / "fmi2"
+#: The FMI 3.0 shim (in front of pythonfmu3's library; it includes pmarm_shim.c) and its headers.
+SHIM3_SOURCE = HERE / "pmarm_shim3.c"
+FMI3_HEADERS = HERE / "fmi3"
 #: Name under which pythonfmu's original library is kept in the FMU.
 ORIGINAL_NAME = "pythonfmu-export.so"
+#: Name under which pythonfmu3's original library is kept in an FMI 3.0 FMU.
+ORIGINAL3_NAME = "pythonfmu3-export.so"
 #: Small text file written beside the shim; its presence marks a shimmed FMU.
 MARKER_NAME = "pmarm_shim.txt"
 PLATFORM_DIR = "binaries/linux64"
+PLATFORM3_DIR = "binaries/x86_64-linux"  # FMI 3.0
 
 # Run inside the target interpreter: where its libpython, home and
 # site-packages are.
@@ -117,16 +123,18 @@ def _c_string(value: str) -> str:
     return json.dumps(value, ensure_ascii=False)  # JSON escapes (\\, \") are valid in C
 
 
-def build_shim(output: pathlib.Path, config: dict | None = None) -> pathlib.Path:
-    """Compile pmarm_shim.c into ``output``. The library is the same for every
-    interpreter (it reads the recorded one from MARKER_NAME beside it at run time);
-    ``config`` is accepted for compatibility and unused. The compiler runs in this
+def build_shim(output: pathlib.Path, config: dict | None = None, *, fmi: int = 2) -> pathlib.Path:
+    """Compile pmarm_shim.c (``fmi=3``: pmarm_shim3.c) into ``output``. The library is the
+    same for every interpreter (it reads the recorded one from MARKER_NAME beside it at run
+    time); ``config`` is accepted for compatibility and unused. The compiler runs in this
     folder on relative names, so no build-machine path ends up in the binary."""
+    source, includes, original = ((SHIM_SOURCE, ["-Ifmi2"], ORIGINAL_NAME) if fmi == 2 else
+                                  (SHIM3_SOURCE, ["-Ifmi2", "-Ifmi3"], ORIGINAL3_NAME))
     cmd = [
         _find_compiler(), "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden",
-        "-Ifmi2", f"-DPMARM_ORIGINAL_NAME={_c_string(ORIGINAL_NAME)}",
+        *includes, f"-DPMARM_ORIGINAL_NAME={_c_string(original)}",
         f"-DPMARM_MARKER_NAME={_c_string(MARKER_NAME)}",
-        SHIM_SOURCE.name, "-o", str(pathlib.Path(output).resolve()), "-Wl,-z,nodelete", "-ldl", "-pthread",
+        source.name, "-o", str(pathlib.Path(output).resolve()), "-Wl,-z,nodelete", "-ldl", "-pthread",
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=HERE)
     if proc.returncode != 0:
@@ -142,24 +150,27 @@ def marker_text(config: dict, site_packages: bool = False) -> str:
     return "".join(f"{k}={config[k]}\n" for k in keys)
 
 
-def shim_entries(model_id: str, original: bytes, shim_so: bytes, marker: str) -> dict[str, bytes]:
-    """The linux64 entries of a shimmed FMU: {archive name: bytes}."""
+def shim_entries(model_id: str, original: bytes, shim_so: bytes, marker: str, *, fmi: int = 2) -> dict[str, bytes]:
+    """The linux64 (``fmi=3``: x86_64-linux) entries of a shimmed FMU: {archive name: bytes}."""
     if b"Py_IsInitialized" not in original:
         raise ShimBuildError(f"{model_id}: the library to wrap is not pythonfmu's (no Python symbols)")
+    folder, name = (PLATFORM_DIR, ORIGINAL_NAME) if fmi == 2 else (PLATFORM3_DIR, ORIGINAL3_NAME)
     return {
-        f"{PLATFORM_DIR}/{model_id}.so": shim_so,
-        f"{PLATFORM_DIR}/{ORIGINAL_NAME}": original,
-        f"{PLATFORM_DIR}/{MARKER_NAME}": marker.encode(),
+        f"{folder}/{model_id}.so": shim_so,
+        f"{folder}/{name}": original,
+        f"{folder}/{MARKER_NAME}": marker.encode(),
     }
 
 
 def recorded_libpython(fmu_path: pathlib.Path) -> str | None:
-    """The ``libpython=`` hint of a shimmed FMU (None when the FMU has no shim)."""
+    """The ``libpython=`` hint of a shimmed FMU, FMI 2.0 or 3.0 (None when the FMU has no shim)."""
     with zipfile.ZipFile(fmu_path) as zf:
-        try:
-            text = zf.read(f"{PLATFORM_DIR}/{MARKER_NAME}").decode()
-        except KeyError:
+        names = set(zf.namelist())
+        marker = next((f"{d}/{MARKER_NAME}" for d in (PLATFORM_DIR, PLATFORM3_DIR) if f"{d}/{MARKER_NAME}" in names),
+                      None)
+        if marker is None:
             return None
+        text = zf.read(marker).decode()
     for line in text.splitlines():
         if line.startswith("libpython="):
             return line[len("libpython="):]

@@ -1,0 +1,204 @@
+"""The FMI 3.0 editions of the three units (``fmus.build.build_fmus(..., fmi=3)``).
+
+Each is an FMI 3.0 co-simulation FMU run by pythonfmu3 0.3.4's library, packed here as
+:mod:`fmus.build` packs the FMI 2.0 ones, from the same sources: the same private bundle
+(:mod:`fmus.bundle`: pmarm_models, the runtime modules of ``fmus`` with
+:mod:`fmus._slave3`, the adapters and pythonfmu 0.7's pure-Python part, all under names
+private to the sources), the same adapter class (:func:`fmus._slave3.fmi3_edition`) and
+one description of its interface (:mod:`fmus.interface`), from which
+:func:`model_description` writes the whole modelDescription.xml: UnitDefinitions and
+TypeDefinitions, a unit on every Float64 variable, min/max, exact start values, the
+``time`` independent variable, the ModelStructure (Outputs and InitialUnknowns with
+their dependencies, as value references), the DefaultExperiment and the capability
+flags. None of pythonfmu3's Python code is in the unit; its builder is not used.
+
+Binaries: pythonfmu3's ``x86_64-linux`` library behind the FMI 3.0 shim
+(``fmus/native/pmarm_shim3.c``: libpython search, every FMI 3.0 function exported, the
+unsupported ones answering fmi3Error) and its stock ``x86_64-windows`` DLL (never run
+here, no shim). The instantiation token is derived from the content; the bytes are
+reproducible like those of the FMI 2.0 editions.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from lxml import etree
+
+from pmarm_models.reference import Experiment
+
+from . import bundle
+from ._slave3 import TIME, time_value_reference
+from .bundle import BuildError
+from .interface import DECLARED_TYPES, UNITS, Interface, Variable
+
+__all__ = ["BINARIES3", "CO_SIMULATION3", "ENTRY_SOURCE3", "FMI3_SUBDIR", "RUNTIME3", "model_description",
+           "pythonfmu3_dir"]
+
+FMI3_SUBDIR = "fmi3"  # the FMI 3.0 editions' folder beside the FMI 2.0 ones (build output, cache)
+RUNTIME3 = ("_slave3.py",)  # the runtime modules of fmus an FMI 3.0 edition adds to the FMI 2.0 ones
+BINARIES3 = {"x86_64-linux": ".so", "x86_64-windows": ".dll"}  # pythonfmu3's platforms and library suffixes
+_FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+CO_SIMULATION3 = {
+    "needsExecutionTool": "false",
+    "canBeInstantiatedOnlyOncePerProcess": "false",
+    "canGetAndSetFMUState": "true",
+    "canSerializeFMUState": "true",
+    "providesDirectionalDerivatives": "false",
+    "providesAdjointDerivatives": "false",
+    "providesPerElementDependencies": "false",
+    "canHandleVariableCommunicationStepSize": "true",
+    "maxOutputDerivativeOrder": "0",
+    "providesIntermediateUpdate": "false",
+    "mightReturnEarlyFromDoStep": "false",
+    "canReturnEarlyAfterIntermediateUpdate": "false",
+    "hasEventMode": "false",
+    "providesEvaluateDiscreteStates": "false",
+}
+LOG_CATEGORIES = {  # those fmus._slave3 and the shim log under
+    "logStatusWarning": "Log messages with fmi3Warning status.",
+    "logStatusDiscard": "Log messages with fmi3Discard status.",
+    "logStatusError": "Log messages with fmi3Error status.",
+    "logStatusFatal": "Log messages with fmi3Fatal status.",
+    "logAll": "Log all messages.",
+}
+TOKEN_PLACEHOLDER = "{" + bundle.GUID_PLACEHOLDER + "}"
+
+# The slave module pythonfmu3 loads (resources/<slave module>.py). pythonfmu3 finds the class
+# by a regular expression over this file's lines (``^class (\w+)\(...Fmi3Slave...\):``) and then
+# takes that attribute of the module: the class line must be there, naming Fmi3Slave.
+ENTRY_SOURCE3 = '''"""pythonfmu3 entry of {model}: the FMI 3.0 edition of {fmus}.{stem}.{model}, bundled beside this file."""
+from {fmus}._slave3 import fmi3_edition as _edition
+
+Fmi3Slave = _edition("{fmus}.{stem}", "{model}")
+
+
+class {model}(Fmi3Slave):
+    """The unit pythonfmu3 instantiates (it finds the class by the line above)."""
+'''
+_PYTHONFMU3_CLASS = re.compile(r"^class (\w+)\(([^)]*\bFmi3Slave(?:Base)?\b[^)]*)\)\s*:")  # PySlaveInstance.cpp
+
+
+def pythonfmu3_dir() -> Path:
+    """The installed pythonfmu3 package (found by its distribution, not imported)."""
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("pythonfmu3")
+    except metadata.PackageNotFoundError:
+        raise BuildError("pythonfmu3 is not installed (pip install pythonfmu3==0.3.4)") from None
+    if not dist.version.startswith("0.3."):
+        raise BuildError(f"pythonfmu3 {dist.version} is installed, the FMI 3.0 build needs 0.3")
+    return Path(dist.locate_file("pythonfmu3")).resolve()
+
+
+def entry_class(entry: str) -> str:
+    """The class name pythonfmu3 finds in an entry module's text ("" when none)."""
+    for line in entry.splitlines():
+        m = _PYTHONFMU3_CLASS.search(line)
+        if m:
+            return m.group(1)
+    return ""
+
+
+def binaries(model_id: str, shim: tuple[bytes, str] | None) -> dict[str, bytes]:
+    """binaries/<platform>/<model_id><suffix> of pythonfmu3, x86_64-linux behind the shim."""
+    src = pythonfmu3_dir() / "resources" / "binaries"
+    out = {}
+    for platform, suffix in BINARIES3.items():
+        libs = sorted((src / platform).glob(f"*{suffix}"))
+        if len(libs) != 1:
+            raise BuildError(f"pythonfmu3 ships {len(libs)} {platform} libraries in {src / platform}, expected 1")
+        out[f"binaries/{platform}/{model_id}{suffix}"] = libs[0].read_bytes()
+    if shim is not None:
+        from .native.shim import shim_entries
+
+        so, marker = shim
+        out.update(shim_entries(model_id, out[f"binaries/x86_64-linux/{model_id}.so"], so, marker, fmi=3))
+    return out
+
+
+def _num(v: float | int) -> str:
+    from .build import _num as num
+
+    return num(v)
+
+
+def _variable(parent, v: Variable, vr: int) -> None:
+    tag = _FMI3_TYPE[v.type]
+    e = etree.SubElement(parent, tag, name=v.name, valueReference=str(vr), description=v.description,
+                         causality=v.causality, variability=v.variability)
+    if v.declared_type:
+        e.set("declaredType", v.declared_type)
+    if v.unit and v.type == "Real":
+        e.set("unit", v.unit)
+    if v.min is not None:
+        e.set("min", _num(v.min))
+    if v.max is not None:
+        e.set("max", _num(v.max))
+    if v.start is None:
+        return
+    if v.type == "String":
+        etree.SubElement(e, "Start", value=str(v.start))
+    elif v.type == "Boolean":
+        e.set("start", "true" if v.start else "false")
+    else:
+        e.set("start", _num(v.start))
+
+
+def _definitions(root, iface: Interface) -> None:
+    """UnitDefinitions (SI base-unit exponents, ``s`` for time) and the Float64Types used."""
+    used_types = [t for t in DECLARED_TYPES if t == "Time" or any(v.declared_type == t for v in iface.variables)]
+    used_units = [u for u in UNITS if u == "s" or any(v.unit == u for v in iface.variables if v.type == "Real")]
+    units = etree.SubElement(root, "UnitDefinitions")
+    for u in used_units:
+        base = etree.SubElement(etree.SubElement(units, "Unit", name=u), "BaseUnit")
+        for k, e in UNITS[u].items():
+            base.set(k, _num(e))
+    types = etree.SubElement(root, "TypeDefinitions")
+    for t in used_types:
+        quantity, unit = DECLARED_TYPES[t]
+        etree.SubElement(types, "Float64Type", name=t, quantity=quantity, unit=unit)
+
+
+def model_description(iface: Interface, model_id: str, *, author: str, version: str, license: str,
+                      token: str = TOKEN_PLACEHOLDER) -> bytes:
+    """The FMI 3.0 modelDescription.xml of ``iface`` (value references as in the FMI 2.0
+    edition, ``time`` the next one)."""
+    root = etree.Element("fmiModelDescription", fmiVersion="3.0", modelName=iface.model_name,
+                         instantiationToken=token, description=iface.description, author=author,
+                         version=version, license=license,
+                         generationTool="pmarm fmus.build3 (pythonfmu3 0.3 library)",
+                         variableNamingConvention="structured")
+    cs = etree.SubElement(root, "CoSimulation", modelIdentifier=model_id)
+    for k, val in CO_SIMULATION3.items():
+        cs.set(k, val)
+    _definitions(root, iface)
+    categories = etree.SubElement(root, "LogCategories")
+    for name, text in LOG_CATEGORIES.items():
+        etree.SubElement(categories, "Category", name=name, description=text)
+    e = Experiment()
+    etree.SubElement(root, "DefaultExperiment", startTime=_num(e.start_time), stopTime=_num(e.stop_time),
+                     stepSize=_num(e.step))
+
+    variables = etree.SubElement(root, "ModelVariables")
+    time_vr = time_value_reference(iface)
+    etree.SubElement(variables, "Float64", name=TIME, valueReference=str(time_vr),
+                     description="simulation time", causality="independent", variability="continuous",
+                     declaredType="Time", unit="s")
+    vr_of = {}
+    for vr, v in enumerate(iface.variables):
+        vr_of[v.name] = vr
+        _variable(variables, v, vr)
+
+    structure = etree.SubElement(root, "ModelStructure")
+    for v in iface.variables:
+        if v.causality == "output":
+            etree.SubElement(structure, "Output", valueReference=str(vr_of[v.name]),
+                             dependencies=" ".join(str(vr_of[d]) for d in v.depends or ()))
+    for v in iface.variables:
+        if v.causality in ("output", "calculatedParameter"):
+            unknown = etree.SubElement(structure, "InitialUnknown", valueReference=str(vr_of[v.name]))
+            if v.initial_depends is not None:  # absent: depends on every known
+                unknown.set("dependencies", " ".join(str(vr_of[d]) for d in v.initial_depends))
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
