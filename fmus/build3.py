@@ -30,14 +30,13 @@ from pmarm_models.reference import Experiment
 from . import bundle
 from ._slave3 import TIME, time_value_reference
 from .bundle import BuildError
+from .cache_key import BINARIES3
 from .interface import DECLARED_TYPES, UNITS, Interface, Variable
 
-__all__ = ["BINARIES3", "CO_SIMULATION3", "ENTRY_SOURCE3", "FMI3_SUBDIR", "RUNTIME3", "model_description",
-           "pythonfmu3_dir"]
+__all__ = ["BINARIES3", "CO_SIMULATION3", "ENTRY_SOURCE3", "FMI3_SUBDIR", "RUNTIME3", "model_description"]
 
 FMI3_SUBDIR = "fmi3"  # the FMI 3.0 editions' folder beside the FMI 2.0 ones (build output, cache)
-RUNTIME3 = ("_slave3.py",)  # the runtime modules of fmus an FMI 3.0 edition adds to the FMI 2.0 ones
-BINARIES3 = {"x86_64-linux": ".so", "x86_64-windows": ".dll"}  # pythonfmu3's platforms and library suffixes
+RUNTIME3 = bundle.RUNTIME_MODULES3  # the runtime modules of fmus an FMI 3.0 edition adds to the FMI 2.0 ones
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 CO_SIMULATION3 = {
     "needsExecutionTool": "false",
@@ -79,19 +78,6 @@ class {model}(Fmi3Slave):
 _PYTHONFMU3_CLASS = re.compile(r"^class (\w+)\(([^)]*\bFmi3Slave(?:Base)?\b[^)]*)\)\s*:")  # PySlaveInstance.cpp
 
 
-def pythonfmu3_dir() -> Path:
-    """The installed pythonfmu3 package (found by its distribution, not imported)."""
-    from importlib import metadata
-
-    try:
-        dist = metadata.distribution("pythonfmu3")
-    except metadata.PackageNotFoundError:
-        raise BuildError("pythonfmu3 is not installed (pip install pythonfmu3==0.3.4)") from None
-    if not dist.version.startswith("0.3."):
-        raise BuildError(f"pythonfmu3 {dist.version} is installed, the FMI 3.0 build needs 0.3")
-    return Path(dist.locate_file("pythonfmu3")).resolve()
-
-
 def entry_class(entry: str) -> str:
     """The class name pythonfmu3 finds in an entry module's text ("" when none)."""
     for line in entry.splitlines():
@@ -103,7 +89,7 @@ def entry_class(entry: str) -> str:
 
 def binaries(model_id: str, shim: tuple[bytes, str] | None) -> dict[str, bytes]:
     """binaries/<platform>/<model_id><suffix> of pythonfmu3, x86_64-linux behind the shim."""
-    src = pythonfmu3_dir() / "resources" / "binaries"
+    src = bundle.pythonfmu3_dir() / "resources" / "binaries"
     out = {}
     for platform, suffix in BINARIES3.items():
         libs = sorted((src / platform).glob(f"*{suffix}"))

@@ -41,6 +41,7 @@ __all__ = [
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RUNTIME_MODULES = ("__init__.py", "_access.py", "_slave.py", "interface.py", "parameters.py", "path_csv.py")  # of fmus
+RUNTIME_MODULES3 = ("_slave3.py",)  # of fmus, bundled in the FMI 3.0 editions only
 #: pythonfmu's modules the slaves need (its __init__ imports builder, which needs osutil);
 #: not __main__, csvbuilder (absolute imports) nor deploy (runs pip)
 PYTHONFMU_MODULES = ("__init__.py", "_version.py", "builder.py", "default_experiment.py", "enums.py",
@@ -66,6 +67,20 @@ def pythonfmu_dir() -> Path:
     if not dist.version.startswith("0.7."):
         raise BuildError(f"pythonfmu {dist.version} is installed, the build needs 0.7")
     return Path(dist.locate_file("pythonfmu")).resolve()
+
+
+def pythonfmu3_dir() -> Path:
+    """The installed pythonfmu3 package, whose library runs the FMI 3.0 editions (found by its
+    distribution, not imported: none of its Python code is used)."""
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("pythonfmu3")
+    except metadata.PackageNotFoundError:
+        raise BuildError("pythonfmu3 is not installed (pip install pythonfmu3==0.3.4)") from None
+    if not dist.version.startswith("0.3."):
+        raise BuildError(f"pythonfmu3 {dist.version} is installed, the FMI 3.0 build needs 0.3")
+    return Path(dist.locate_file("pythonfmu3")).resolve()
 
 
 def source_paths(adapters: tuple[str, ...]) -> dict[str, Path]:

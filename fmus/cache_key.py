@@ -18,7 +18,7 @@ from pathlib import Path
 
 from . import bundle
 
-__all__ = ["MODELS", "BINARIES", "build_key", "fmu_binding_ok"]
+__all__ = ["MODELS", "BINARIES", "BINARIES3", "build_key", "fmu_binding_ok"]
 
 HERE = Path(__file__).resolve().parent
 # model name -> adapter script (its stem, made private, is the slave module inside the FMU)
@@ -28,23 +28,33 @@ MODELS = {
     "TrajectorySource": "trajectory_source.py",
 }
 BINARIES = {"linux64": ".so", "win64": ".dll"}  # pythonfmu's platforms and library suffixes
+BINARIES3 = {"x86_64-linux": ".so", "x86_64-windows": ".dll"}  # pythonfmu3's (the FMI 3.0 editions)
 _MEMO_VERSION = b"pmarm build-key memo 1\0"
 
 
-def _key_paths() -> dict[str, Path]:
-    """name → path of every file the key hashes."""
-    paths = bundle.source_paths(tuple(MODELS.values()))
-    for path in sorted([HERE / "build.py", HERE / "bundle.py", HERE / "cache_key.py",
-                        *(HERE / "native").rglob("*.[ch]"), HERE / "native" / "shim.py"]):
+def _key_paths(fmi: int = 2) -> dict[str, Path]:
+    """name → path of every file the key hashes (``fmi=3``: those of the FMI 3.0 editions too)."""
+    paths = bundle.source_paths(tuple(MODELS.values()) + (bundle.RUNTIME_MODULES3 if fmi == 3 else ()))
+    build = [HERE / "build.py", HERE / "bundle.py", HERE / "cache_key.py",
+             *(HERE / "native").rglob("*.[ch]"), HERE / "native" / "shim.py"]
+    if fmi == 2:  # the FMI 2.0 key as before the FMI 3.0 editions
+        build = [p for p in build if "fmi3" not in p.relative_to(HERE).as_posix() and p.name != "pmarm_shim3.c"]
+    else:
+        build.append(HERE / "build3.py")
+    for path in sorted(build):
         paths[f"build/{path.relative_to(HERE).as_posix()}"] = path
-    src = bundle.pythonfmu_dir() / "resources" / "binaries"
-    for platform, suffix in BINARIES.items():
-        for lib in sorted((src / platform).glob(f"*{suffix}")):
-            paths[f"binaries/{platform}/{lib.name}"] = lib
+    binaries = [(bundle.pythonfmu_dir(), BINARIES, "")]
+    if fmi == 3:
+        binaries.append((bundle.pythonfmu3_dir(), BINARIES3, "fmi3/"))
+    for package, platforms, tag in binaries:
+        src = package / "resources" / "binaries"
+        for platform, suffix in platforms.items():
+            for lib in sorted((src / platform).glob(f"*{suffix}")):
+                paths[f"{tag}binaries/{platform}/{lib.name}"] = lib
     return paths
 
 
-def _fingerprint(paths: dict[str, Path], path_csv: Path | None, native_shim: bool) -> str:
+def _fingerprint(paths: dict[str, Path], path_csv: Path | None, native_shim: bool, fmi: int = 2) -> str:
     """sha256 of the status of every input and of the interpreter's identity."""
     h = hashlib.sha256(_MEMO_VERSION)
     named = [(n, p) for n, p in paths.items()]
@@ -55,10 +65,13 @@ def _fingerprint(paths: dict[str, Path], path_csv: Path | None, native_shim: boo
         st = os.stat(p)
         h.update(f"{name}\0{p}\0{st.st_size}\0{st.st_mtime_ns}\0{st.st_ctime_ns}\0{st.st_ino}\0".encode())
     h.update(f"{sys.version}\0{sys.executable}\0{native_shim}\0".encode())
+    if fmi != 2:
+        h.update(f"fmi{fmi}\0".encode())
     return h.hexdigest()
 
 
-def build_key(path_csv: Path | None = None, native_shim: bool = True, memo_dir: Path | None = None) -> str:
+def build_key(path_csv: Path | None = None, native_shim: bool = True, memo_dir: Path | None = None,
+              fmi: int = 2) -> str:
     """The cache key of a build (16 hex digits): a hash of everything that goes into the
     FMUs (the bundled sources, pythonfmu's binaries, the build and shim code, the path
     CSV, the shim flag) and of the interpreter that builds them: its version, the real
@@ -66,11 +79,14 @@ def build_key(path_csv: Path | None = None, native_shim: bool = True, memo_dir: 
 
     memo_dir: a folder where the key is remembered against the inputs' fingerprint
     (:func:`_fingerprint`); a remembered key is used while no input changed and its
-    libpython still exists."""
-    paths = _key_paths()
+    libpython still exists.
+
+    fmi: the key of the FMI 2.0 editions (2, unchanged by the FMI 3.0 sources) or of the
+    FMI 3.0 ones (3: also pythonfmu3's binaries, fmus/_slave3.py, the FMI 3.0 build and shim)."""
+    paths = _key_paths(fmi)
     memo = None
     if memo_dir is not None:
-        memo = Path(memo_dir) / f"key-{_fingerprint(paths, path_csv, native_shim)[:32]}"
+        memo = Path(memo_dir) / f"key-{_fingerprint(paths, path_csv, native_shim, fmi)[:32]}"
         try:
             key, libpython = memo.read_text().split("\n")[:2]
         except (OSError, ValueError):
@@ -91,6 +107,8 @@ def build_key(path_csv: Path | None = None, native_shim: bool = True, memo_dir: 
                               if libpython.startswith("/") else libpython))
     csv = Path(path_csv).read_bytes() if path_csv is not None else b""
     extra = b"\0".join((interpreter.encode(), b"shim" if native_shim else b"no shim", csv))
+    if fmi != 2:
+        extra += f"\0fmi{fmi}".encode()
     key = bundle.sources_digest(files, extra)[:16]
     if memo is not None:
         _write_memo(memo, f"{key}\n{libpython}\n")

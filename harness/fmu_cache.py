@@ -34,11 +34,13 @@ def fmu_cache_dir() -> Path:
     return Path(base)
 
 
-def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, native_shim: bool = True) -> dict[str, Path]:
+def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, native_shim: bool = True,
+                fmi: int = 2) -> dict[str, Path]:
     """instance → FMU path; builds the FMUs into the cache when missing.
 
     fmu_dir: use the FMUs of this folder (FmuError when one is missing).
     path_csv: the TrajectorySource carries those samples in its resources.
+    fmi: the FMI 2.0 editions (2) or the FMI 3.0 ones (3, in the cache under their own key).
     """
     from fmus.cache_key import build_key, fmu_binding_ok  # light: fmus.build only when building
 
@@ -51,8 +53,8 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
             check_archive(p, "modelDescription.xml", error=FmuError)
         return paths
     cache = fmu_cache_dir()
-    key = build_key(path_csv, native_shim, memo_dir=cache / "keys")  # the sources and the interpreter
-    out = cache / f"fmus-{key}"
+    key = build_key(path_csv, native_shim, memo_dir=cache / "keys", fmi=fmi)  # the sources and the interpreter
+    out = cache / (f"fmus-{key}" if fmi == 2 else f"fmus{fmi}-{key}")
     paths = {inst: out / f for inst, f in FMU_FILES.items()}
     if not all(p.is_file() and fmu_binding_ok(p) for p in paths.values()):
         from fmus.build import build_fmus
@@ -60,7 +62,7 @@ def ensure_fmus(fmu_dir: Path | None = None, path_csv: Path | None = None, nativ
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=out.parent))
         try:
-            build_fmus(tmp, native_shim=native_shim, path_csv=path_csv)
+            build_fmus(tmp, native_shim=native_shim, path_csv=path_csv, fmi=fmi)
             if out.exists():  # incomplete, or bound to a libpython that is gone: never reused
                 shutil.rmtree(out, ignore_errors=True)
             try:

@@ -11,15 +11,22 @@ import click
 @click.option("--out", "out", type=click.Path(path_type=Path), default=Path("build/fmus"), show_default=True)
 @click.option("--path-csv", type=click.Path(path_type=Path, exists=True, dir_okay=False), help="Embed these (t,x,y) samples in TrajectorySource.")
 @click.option("--native-shim/--no-native-shim", default=True, show_default=True, help="Build the C shim that loads Python in non-Python hosts.")
+@click.option("--fmi", "fmi", default="2", show_default=True, metavar="2|3|2,3",
+              help="The FMI editions: 2 (FMI 2.0), 3 (FMI 3.0, written to OUT/fmi3/) or both (2,3).")
 @click.option("--closed-loop", is_flag=True, help="Write PMArmClosedLoop.fmu: the three units of SCENARIO (or --example) in one FMU container.")
 @click.option("--example", metavar="NAME", help="With --closed-loop: a scenario shipped with pmarm (pmarm examples lists them).")
-def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim: bool, closed_loop: bool,
+def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim: bool, fmi: str, closed_loop: bool,
             example: str | None) -> None:
     """Build PMArmPlant.fmu, SlidingModeController.fmu, TrajectorySource.fmu."""
     from fmus.build import BuildError, build_fmus, sha256_of
+    from fmus.build3 import FMI3_SUBDIR
     from pmarm_models.errors import ModelError
 
-    from ..errors import FmuError, ScenarioError
+    from ..errors import FmuError, ScenarioError, UserError
+
+    editions = _editions(fmi)
+    if editions is None:
+        raise UserError(f"--fmi {fmi!r}: expected 2, 3 or 2,3")
 
     if closed_loop:
         return _closed_loop(scenario, example, path_csv, out)
@@ -34,11 +41,22 @@ def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim
         if path_csv is not None:
             read_path_csv(path_csv)  # a bad CSV is refused before anything is written
         check_out_dir(out)
-        paths = build_fmus(out, native_shim=native_shim, path_csv=path_csv)
+        paths = []
+        for edition in editions:
+            folder = out if edition == 2 else out / FMI3_SUBDIR
+            paths += build_fmus(folder, native_shim=native_shim, path_csv=path_csv, fmi=edition).values()
     except (BuildError, ModelError, OSError) as exc:
         raise FmuError(f"build failed: {exc}") from None
-    for p in paths.values():
+    for p in paths:
         click.echo(f"{p}  sha256:{sha256_of(p)}")
+
+
+def _editions(text: str) -> tuple[int, ...] | None:
+    """(2,), (3,) or (2, 3) from --fmi; None when it is none of these."""
+    parts = [p.strip() for p in text.split(",")]
+    if not parts or any(p not in ("2", "3") for p in parts) or len(set(parts)) != len(parts):
+        return None
+    return tuple(sorted(int(p) for p in parts))
 
 
 def _closed_loop(scenario: Path | None, example: str | None, path_csv: Path | None, out: Path) -> None:
