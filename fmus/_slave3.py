@@ -49,6 +49,12 @@ _STATUS_CATEGORY = {0: "logAll", 1: "logStatusWarning", 2: "logStatusDiscard", 3
                     4: "logStatusFatal"}
 _START_TIMES: dict[str, Any] = {}  # shim library path -> its pmarm_shim_start_time (None: no shim)
 _EDITIONS: dict[tuple[str, str], type] = {}
+# FMI 2.0 words in the adapter's refusals, and their FMI 3.0 names
+_FMI3_WORDS = (("getReal:", "getFloat64:"), ("setReal:", "setFloat64:"), ("getInteger:", "getInt32:"),
+               ("setInteger:", "setInt32:"), ("fmi2SetFMUstate", "fmi3SetFMUState"), ("a Real variable", "a Float64 variable"),
+               ("an Integer variable", "an Int32 variable"), ("a Integer variable", "an Int32 variable"),
+               ("not a Real one", "not a Float64 one"), ("not a Integer one", "not an Int32 one"),
+               ("Real value references", "Float64 value references"), ("Integer value references", "Int32 value references"))
 
 
 def time_value_reference(interface) -> int:
@@ -98,6 +104,11 @@ class Fmi3Edition:
         status = int(status)
         text = msg.replace("%%", "%")  # fmus._slave doubles '%' for FMI 2.0's printf formats
         self.log_queue.append(_Message(status, category or _STATUS_CATEGORY.get(status, "logAll"), text, status < 1))
+
+    def _refuse(self, message: str) -> None:
+        for fmi2, fmi3 in _FMI3_WORDS:
+            message = message.replace(fmi2, fmi3)
+        super()._refuse(message)
 
     # -- life cycle --------------------------------------------------------------------------
     def enter_initialization_mode(self) -> None:

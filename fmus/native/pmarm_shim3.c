@@ -175,8 +175,13 @@ static fmi3Status instance_status3(fmi3Instance c, fmi3Status s)
     if (!loaded || !(c) || is_broken(c)) return fmi3Error; \
     call_failed = 0;                             \
     call_failure[0] = '\0'
-#define PMARM3_END(c, status) (call_failed ? refused3((c), instance_status3((c), (status))) \
-                                           : instance_status3((c), (status)))
+#define PMARM3_END(c, status) end3((c), (status)) /* status: evaluated before the flag is read */
+
+static fmi3Status end3(fmi3Instance c, fmi3Status s)
+{
+    s = instance_status3(c, s);
+    return call_failed ? refused3(c, s) : s;
+}
 
 /* ---- FMU states handed out by pythonfmu3 (Python objects) ----------------------- */
 
