@@ -168,6 +168,9 @@ def test_circle_set1_is_bit_identical_to_fmi2_and_to_the_harness(fmi3_fmus, coup
     if coupling == "gauss-seidel":  # /work/baseline/before/run_harness (pmarm run --example circle_set1)
         assert b["plant.theta1"][-1] == -0.6089036417762727
         assert b["controller.dp_s"][-1] == -17.540299980060336
+    # mixed editions in one process: the FMI 3.0 plant with the FMI 2.0 controller and trajectory
+    mixed = {**fmu_paths(two["PMArmPlant"].parent), "plant": three["PMArmPlant"]}
+    assert run_fmpy(mixed, loop, coupling, tmp_path / "um") == a
 
 
 @pytest.fixture(scope="module")
