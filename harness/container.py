@@ -151,14 +151,14 @@ class _Collect(logging.Handler):
         self.messages.append(f"{record.levelname.lower()}: {record.getMessage()}")
 
 
-def _assemble(desc: dict, work: Path, loop) -> None:
+def _assemble(desc: dict, work: Path, loop, fmi: int = 2) -> None:
     """The toolbox's FMUContainer from ``desc`` (its Python API, as its Assembly does),
-    with the loop's experiment as DefaultExperiment; writes work/FMU_NAME."""
+    with the loop's experiment as DefaultExperiment; writes work/FMU_NAME (an FMI ``fmi``.0 FMU)."""
     from fmu_manipulation_toolbox.container import FMUContainer
 
     doc = work / f"{_IDENTIFIER}.json"
     doc.write_text(json.dumps(desc, indent=2) + "\n")
-    container = FMUContainer(_IDENTIFIER, work, description_pathname=doc, fmi_version=2)
+    container = FMUContainer(_IDENTIFIER, work, description_pathname=doc, fmi_version=fmi)
     for name in desc["fmu"]:
         container.get_fmu(name)
     for link in desc["link"]:
@@ -177,13 +177,14 @@ def _assemble(desc: dict, work: Path, loop) -> None:
 
 
 def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv: Path | None = None,
-                      sequential: bool = False) -> ClosedLoopFmu:
+                      sequential: bool = False, fmi: int = 2) -> ClosedLoopFmu:
     """Write ``out_dir/PMArmClosedLoop.fmu`` for the closed loop ``loop``.
 
     fmu_dir: the three units to embed (default: the build cache); path_csv: the sampled
     path the TrajectorySource carries. sequential: the toolbox's sequential mode instead
     of its parallel one (for measuring; see the module docstring). The file appears
     atomically. FmuError when the toolbox is missing or refuses the description.
+    fmi: 3 for the FMI 3.0 container of the FMI 3.0 editions of the units.
     """
     missing = available()
     if missing:
@@ -193,7 +194,7 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
 
     from .fmu_cache import ensure_fmus
 
-    units = ensure_fmus(fmu_dir, path_csv=path_csv)
+    units = ensure_fmus(fmu_dir, path_csv=path_csv, fmi=fmi)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     desc = description(loop, sampled_path_file="path.csv" if path_csv else None, sequential=sequential)
@@ -207,7 +208,7 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
     try:
         for inst, name in _FILES.items():
             shutil.copyfile(units[inst], work / name)
-        _assemble(desc, work, loop)
+        _assemble(desc, work, loop, fmi)
         dest = out_dir / FMU_NAME
         os.replace(work / FMU_NAME, dest)
     except (FMUContainerError, AssemblyError) as exc:

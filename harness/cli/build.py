@@ -12,7 +12,7 @@ import click
 @click.option("--path-csv", type=click.Path(path_type=Path, exists=True, dir_okay=False), help="Embed these (t,x,y) samples in TrajectorySource.")
 @click.option("--native-shim/--no-native-shim", default=True, show_default=True, help="Build the C shim that loads Python in non-Python hosts.")
 @click.option("--fmi", "fmi", default="2", show_default=True, metavar="2|3|2,3",
-              help="The FMI editions: 2 (FMI 2.0), 3 (FMI 3.0, written to OUT/fmi3/) or both (2,3).")
+              help="The FMI editions: 2 (FMI 2.0), 3 (FMI 3.0, written to OUT/fmi3/) or both (2,3); with --closed-loop, the container's and its units' edition.")
 @click.option("--closed-loop", is_flag=True, help="Write PMArmClosedLoop.fmu: the three units of SCENARIO (or --example) in one FMU container.")
 @click.option("--example", metavar="NAME", help="With --closed-loop: a scenario shipped with pmarm (pmarm examples lists them).")
 def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim: bool, fmi: str, closed_loop: bool,
@@ -24,12 +24,14 @@ def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim
 
     from ..errors import FmuError, ScenarioError, UserError
 
-    editions = _editions(fmi)
-    if editions is None:
+    wanted = editions(fmi)
+    if wanted is None:
         raise UserError(f"--fmi {fmi!r}: expected 2, 3 or 2,3")
 
     if closed_loop:
-        return _closed_loop(scenario, example, path_csv, out)
+        if len(wanted) != 1:
+            raise UserError(f"--closed-loop builds one edition: --fmi 2 or --fmi 3, not {fmi!r}")
+        return _closed_loop(scenario, example, path_csv, out, wanted[0])
     if scenario is not None or example is not None:
         raise ScenarioError("SCENARIO and --example need --closed-loop")
 
@@ -42,7 +44,7 @@ def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim
             read_path_csv(path_csv)  # a bad CSV is refused before anything is written
         check_out_dir(out)
         paths = []
-        for edition in editions:
+        for edition in wanted:
             folder = out if edition == 2 else out / FMI3_SUBDIR
             paths += build_fmus(folder, native_shim=native_shim, path_csv=path_csv, fmi=edition).values()
     except (BuildError, ModelError, OSError) as exc:
@@ -51,7 +53,7 @@ def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim
         click.echo(f"{p}  sha256:{sha256_of(p)}")
 
 
-def _editions(text: str) -> tuple[int, ...] | None:
+def editions(text: str) -> tuple[int, ...] | None:
     """(2,), (3,) or (2, 3) from --fmi; None when it is none of these."""
     parts = [p.strip() for p in text.split(",")]
     if not parts or any(p not in ("2", "3") for p in parts) or len(set(parts)) != len(parts):
@@ -59,13 +61,13 @@ def _editions(text: str) -> tuple[int, ...] | None:
     return tuple(sorted(int(p) for p in parts))
 
 
-def _closed_loop(scenario: Path | None, example: str | None, path_csv: Path | None, out: Path) -> None:
+def _closed_loop(scenario: Path | None, example: str | None, path_csv: Path | None, out: Path, fmi: int) -> None:
     from ..container import build_closed_loop
     from .common import scenario_from_options
 
     sc = scenario_from_options(scenario, example=example, path_csv=path_csv)
     loop = sc.closed_loop()
-    built = build_closed_loop(loop, out, path_csv=sc.path_csv_file)
+    built = build_closed_loop(loop, out, path_csv=sc.path_csv_file, fmi=fmi)
     for line in built.warnings:
         click.echo(f"fmucontainer {line}", err=True)
     click.echo(f"{built.path}  {built.size} bytes, coupling {built.coupling}, step {built.step:g} s")

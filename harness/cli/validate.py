@@ -8,14 +8,20 @@ import click
 
 @click.command("validate")
 @click.argument("fmus", nargs=-1, type=click.Path(path_type=Path, exists=True, dir_okay=False))
-def command(fmus: tuple[Path, ...]) -> None:
+@click.option("--fmi", "fmi", default="2", show_default=True, metavar="2|3|2,3",
+              help="Without FMUS: the built units of these FMI editions.")
+def command(fmus: tuple[Path, ...], fmi: str) -> None:
     """Validate the given FMUs (default: the built ones) with fmpy and fmu-manipulation-toolbox."""
     from ..archives import check_archive
-    from ..errors import FmuError, RunStopped
+    from ..errors import FmuError, RunStopped, UserError
     from ..fmu_cache import ensure_fmus
     from ..validation import validate
+    from .build import editions
 
-    paths = list(fmus) or list(ensure_fmus().values())
+    wanted = editions(fmi)
+    if wanted is None:
+        raise UserError(f"--fmi {fmi!r}: expected 2, 3 or 2,3")
+    paths = list(fmus) or [p for e in wanted for p in ensure_fmus(fmi=e).values()]
     for p in paths:  # a file that is no FMU archive at all is a user error (exit 2), before any report;
         check_archive(p, "modelDescription.xml", error=FmuError)  # what is wrong inside one is the report
     bad = 0
