@@ -204,6 +204,30 @@ def test_the_twelve_experiments_are_bit_identical_in_fmpy_and_ecos(paper_edition
         assert run_ecos(three, experiment, n) == run_ecos(two, experiment, n), experiment
 
 
+def test_the_fmi3_container_is_the_jacobi_loop_and_validates(fmi3_fmus, tmp_path):
+    """The closed loop as one FMI 3.0 FMU (fmu-manipulation-toolbox, fmi_version=3) of the FMI 3.0
+    editions: both checkers clean, and its outputs equal the hand-written Jacobi loop's."""
+    from fmpy import simulate_fmu
+
+    from fmus.build import build_fmus
+    from harness.container import available, build_closed_loop
+    from harness.validation import validate
+    from tests.fmi3_hosts import fmu_paths, paper_loop, run_fmpy
+
+    if available() is not None:
+        pytest.skip(available())
+    units = build_fmus(tmp_path / "units", fmi=3)["PMArmPlant"].parent
+    loop = paper_loop("circle_set1")
+    built = build_closed_loop(loop, tmp_path / "out", fmu_dir=units, fmi=3)
+    assert read_model_description(str(built.path)).fmiVersion == "3.0"
+    assert [r.status for r in validate(built.path)] == ["valid", "valid"]
+    names = ["plant.theta1", "plant.theta2", "controller.dp_s", "trajectory.x_ref"]
+    r = simulate_fmu(str(built.path), stop_time=1.0, output_interval=0.01, step_size=0.01, output=names)
+    jacobi = run_fmpy(fmu_paths(units), loop, "jacobi", tmp_path / "u", n_steps=100)
+    for n in names:
+        assert list(r[n]) == jacobi[n], n
+
+
 # -- what the units refuse -------------------------------------------------------------------
 
 _UNSUPPORTED_SCRIPT = REPO / "tests" / "fmi3_unsupported.py"

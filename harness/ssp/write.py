@@ -90,16 +90,24 @@ def write_ssp(
     write_atomic(path, write, mode="wb")
 
 
+_SSC_OF_FMI3 = {"Float64": "Real", "Int32": "Integer"}  # the SSP 1.0 connector type of an FMI 3.0 scalar
+
+
 def _model_descriptions(system: System) -> dict:
-    """instance → fmpy ModelDescription of its FMU (SspError: missing, not FMI 2.0 co-simulation)."""
+    """instance → fmpy ModelDescription of its FMU (SspError: missing, not FMI 2.0 or 3.0
+    co-simulation); an FMI 3.0 FMU's Float64 and Int32 variables typed Real and Integer, as
+    SSP 1.0 names them."""
     mds = {}
     for c in system.components:
         fmu = Path(c.fmu)
         if not fmu.is_file():
             raise SspError(f"{c.name}: FMU {fmu} not found")
         md = read_md(fmu)
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise SspError(f"{c.name}: {fmu} is not an FMI 2.0 co-simulation FMU")
+        if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
+            raise SspError(f"{c.name}: {fmu} is not an FMI 2.0 or 3.0 co-simulation FMU")
+        if md.fmiVersion == "3.0":
+            for v in md.modelVariables:
+                v.type = _SSC_OF_FMI3.get(v.type, v.type)
         mds[c.name] = md
     return mds
 

@@ -153,3 +153,33 @@ def test_a_thousand_fmi3_life_cycles_keep_the_memory_flat(editions, model):
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["sys_path_growth"] <= 0  # pythonfmu3 inserts the resources at every instantiation: removed again
     assert out["per_cycle"] <= 1024, f"{model}: {out['per_cycle'] / 1024:.2f} KiB per life cycle"
+
+
+def test_the_ecos_cli_runs_the_fmi3_paper_system_as_the_fmi2_one(editions, tmp_path):
+    """`pmarm export-ssp --fmi 3`'s system (harness.ssp.write_ssp of the FMI 3.0 editions) in the
+    ecos command line, no Python variables set: the printed columns equal those of the FMI 2.0
+    editions, and Ecos in process (ecospy) within the printed digits."""
+    from harness.crosscheck.native import ecos_cli, read_ecos_csv_columns, run_ecos_cli
+    from harness.paper import paper_system
+    from harness.ssp import write_ssp
+    from tests.fmi3_hosts import fmu_paths, paper_loop, run_ecos
+
+    loop = paper_loop("circle_set1")
+    ecos = ecos_cli(tmp_path / "bin")
+    cols = ["time", "plant::theta1[REAL]", "plant::theta2[REAL]", "plant::P_bs[REAL]", "controller::dp_s[REAL]",
+            "controller::dp_e[REAL]", "trajectory::x_ref[REAL]"]
+    printed, precision = {}, {}
+    for edition, fmus in zip((2, 3), editions):
+        ssp = tmp_path / f"paper{edition}.ssp"
+        write_ssp(paper_system(loop, fmu_paths(fmus["PMArmPlant"].parent)), ssp)
+        proc = run_ecos_cli(ecos, ssp, tmp_path / f"run{edition}", 0.01, 1.0, parameter_set="start_values")
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+        printed[edition] = read_ecos_csv_columns(tmp_path / f"run{edition}" / f"paper{edition}.csv", cols, precision)
+    for c in cols:
+        assert np.array_equal(printed[2][c], printed[3][c]), c
+    assert len(printed[3]["time"]) == 101
+    exact = run_ecos(fmu_paths(editions[1]["PMArmPlant"].parent), "circle_set1", 100)
+    for c in cols[1:]:
+        inst, _, rest = c.partition("::")
+        ours = np.array(exact[f"{inst}.{rest.split('[')[0]}"])
+        assert np.max(np.abs(ours - printed[3][c])) <= precision[c] * 1.0001, c
