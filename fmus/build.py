@@ -49,6 +49,7 @@ from pmarm_models.reference import Experiment
 from . import build3, bundle, parameters
 from .bundle import BuildError
 from .cache_key import BINARIES, MODELS, build_key, fmu_binding_ok  # noqa: F401 (the build's API)
+from .mdtext import number as _num
 from .path_csv import read_path_csv
 from .interface import DECLARED_TYPES, INTERFACES, UNITS, Interface, Variable
 
@@ -218,17 +219,6 @@ def sha256_of(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-def _num(v: float | int) -> str:
-    """Round-trip exact text of a number (pythonfmu's %.16g is not)."""
-    if isinstance(v, bool):
-        raise TypeError(v)
-    if isinstance(v, int):
-        return str(v)
-    if not math.isfinite(v):
-        raise BuildError(f"non-finite number {v!r} in modelDescription.xml")
-    return repr(float(v))
 
 
 def _start_text(v: Variable) -> str:

@@ -32,6 +32,7 @@ from ._slave3 import TIME, time_value_reference
 from .bundle import BuildError
 from .cache_key import BINARIES3
 from .interface import DECLARED_TYPES, UNITS, Interface, Variable
+from .mdtext import number as _num
 
 __all__ = ["BINARIES3", "CO_SIMULATION3", "ENTRY_SOURCE3", "FMI3_SUBDIR", "RUNTIME3", "model_description"]
 
@@ -102,12 +103,6 @@ def binaries(model_id: str, shim: tuple[bytes, str] | None) -> dict[str, bytes]:
         so, marker = shim
         out.update(shim_entries(model_id, out[f"binaries/x86_64-linux/{model_id}.so"], so, marker, fmi=3))
     return out
-
-
-def _num(v: float | int) -> str:
-    from .build import _num as num
-
-    return num(v)
 
 
 def _variable(parent, v: Variable, vr: int) -> None:

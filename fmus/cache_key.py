@@ -35,7 +35,7 @@ _MEMO_VERSION = b"pmarm build-key memo 1\0"
 def _key_paths(fmi: int = 2) -> dict[str, Path]:
     """name → path of every file the key hashes (``fmi=3``: those of the FMI 3.0 editions too)."""
     paths = bundle.source_paths(tuple(MODELS.values()) + (bundle.RUNTIME_MODULES3 if fmi == 3 else ()))
-    build = [HERE / "build.py", HERE / "bundle.py", HERE / "cache_key.py",
+    build = [HERE / "build.py", HERE / "bundle.py", HERE / "cache_key.py", HERE / "mdtext.py",
              *(HERE / "native").rglob("*.[ch]"), HERE / "native" / "shim.py"]
     if fmi == 2:  # the FMI 2.0 key as before the FMI 3.0 editions
         build = [p for p in build if "fmi3" not in p.relative_to(HERE).as_posix() and p.name != "pmarm_shim3.c"]
