@@ -48,7 +48,7 @@ from pmarm_models.reference import Experiment
 
 from . import build3, bundle, parameters
 from .bundle import BuildError
-from .cache_key import BINARIES, MODELS, build_key, fmu_binding_ok  # noqa: F401 (the build's API)
+from .cache_key import BINARIES, BINARIES3, MODELS, build_key, fmu_binding_ok  # noqa: F401 (the build's API)
 from .mdtext import number as _num
 from .path_csv import read_path_csv
 from .interface import DECLARED_TYPES, INTERFACES, UNITS, Interface, Variable
@@ -154,7 +154,7 @@ def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, ex
         model_id = src.find("CoSimulation").get("modelIdentifier")
         xml = build3.model_description(INTERFACES[model], model_id, author=src.get("author"),
                                        version=src.get("version"), license=src.get("license"))
-        entries.update(build3.binaries(model_id, shim))
+        entries.update(_binaries(model_id, shim, fmi))
         attr, placeholder = "instantiationToken", build3.TOKEN_PLACEHOLDER
     entries["modelDescription.xml"] = xml
     guid = bundle.content_guid(entries)
@@ -164,20 +164,23 @@ def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, ex
     return bundle.write_fmu(work / f"{model}.fmu", entries, executables=libraries)
 
 
-def _binaries(model_id: str, shim: tuple[bytes, str] | None) -> dict[str, bytes]:
-    """binaries/<platform>/<model_id><suffix> of pythonfmu, linux64 behind the shim."""
-    src = bundle.pythonfmu_dir() / "resources" / "binaries"
+def _binaries(model_id: str, shim: tuple[bytes, str] | None, fmi: int = 2) -> dict[str, bytes]:
+    """binaries/<platform>/<model_id><suffix> of pythonfmu (``fmi=3``: pythonfmu3), its Linux
+    library (linux64, x86_64-linux) behind the shim."""
+    package, platforms, linux = ((bundle.pythonfmu_dir(), BINARIES, "linux64") if fmi == 2 else
+                                 (bundle.pythonfmu3_dir(), BINARIES3, "x86_64-linux"))
+    src = package / "resources" / "binaries"
     out = {}
-    for platform, suffix in BINARIES.items():
+    for platform, suffix in platforms.items():
         libs = sorted((src / platform).glob(f"*{suffix}"))
         if len(libs) != 1:
-            raise BuildError(f"pythonfmu ships {len(libs)} {platform} libraries in {src / platform}, expected 1")
+            raise BuildError(f"{package.name} ships {len(libs)} {platform} libraries in {src / platform}, expected 1")
         out[f"binaries/{platform}/{model_id}{suffix}"] = libs[0].read_bytes()
     if shim is not None:
         from .native.shim import shim_entries
 
         so, marker = shim
-        out.update(shim_entries(model_id, out[f"binaries/linux64/{model_id}.so"], so, marker))
+        out.update(shim_entries(model_id, out[f"binaries/{linux}/{model_id}.so"], so, marker, fmi=fmi))
     return out
 
 

@@ -30,11 +30,10 @@ from pmarm_models.reference import Experiment
 from . import bundle
 from ._slave3 import TIME, time_value_reference
 from .bundle import BuildError
-from .cache_key import BINARIES3
 from .interface import DECLARED_TYPES, UNITS, Interface, Variable
 from .mdtext import number as _num
 
-__all__ = ["BINARIES3", "CO_SIMULATION3", "ENTRY_SOURCE3", "FMI3_SUBDIR", "RUNTIME3", "model_description"]
+__all__ = ["CO_SIMULATION3", "ENTRY_SOURCE3", "FMI3_SUBDIR", "RUNTIME3", "model_description"]
 
 FMI3_SUBDIR = "fmi3"  # the FMI 3.0 editions' folder beside the FMI 2.0 ones (build output, cache)
 RUNTIME3 = bundle.RUNTIME_MODULES3  # the runtime modules of fmus an FMI 3.0 edition adds to the FMI 2.0 ones
@@ -86,23 +85,6 @@ def entry_class(entry: str) -> str:
         if m:
             return m.group(1)
     return ""
-
-
-def binaries(model_id: str, shim: tuple[bytes, str] | None) -> dict[str, bytes]:
-    """binaries/<platform>/<model_id><suffix> of pythonfmu3, x86_64-linux behind the shim."""
-    src = bundle.pythonfmu3_dir() / "resources" / "binaries"
-    out = {}
-    for platform, suffix in BINARIES3.items():
-        libs = sorted((src / platform).glob(f"*{suffix}"))
-        if len(libs) != 1:
-            raise BuildError(f"pythonfmu3 ships {len(libs)} {platform} libraries in {src / platform}, expected 1")
-        out[f"binaries/{platform}/{model_id}{suffix}"] = libs[0].read_bytes()
-    if shim is not None:
-        from .native.shim import shim_entries
-
-        so, marker = shim
-        out.update(shim_entries(model_id, out[f"binaries/x86_64-linux/{model_id}.so"], so, marker, fmi=3))
-    return out
 
 
 def _variable(parent, v: Variable, vr: int) -> None:

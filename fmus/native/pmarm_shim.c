@@ -460,7 +460,6 @@ static int load_python(void)
     return -1;
 }
 
-#ifndef PMARM_SHIM_COMMON_ONLY /* pmarm_shim3.c takes everything above but the FMI 2.0 parts */
 /*
  * Work around a pythonfmu shutdown bug (a use-after-free at process exit).
  * pythonfmu keeps its interpreter state in a static shared_ptr whose C++
@@ -483,6 +482,7 @@ static void release_python_state(void)
     if (finalize) finalize();
 }
 
+#ifndef PMARM_SHIM_COMMON_ONLY /* pmarm_shim3.c takes everything above but the FMI 2.0 parts */
 /* Runs once: load Python, then the original library and its entry points. */
 static void load_all(void)
 {

@@ -239,13 +239,6 @@ static fmi3Status foreign_state(fmi3Instance c, const char* function, fmi3FMUSta
 
 /* ---- loading -------------------------------------------------------------------- */
 
-static void release_python_state3(void)
-{
-    void (*finalize)(void) = NULL;
-    *(void**)&finalize = dlsym(original, "finalizePythonInterpreter");
-    if (finalize) finalize();
-}
-
 static void load_all3(void)
 {
     char path[PMARM_PATH_MAX];
@@ -275,7 +268,7 @@ static void load_all3(void)
 #undef PMARM3_RESOLVE_X
 #undef PMARM3_RESOLVE
     original = handle;
-    atexit(release_python_state3);
+    atexit(release_python_state); /* pythonfmu3 has the same static interpreter state */
     loaded = 1;
 }
 
