@@ -60,6 +60,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RUNTIME_MODULES = bundle.RUNTIME_MODULES  # of fmus, bundled
 GENERATION_TOOL_SUFFIX = " + pmarm fmus.build"
+_MARKER_NAME = "pmarm_shim.txt"  # fmus.native.shim.MARKER_NAME (holds the GUID the shim checks)
 CO_SIMULATION = {  # capability flags, in the order of the FMI 2.0 schema
     "needsExecutionTool": "false",
     "canHandleVariableCommunicationStepSize": "true",
@@ -127,7 +128,8 @@ def _shim_parts(fmi: int = 2) -> tuple[bytes, str]:
     with tempfile.TemporaryDirectory(prefix="pmarm-shim-") as tmp:
         try:
             so = shim.build_shim(Path(tmp) / "shim.so", fmi=fmi).read_bytes()
-            marker = shim.marker_text(shim.python_config(sys.executable))
+            guid = bundle.GUID_PLACEHOLDER if fmi == 2 else None  # the FMI 2.0 shim checks the GUID
+            marker = shim.marker_text(shim.python_config(sys.executable), guid=guid)
         except shim.ShimBuildError as exc:
             raise BuildError(f"native shim: {exc}") from None
     return so, marker
@@ -144,7 +146,6 @@ def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, ex
         xml = model_description(pythonfmu_xml, INTERFACES[model], guid=bundle.GUID_PLACEHOLDER)
         model_id = etree.fromstring(xml).find("CoSimulation").get("modelIdentifier")
         entries.update(_binaries(model_id, shim))
-        attr, placeholder = "guid", bundle.GUID_PLACEHOLDER
     else:
         src = etree.fromstring(pythonfmu_xml, etree.XMLParser(remove_blank_text=True))
         _check_variables(src, INTERFACES[model])  # the bundled edition registers the interface's variables
@@ -155,11 +156,14 @@ def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, ex
         xml = build3.model_description(INTERFACES[model], model_id, author=src.get("author"),
                                        version=src.get("version"), license=src.get("license"))
         entries.update(_binaries(model_id, shim, fmi))
-        attr, placeholder = "instantiationToken", build3.TOKEN_PLACEHOLDER
     entries["modelDescription.xml"] = xml
     guid = bundle.content_guid(entries)
-    value = guid if fmi == 2 else "{" + guid + "}"
-    entries["modelDescription.xml"] = xml.replace(f'{attr}="{placeholder}"'.encode(), f'{attr}="{value}"'.encode(), 1)
+    if fmi == 2:
+        marker = f"binaries/linux64/{_MARKER_NAME}" if shim is not None else None
+        entries = bundle.with_guid(entries, guid, marker)
+    else:
+        token = f'instantiationToken="{build3.TOKEN_PLACEHOLDER}"'.encode()
+        entries["modelDescription.xml"] = xml.replace(token, f'instantiationToken="{{{guid}}}"'.encode(), 1)
     libraries = frozenset(n for n in entries if n.startswith("binaries/") and n.endswith((".so", ".dll")))
     return bundle.write_fmu(work / f"{model}.fmu", entries, executables=libraries)
 

@@ -65,8 +65,11 @@ TOKEN_PLACEHOLDER = "{" + bundle.GUID_PLACEHOLDER + "}"
 
 # The slave module pythonfmu3 loads (resources/<slave module>.py). pythonfmu3 finds the class
 # by a regular expression over this file's lines (``^class (\w+)\(...Fmi3Slave...\):``) and then
-# takes that attribute of the module: the class line must be there, naming Fmi3Slave.
+# takes that attribute of the module: the class line must be there, naming Fmi3Slave. The module
+# is imported once per process, so the packages are pointed at existing folders first (as
+# fmus.unit_entry does for pythonfmu 0.7 at every instantiation).
 ENTRY_SOURCE3 = '''"""pythonfmu3 entry of {model}: the FMI 3.0 edition of {fmus}.{stem}.{model}, bundled beside this file."""
+__import__("{fmus}").point_packages(("{models}", "{fmus}", "{pythonfmu}"))  # a folder a host deleted is not used
 from {fmus}._slave3 import fmi3_edition as _edition
 
 Fmi3Slave = _edition("{fmus}.{stem}", "{model}")

@@ -3,8 +3,8 @@
  *
  * It becomes binaries/x86_64-linux/<modelIdentifier>.so, in front of pythonfmu3's
  * library (kept beside it under PMARM_ORIGINAL_NAME), and shares pmarm_shim.c's
- * libpython search, its list of broken instances and its refusal flag (that file is
- * included with PMARM_SHIM_COMMON_ONLY: everything but its FMI 2.0 parts).
+ * libpython search, its refusal flag and its exit handler (that file is included with
+ * PMARM_SHIM_COMMON_ONLY: everything but its FMI 2.0 parts, which live in pmarm_states.c).
  *
  * What it adds to pythonfmu3 0.3.4 (whose fmi_functions.cpp it replaces as the
  * exported API):
@@ -76,6 +76,42 @@ static struct {
 #undef PMARM3_FIELD1
 #undef PMARM3_FIELD
 } orig3;
+
+/* ---- instances whose Python side pythonfmu3 has released (see "statuses") ----------- */
+
+#define PMARM3_MAX_BROKEN 256
+static fmi3Instance broken[PMARM3_MAX_BROKEN];
+static size_t n_broken;
+static pthread_mutex_t broken_lock = PTHREAD_MUTEX_INITIALIZER; /* also guards loggers and states */
+
+static int is_broken(fmi3Instance c)
+{
+    int found = 0;
+    pthread_mutex_lock(&broken_lock);
+    for (size_t i = 0; i < n_broken && !found; ++i) found = broken[i] == c;
+    pthread_mutex_unlock(&broken_lock);
+    return found;
+}
+
+static void mark_broken(fmi3Instance c)
+{
+    pthread_mutex_lock(&broken_lock);
+    if (n_broken < PMARM3_MAX_BROKEN) broken[n_broken++] = c;
+    pthread_mutex_unlock(&broken_lock);
+}
+
+/* Forget c (after its free): the allocator may hand its address out again. */
+static void forget_broken(fmi3Instance c)
+{
+    pthread_mutex_lock(&broken_lock);
+    for (size_t i = 0; i < n_broken; ++i) {
+        if (broken[i] == c) {
+            broken[i] = broken[--n_broken];
+            break;
+        }
+    }
+    pthread_mutex_unlock(&broken_lock);
+}
 
 /* ---- loggers, for the lines the shim writes itself ------------------------------ */
 
