@@ -114,15 +114,17 @@ def check_toolbox(fmu: Path) -> CheckResult:
 
 _LOAD = ("import ctypes, sys\n"
          "lib = ctypes.CDLL(sys.argv[1])\n"
-         "missing = [f for f in ('fmi2Instantiate', 'fmi2DoStep', 'fmi2FreeInstance') if not hasattr(lib, f)]\n"
+         "missing = [f for f in sys.argv[2:] if not hasattr(lib, f)]\n"
          "sys.exit('does not export ' + ', '.join(missing) if missing else 0)\n")
+_EXPORTS = {"2": ("fmi2Instantiate", "fmi2DoStep", "fmi2FreeInstance"),
+            "3": ("fmi3InstantiateCoSimulation", "fmi3DoStep", "fmi3FreeInstance")}
 
 
-def _platform() -> tuple[str, str]:
-    """(FMI 2.0 platform folder, library suffix) of this machine."""
-    from fmpy import platform, sharedLibraryExtension
+def _platform(fmi_version: str = "2.0") -> tuple[str, str]:
+    """(platform folder of FMI ``fmi_version``, library suffix) of this machine."""
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
 
-    return platform, sharedLibraryExtension
+    return (platform_tuple if fmi_version.startswith("3") else platform), sharedLibraryExtension
 
 
 def check_binaries(fmu: Path) -> CheckResult:
@@ -130,11 +132,12 @@ def check_binaries(fmu: Path) -> CheckResult:
     from xml.etree import ElementTree
 
     checks = ("binaries",)
-    platform, suffix = _platform()
     try:
         with zipfile.ZipFile(fmu) as z:
             names = z.namelist()
             root = ElementTree.fromstring(z.read("modelDescription.xml"))
+            version = root.get("fmiVersion") or "2.0"
+            platform, suffix = _platform(version)
             cs = root.find("CoSimulation")
             identifier = cs.get("modelIdentifier") if cs is not None else None
             if not identifier:
@@ -149,7 +152,8 @@ def check_binaries(fmu: Path) -> CheckResult:
             with tempfile.TemporaryDirectory(prefix="pmarm-validate-") as tmp:
                 folder = f"binaries/{platform}/"
                 z.extractall(tmp, [n for n in names if n.startswith(folder)])
-                proc = subprocess.run([sys.executable, "-c", _LOAD, str(Path(tmp) / library)],
+                exports = _EXPORTS["3" if version.startswith("3") else "2"]
+                proc = subprocess.run([sys.executable, "-c", _LOAD, str(Path(tmp) / library), *exports],
                                       capture_output=True, text=True, timeout=120)
     except (zipfile.BadZipFile, OSError, KeyError, ElementTree.ParseError) as exc:
         return CheckResult("binaries", "invalid", (f"{type(exc).__name__}: {exc}",), checks)

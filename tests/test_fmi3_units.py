@@ -220,7 +220,7 @@ def test_the_fmi3_container_is_the_jacobi_loop_and_validates(fmi3_fmus, tmp_path
     loop = paper_loop("circle_set1")
     built = build_closed_loop(loop, tmp_path / "out", fmu_dir=units, fmi=3)
     assert read_model_description(str(built.path)).fmiVersion == "3.0"
-    assert [r.status for r in validate(built.path)] == ["valid", "valid"]
+    assert [r.status for r in validate(built.path)] == ["valid"] * 3  # fmpy, the toolbox, the binaries
     names = ["plant.theta1", "plant.theta2", "controller.dp_s", "trajectory.x_ref"]
     r = simulate_fmu(str(built.path), stop_time=1.0, output_interval=0.01, step_size=0.01, output=names)
     jacobi = run_fmpy(fmu_paths(units), loop, "jacobi", tmp_path / "u", n_steps=100)
