@@ -47,6 +47,7 @@ from pmarm_models.errors import ModelError
 from pmarm_models.reference import Experiment
 
 from . import build3, bundle, parameters
+from ._access import description_digest
 from .bundle import BuildError
 from .cache_key import BINARIES, BINARIES3, MODELS, build_key, fmu_binding_ok  # noqa: F401 (the build's API)
 from .mdtext import number as _num
@@ -157,13 +158,15 @@ def _build_one(model: str, script: str, files: dict[str, bytes], digest: str, ex
                                        version=src.get("version"), license=src.get("license"))
         entries.update(_binaries(model_id, shim, fmi))
     entries["modelDescription.xml"] = xml
-    guid = bundle.content_guid(entries)
     if fmi == 2:
         marker = f"binaries/linux64/{_MARKER_NAME}" if shim is not None else None
-        entries = bundle.with_guid(entries, guid, marker)
+        if marker is not None:  # the units refuse a modelDescription.xml changed after the build
+            entries[marker] += f"description_sha256={description_digest(xml)}\n".encode()
+        entries = bundle.with_guid(entries, bundle.content_guid(entries), marker)
     else:
         token = f'instantiationToken="{build3.TOKEN_PLACEHOLDER}"'.encode()
-        entries["modelDescription.xml"] = xml.replace(token, f'instantiationToken="{{{guid}}}"'.encode(), 1)
+        value = f'instantiationToken="{{{bundle.content_guid(entries)}}}"'.encode()
+        entries["modelDescription.xml"] = xml.replace(token, value, 1)
     libraries = frozenset(n for n in entries if n.startswith("binaries/") and n.endswith((".so", ".dll")))
     return bundle.write_fmu(work / f"{model}.fmu", entries, executables=libraries)
 
