@@ -119,19 +119,24 @@ def test_no_host_module_and_no_pythonfmu3_python_code_is_inside(fmi3_fmus):
 _SIMULATE = r"""
 import json, sys
 from fmpy import simulate_fmu
-r = simulate_fmu(sys.argv[1], start_time=0.3, stop_time=0.6, output_interval=0.01)
-print(json.dumps([r.dtype.names, [float(x) for x in r[-1]], float(r["time"][0])]))
+out = []
+for fmu in sys.argv[1:]:  # one after another in this process; simulate_fmu deletes each unit's folder
+    r = simulate_fmu(fmu, start_time=0.3, stop_time=0.6, output_interval=0.01)
+    out.append([r.dtype.names, [float(x) for x in r[-1]], float(r["time"][0])])
+print(json.dumps(out))
 """
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_each_unit_runs_in_fmpy_simulate_fmu(fmi3_fmus, model):
-    proc = subprocess.run([sys.executable, "-c", _SIMULATE, str(fmi3_fmus[model])], capture_output=True, text=True,
+def test_the_units_run_in_fmpy_simulate_fmu_one_after_another(fmi3_fmus):
+    order = [fmi3_fmus[m] for m in ("PMArmPlant", "TrajectorySource", "SlidingModeController", "PMArmPlant")]
+    proc = subprocess.run([sys.executable, "-c", _SIMULATE, *map(str, order)], capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    names, last, t0 = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert t0 == 0.3 and last[0] == pytest.approx(0.6)
-    assert len(names) > 2 and all(x == x for x in last)  # no NaN
+    runs = json.loads(proc.stdout.strip().splitlines()[-1])
+    for names, last, t0 in runs:
+        assert t0 == 0.3 and last[0] == pytest.approx(0.6)
+        assert len(names) > 2 and all(x == x for x in last)  # no NaN
+    assert runs[0] == runs[3]
 
 
 def test_the_start_time_of_enter_initialization_mode_is_honoured(fmi3_fmus, built_fmus, tmp_path):
