@@ -133,6 +133,7 @@
     X(GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean* v), (c, s, v)) \
     X(GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String* v), (c, s, v))
 
+#ifndef PMARM_SHIM_COMMON_ONLY /* pmarm_shim3.c includes this file without its FMI 2.0 parts */
 /* Entry points of the original pythonfmu library. */
 static struct {
     fmi2GetTypesPlatformTYPE* GetTypesPlatform;
@@ -143,6 +144,7 @@ static struct {
     PMARM_STATUS_FUNCTIONS(PMARM_FIELD)
 #undef PMARM_FIELD
 } orig;
+#endif
 
 static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 
@@ -396,6 +398,7 @@ static void release_python_state(void)
     if (finalize) finalize();
 }
 
+#ifndef PMARM_SHIM_COMMON_ONLY
 /* Runs once: load Python, then the original library and its entry points. */
 static void load_all(void)
 {
@@ -438,3 +441,4 @@ static void load_all(void)
 }
 
 #include "pmarm_states.c" /* the exported API and the calling sequence */
+#endif /* PMARM_SHIM_COMMON_ONLY */

@@ -12,7 +12,10 @@ from .common import scenario_from_options, scenario_options
 @scenario_options
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False))
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("out/pmarm.ssp"), show_default=True)
-def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, fmu_dir, out) -> None:
+@click.option("--fmi", type=click.Choice(["2", "3"]), default="2", show_default=True,
+              help="The units' FMI edition (3: the FMI 3.0 editions).")
+def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, fmu_dir, out,
+            fmi) -> None:
     """Write the scenario's system as an SSP 1.0 package (FMUs inside).
 
     The coupling (--coupling or the scenario's) and the transient window go into the SSP
@@ -26,6 +29,6 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
                                max_steps=max_steps)
     check_out_file(out, "--out")
     loop = sc.closed_loop()
-    system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir).paper_system()
+    system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir, fmi=int(fmi)).paper_system()
     write_ssp(system, out, experiment={"coupling": loop.experiment.coupling, "transient": loop.experiment.transient})
     click.echo(str(out))
