@@ -25,7 +25,7 @@ __all__ = ["paper_loop", "run_fmpy", "run_ecos", "fmu_paths"]
 
 def paper_loop(name: str):
     """The closed loop of the Section VI experiment ``name`` (its packaged example)."""
-    from harness.paper import example_path
+    from harness.examples import example_path
     from harness.scenario import load_scenario
 
     return load_scenario(example_path(name)).closed_loop()

@@ -187,7 +187,7 @@ def paper_editions(tmp_path_factory):
 
 
 def _experiments():
-    from harness.paper import PAPER_EXPERIMENTS
+    from harness.experiments import PAPER_EXPERIMENTS
 
     return [e[0] for e in PAPER_EXPERIMENTS]
 
