@@ -50,14 +50,20 @@ class Outcome:
         return self.result.error
 
     def summary(self) -> dict:
-        """summary.json of the run."""
-        summary = summarize(self.result, self.loop, self.described, self.metrics)
+        """summary.json of the run (of any SSP system: :func:`harness.ssp.anyrun.summarize_any`)."""
+        if self.loop is None:
+            from .ssp.anyrun import summarize_any
+
+            summary = summarize_any(self.result, self.described, self.metrics)
+        else:
+            summary = summarize(self.result, self.loop, self.described, self.metrics)
         summary["interrupted"] = self.stop == "interrupted"
         return summary
 
 
 def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | None = None,
-            progress: Callable[[int, int], None] | None = None, record_every: int | None = None) -> Outcome:
+            progress: Callable[[int, int], None] | None = None, record_every: int | None = None,
+            step: float | None = None, stop_time: float | None = None, coupling: str | None = None) -> Outcome:
     """Run ``source`` — a :class:`harness.scenario.Scenario` or the path of an SSP file —
     on ``engine`` (default: the scenario's, for an SSP harness).
 
@@ -69,11 +75,20 @@ def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | Non
     For an SSP everything comes from the file: the units' start values (the closed loop,
     for the summary), the time grid, and — from its pmarm annotation (``export-ssp``) —
     the coupling our master uses and the summary's transient window; an engine that
-    couples otherwise runs its own coupling (logged).
+    couples otherwise runs its own coupling (logged). An SSP of any other system runs
+    through :func:`harness.ssp.anyrun.execute_any` (``step``, ``stop_time``, ``coupling``
+    override the SSD's; the Outcome's ``loop`` is None).
     """
     from .engines import RunRequest, check_coupling, run_engine
 
     if isinstance(source, (str, Path)):
+        from .ssp.anyrun import execute_any
+
+        given = {"step": step, "stop_time": stop_time, "coupling": coupling}
+        ran = execute_any(Path(source), engine or "harness", progress, record_every or 1, **given)
+        if ran is not None:
+            result, described, metrics = ran
+            return Outcome(result, None, described, metrics)
         return _execute_ssp(Path(source), engine or "harness", progress, record_every or 1)
     engine = engine or source.engine
     check_coupling(engine, source.experiment.coupling)

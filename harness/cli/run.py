@@ -14,12 +14,14 @@ from .common import SCENARIO_FLAGS, Output, output_options, scenario_from_option
 @click.option("--engine", type=click.Choice(list(ENGINES)), help="Who runs the system (default: the scenario's, else harness).")
 @click.option("--ssp", type=click.Path(path_type=Path, exists=True, dir_okay=False),
               help="Run the system of an SSP file (its start values, grid and coupling; no scenario flags).")
+@click.option("--step", type=float, help="With --ssp: the communication step [s] (default: the SSD's).")
+@click.option("--stop-time", type=float, help="With --ssp: the stop time [s] (default: the SSD's).")
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/run"), show_default=True)
 @output_options
 def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, engine, ssp,
-            fmu_dir, no_plots, out, log_level, log_file, quiet, progress) -> None:
+            step, stop_time, fmu_dir, no_plots, out, log_level, log_file, quiet, progress) -> None:
     """Run one scenario: OUT/results.csv, OUT/summary.json, OUT/*.png."""
     from ..interrupts import Interrupted
     from ..run import check_out_dir, execute, write_run
@@ -27,20 +29,26 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     flags = dict(scenario=scenario, example=example, path_kind=path_kind, path_csv=path_csv, coefficients=coefficients,
                  mass=mass, length_unit=length_unit, coupling=coupling, max_steps=max_steps)
     with Output(log_level, log_file, quiet, progress) as output:
+        overrides = {}
         if ssp is not None:
-            _refuse_with_ssp({**flags, "fmu_dir": fmu_dir})
+            overrides = {"step": step, "stop_time": stop_time, "coupling": coupling}
+            _refuse_with_ssp({**flags, "coupling": None, "fmu_dir": fmu_dir})
             source = ssp
         else:
+            _refuse_without_ssp(step, stop_time)
             source = scenario_from_options(**flags, engine=engine)
         check_out_dir(out)
         cb, close = output.progress_bar("run")
         try:
-            outcome = execute(source, engine, fmu_dir=fmu_dir, progress=cb)
+            outcome = execute(source, engine, fmu_dir=fmu_dir, progress=cb, **overrides)
         finally:
             close()
         if outcome.stop == "interrupted":
             write_run(outcome, "", out, plots=False)
             raise Interrupted(f"{outcome.error} (partial results in {out})")
+        if outcome.loop is None:
+            _write_any(outcome, out, output)
+            return
         arm = outcome.loop.plant.arm
         what = ssp.name if ssp is not None else f"{source.path_label}, {source.shoulder.set}/{source.elbow.set}"
         summary = write_run(outcome, f"{what}, m = {arm.m1:g} kg, {outcome.result.engine}", out, plots=not no_plots)
@@ -50,6 +58,27 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
             f"(bound {summary['error_bound_rad'][0]:g}), pressures {summary['pressure_min_kPa']:.1f}–"
             f"{summary['pressure_max_kPa']:.1f} kPa, within bound: {summary['within_bound']}"
         )
+
+
+def _write_any(outcome, out: Path, output) -> None:
+    """Write and report the run of any SSP system (no figures: they show the paper's arm)."""
+    from ..run import write_run
+
+    summary = write_run(outcome, "", out, plots=False)
+    line = f"{out}: {summary['steps_recorded']} rows of {summary['columns']} outputs ({outcome.result.engine})"
+    if "max_error_after_transient_rad" in summary:
+        e = summary["max_error_after_transient_rad"]
+        line += (f"; late error shoulder {e[0]:.4f} rad, elbow {e[1]:.4f} rad, pressures "
+                 f"{summary['pressure_min_kPa']:.1f}–{summary['pressure_max_kPa']:.1f} kPa")
+    output.echo(line)
+
+
+def _refuse_without_ssp(step, stop_time) -> None:
+    from ..errors import ScenarioError
+
+    if step is not None or stop_time is not None:
+        raise ScenarioError("--step and --stop-time set the grid of an SSP: give them with --ssp "
+                            "(a scenario's grid is in its experiment)")
 
 
 def _refuse_with_ssp(given: dict) -> None:

@@ -57,7 +57,7 @@ from ..errors import EngineError, EngineUnavailable
 from ..results import Result
 from ..ssp import parameter_set_names
 from . import capabilities
-from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
+from .foreign import run_any_ssp, child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
@@ -199,6 +199,11 @@ def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_ste
 def run(request) -> Result:
     """The paper's system of ``request``, exported as an SSP and run here (engine contract)."""
     return run_paper_system(run_ssp, ENGINE, request, RECORDS)
+
+
+def run_any(system, ssp, coupling: str, progress=None, record_every: int = 1) -> Result:
+    """Any SSP system here (its own coupling), every recordable output."""
+    return run_any_ssp(run_ssp, system, ssp, RECORDS)
 
 
 if __name__ == "__main__":

@@ -223,3 +223,15 @@ def run_paper_system(run_ssp, engine: str, request, types: tuple[str, ...]):
         write_ssp(system, ssp)
         result = run_ssp(ssp, recording_plan(types), stop_time=system.experiment.stop_time, step=system.experiment.step)
     return with_all_outputs(result, request.loop)
+
+
+def run_any_ssp(run_ssp, system, ssp_path, types: tuple[str, ...]):
+    """Any (SSP) system at ``ssp_path`` in a foreign engine: every output of ``types`` (as
+    exchanged) recorded, on the grid of ``system.experiment`` (the SSD's, or the user's)."""
+    from ..cosim.fmi import model_variables
+    from ..cosim.slave import exchange_type
+
+    names = [f"{c.name}.{v.name}" for c in system.components for v in model_variables(c.fmu).values()
+             if v.causality == "output" and exchange_type(v.type) in types]
+    e = system.experiment
+    return run_ssp(ssp_path, names, stop_time=e.stop_time, step=e.step)

@@ -11,7 +11,7 @@ from ..cosim.system import System
 from ..results import Result
 from . import capabilities
 
-__all__ = ["NAME", "available", "run", "run_system", "record_list"]
+__all__ = ["NAME", "available", "run", "run_any", "run_system", "record_list"]
 
 NAME = "harness"
 _log = logging.getLogger("pmarm.harness")
@@ -41,11 +41,13 @@ def run_system(
     progress: Callable[[int, int], None] | None = None,
     record_every: int = 1,
     metrics=None,
+    open_inputs: bool = False,
 ) -> Result:
-    """Check and run ``system`` with our master (fmpy); ``metrics``: a StepMetrics fed at
-    every step (the system records :data:`harness.results.METRIC_COLUMNS`)."""
+    """Check and run ``system`` with our master (fmpy, FMI 2.0 and 3.0 units); ``metrics``:
+    a StepMetrics fed at every step (the system records :data:`harness.results.METRIC_COLUMNS`);
+    open_inputs: unconnected inputs keep their start values (else refused)."""
     with interrupts.deferred():  # Ctrl-C from here on is taken between steps, never inside a unit
-        return _run(system, algorithm, record, progress, record_every, metrics)
+        return _run(system, algorithm, record, progress, record_every, metrics, open_inputs)
 
 
 def _metrics_feed(metrics, names: list[str], t0: float, h: float):
@@ -60,16 +62,16 @@ def _metrics_feed(metrics, names: list[str], t0: float, h: float):
     return on_step
 
 
-def _run(system, algorithm, record, progress, record_every, metrics) -> Result:
-    from ..cosim.fmi import FMUSlave
+def _run(system, algorithm, record, progress, record_every, metrics, open_inputs=False) -> Result:
+    from ..cosim.fmi3 import open_slave
 
     slaves = {}
     try:
         for c in system.components:
-            slaves[c.name] = FMUSlave(c.name, c.fmu)
+            slaves[c.name] = open_slave(c.name, c.fmu)
             _log.debug("%s: %s, %d start values", c.name, c.fmu, len(c.start_values))
         variables = {n: s.variables for n, s in slaves.items()}
-        order = plan_system(system, variables)
+        order = plan_system(system, variables, require_connected_inputs=not open_inputs)
         e = system.experiment
         _log.debug("%s master, %d steps of %g s from t = %g s", algorithm, e.n_steps, e.step, e.start_time)
         names = list(dict.fromkeys(record or record_list(variables)))
@@ -88,3 +90,9 @@ def run(request) -> Result:
     system = request.system if request.system is not None else request.paper_system()
     return run_system(system, request.loop.experiment.coupling, progress=request.progress,
                       record_every=request.record_every, metrics=request.metrics)
+
+
+def run_any(system: System, ssp, coupling: str, progress=None, record_every: int = 1) -> Result:
+    """Any (SSP) system with our master: every numeric output recorded, unconnected inputs
+    at their start values."""
+    return run_system(system, coupling, progress=progress, record_every=record_every, open_inputs=True)

@@ -65,7 +65,7 @@ from ..errors import EngineError, EngineUnavailable, SspError
 from ..results import Result
 from ..ssp import NS_OSP, NS_SSC, NS_SSD, OSP_ANNOTATION_TYPE, open_ssd
 from . import capabilities
-from .foreign import child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
+from .foreign import run_any_ssp, child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
@@ -228,6 +228,11 @@ def _run_and_record(execution, table, n_steps: int):
 def run(request) -> Result:
     """The paper's system of ``request``, exported as an SSP and run here (engine contract)."""
     return run_paper_system(run_ssp, ENGINE, request, RECORDS)
+
+
+def run_any(system, ssp, coupling: str, progress=None, record_every: int = 1) -> Result:
+    """Any SSP system here (its own coupling), every recordable output."""
+    return run_any_ssp(run_ssp, system, ssp, RECORDS)
 
 
 if __name__ == "__main__":

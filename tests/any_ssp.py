@@ -1,0 +1,69 @@
+"""Hand-written SSP 1.0 packages for the any-system tests (no check of pmarm's writer in the way)."""
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+      'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
+      'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+      'xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations"')
+TYPES = {bool: "Boolean", int: "Integer", float: "Real", str: "String"}
+
+
+def parameter_set(values: dict, ns: bool = True) -> str:
+    rows = "".join(f'<ssv:Parameter name={quoteattr(k)}><ssv:{TYPES[type(v)]} value={quoteattr(_text(v))}/>'
+                   f'</ssv:Parameter>' for k, v in values.items())
+    head = (f'<?xml version="1.0" encoding="UTF-8"?><ssv:ParameterSet {NS} version="1.0" name="parameters">'
+            if ns else '<ssv:ParameterSet version="1.0" name="parameters">')
+    return f"{head}<ssv:Parameters>{rows}</ssv:Parameters></ssv:ParameterSet>"
+
+
+def _text(v) -> str:
+    return ("true" if v else "false") if isinstance(v, bool) else repr(v) if isinstance(v, float) else str(v)
+
+
+def make_ssp(path: Path, components, connections=(), start=0.0, stop=1.0, step=0.01, inline=False,
+             members: dict | None = None, ssd: str | None = None) -> Path:
+    """An SSP at ``path``: components [(name, fmu path, {parameter: value})], connections
+    [(a, a.var, b, b.var)]; parameters in .ssv files (or inline); ``members``: extra or
+    replaced archive members (name → bytes, None drops it); ``ssd``: the SSD text itself."""
+    files: dict[str, bytes] = {}
+    elements = []
+    for name, fmu, params in components:
+        source = f"resources/{name}.fmu"
+        if fmu is not None:
+            files[source] = Path(fmu).read_bytes()
+        binding = ""
+        if params:
+            if inline:
+                binding = (f'<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+                           f'{parameter_set(params, ns=False)}</ssd:ParameterValues></ssd:ParameterBinding>'
+                           '</ssd:ParameterBindings>')
+            else:
+                files[f"parameters/{name}.ssv"] = parameter_set(params).encode()
+                binding = (f'<ssd:ParameterBindings><ssd:ParameterBinding source="parameters/{name}.ssv"/>'
+                           '</ssd:ParameterBindings>')
+        elements.append(f'<ssd:Component name={quoteattr(name)} type="application/x-fmu-sharedlibrary" '
+                        f'source="{source}">{binding}</ssd:Component>')
+    conns = "".join(f'<ssd:Connection startElement="{a}" startConnector="{av}" endElement="{b}" endConnector="{bv}"/>'
+                    for a, av, b, bv in connections)
+    text = ssd or (
+        f'<?xml version="1.0" encoding="UTF-8"?><ssd:SystemStructureDescription {NS} version="1.0" name="test">'
+        f'<ssd:System name="system"><ssd:Elements>{"".join(elements)}</ssd:Elements>'
+        f'<ssd:Connections>{conns}</ssd:Connections></ssd:System>'
+        f'<ssd:DefaultExperiment startTime="{start!r}" stopTime="{stop!r}"><ssd:Annotations>'
+        '<ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>'
+        f'<osp:FixedStepAlgorithm baseStepSize="{step!r}"/></osp:Algorithm></ssc:Annotation></ssd:Annotations>'
+        '</ssd:DefaultExperiment></ssd:SystemStructureDescription>')
+    files["SystemStructure.ssd"] = text.encode()
+    for k, v in (members or {}).items():
+        if v is None:
+            files.pop(k, None)
+        else:
+            files[k] = v
+    with zipfile.ZipFile(path, "w") as z:
+        for k, v in files.items():
+            z.writestr(k, v)
+    return Path(path)
