@@ -104,7 +104,7 @@ def _case_table():
         "loop_self": (one([("a", ft2, {})], None, conns=[("a", "out_float64", "a", "in_float64")]), "algebraic loop"),
         # bindings
         "binding_unknown_parameter": (one([("a", lag2, {"Tau": 1.0})], None), "a has no variable 'Tau'"),
-        "binding_string_for_real": (one([("a", lag2, {"T": "slow"})], None), "a str value for a Float64"),
+        "binding_string_for_real": (one([("a", lag2, {"T": "slow"})], None), "a str value for a Real"),
         "binding_to_output": (one([("a", lag2, {"y": 1.0})], None), "a.y: a continuous output cannot be set"),
         "binding_inline_unknown": (one([("a", lag2, {"K": 1.0})], None, inline=True), "a has no variable 'K'"),
         "binding_missing_ssv": (one([("a", lag2, {"T": 1.0})], None, members={"parameters/a.ssv": None}), "a.ssv"),
@@ -113,7 +113,7 @@ def _case_table():
         "binding_fraction_for_integer": (one([("a", lambda f: f("counter", 2), {"increment": 1.5})], None),
                                          "1.5 for an Integer"),
         # archives
-        "archive_not_zip": (lambda tmp, f, u: _write(tmp / "s.ssp", b"not a zip"), "not an SSP"),
+        "archive_not_zip": (lambda tmp, f, u: _write(tmp / "s.ssp", b"not a zip"), "not a zip archive"),
         "archive_no_ssd": (one([("a", lag2, {})], None, members={"SystemStructure.ssd": None}), "SystemStructure.ssd"),
         "archive_malformed_ssd": (one([("a", lag2, {})], None, members={"SystemStructure.ssd": b"<ssd:Sys"}),
                                   "not well-formed XML"),

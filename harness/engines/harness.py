@@ -42,12 +42,15 @@ def run_system(
     record_every: int = 1,
     metrics=None,
     open_inputs: bool = False,
+    order=None,
 ) -> Result:
     """Check and run ``system`` with our master (fmpy, FMI 2.0 and 3.0 units); ``metrics``:
     a StepMetrics fed at every step (the system records :data:`harness.results.METRIC_COLUMNS`);
-    open_inputs: unconnected inputs keep their start values (else refused)."""
+    open_inputs: unconnected inputs keep their start values (else refused); order: the
+    connections in the order they transfer, for a system checked already (default: the
+    dependency order of :func:`harness.cosim.checks.plan_system`)."""
     with interrupts.deferred():  # Ctrl-C from here on is taken between steps, never inside a unit
-        return _run(system, algorithm, record, progress, record_every, metrics, open_inputs)
+        return _run(system, algorithm, record, progress, record_every, metrics, open_inputs, order)
 
 
 def _metrics_feed(metrics, names: list[str], t0: float, h: float):
@@ -62,7 +65,7 @@ def _metrics_feed(metrics, names: list[str], t0: float, h: float):
     return on_step
 
 
-def _run(system, algorithm, record, progress, record_every, metrics, open_inputs=False) -> Result:
+def _run(system, algorithm, record, progress, record_every, metrics, open_inputs=False, order=None) -> Result:
     from ..cosim.fmi3 import open_slave
 
     slaves = {}
@@ -71,7 +74,8 @@ def _run(system, algorithm, record, progress, record_every, metrics, open_inputs
             slaves[c.name] = open_slave(c.name, c.fmu)
             _log.debug("%s: %s, %d start values", c.name, c.fmu, len(c.start_values))
         variables = {n: s.variables for n, s in slaves.items()}
-        order = plan_system(system, variables, require_connected_inputs=not open_inputs)
+        if order is None:
+            order = plan_system(system, variables, require_connected_inputs=not open_inputs)
         e = system.experiment
         _log.debug("%s master, %d steps of %g s from t = %g s", algorithm, e.n_steps, e.step, e.start_time)
         names = list(dict.fromkeys(record or record_list(variables)))
@@ -93,6 +97,8 @@ def run(request) -> Result:
 
 
 def run_any(system: System, ssp, coupling: str, progress=None, record_every: int = 1) -> Result:
-    """Any (SSP) system with our master: every numeric output recorded, unconnected inputs
-    at their start values."""
-    return run_system(system, coupling, progress=progress, record_every=record_every, open_inputs=True)
+    """Any (SSP) system with our master, checked by :func:`harness.ssp.anysystem.preflight`:
+    every numeric output recorded, unconnected inputs at their start values; under Jacobi
+    the connections transfer in the SSD's order (a loop of direct feedthrough is no loop there)."""
+    order = None if coupling == "gauss-seidel" else list(system.connections)
+    return run_system(system, coupling, progress=progress, record_every=record_every, open_inputs=True, order=order)

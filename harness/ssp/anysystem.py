@@ -122,7 +122,8 @@ def _check_units(system: System, variables, mds) -> None:
     quantity (kPa and Pa, from the units' definitions) are named convertible with their
     factor; the master exchanges values unconverted, so both are refused before running."""
     for c in system.connections:
-        s, t = variables[c.source].get(c.source_variable), variables[c.target].get(c.target_variable)
+        s = variables.get(c.source, {}).get(c.source_variable)
+        t = variables.get(c.target, {}).get(c.target_variable)
         if s is None or t is None or s.unit == t.unit or not s.unit or not t.unit:
             continue
         a, b = _unit_defs(mds[c.source]).get(s.unit), _unit_defs(mds[c.target]).get(t.unit)

@@ -224,7 +224,7 @@ def _components(system, base: Path) -> tuple[Component, ...]:
                 raise SspError(f"{name}: ParameterBinding without source or values")
             if b.find(q(NS_SSD, "ParameterMapping")) is not None:
                 raise SspError(f"{name}: ParameterMapping is not supported")
-            ps = _binding_parameter_set(b, lambda src: (base / src).read_bytes())
+            ps = _bound_set(name, b, base)
             prefix = b.get("prefix", "")
             for p in ps.iterfind(f"{q(NS_SSV, 'Parameters')}/{q(NS_SSV, 'Parameter')}"):
                 typed = [t for t in p if isinstance(t.tag, str) and etree.QName(t).namespace == NS_SSV
@@ -235,6 +235,17 @@ def _components(system, base: Path) -> tuple[Component, ...]:
                 start_values[prefix + p.get("name")] = parse_value(vtype, typed[0].get("value"))
         components.append(Component(name=name, fmu=fmu, start_values=start_values))
     return tuple(components)
+
+
+def _bound_set(name: str, binding, base: Path):
+    """The ssv:ParameterSet a component's binding gives; SspError naming a missing or broken .ssv."""
+    src = binding.get("source")
+    try:
+        return _binding_parameter_set(binding, lambda s: (base / s).read_bytes())
+    except OSError:
+        raise SspError(f"component {name}: parameter binding {src!r} is not in the SSP") from None
+    except etree.XMLSyntaxError as exc:
+        raise SspError(f"component {name}: parameter binding {src!r}: not well-formed XML (line {exc.lineno})") from None
 
 
 def _connections(system) -> tuple[Connection, ...]:
