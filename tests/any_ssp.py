@@ -24,6 +24,28 @@ def _text(v) -> str:
     return ("true" if v else "false") if isinstance(v, bool) else repr(v) if isinstance(v, float) else str(v)
 
 
+def _connectors(name: str, fmu, connections) -> str:
+    """ssd:Connectors of the component's connected variables (as other tools need them),
+    kind and type from its model description."""
+    from harness.cosim.fmi import model_variables
+
+    used = [av for a, av, _, _ in connections if a == name] + [bv for _, _, b, bv in connections if b == name]
+    try:
+        variables = model_variables(fmu) if fmu is not None else {}
+    except Exception:  # a broken FMU of the catalogue: no connectors
+        return ""
+    rows = []
+    for var in dict.fromkeys(used):
+        v = variables.get(var)
+        if v is None:
+            continue
+        kind = v.causality if v.causality in ("input", "output", "parameter") else "output"
+        t = ("Real" if v.type.startswith(("Float", "Real")) else "Integer" if "Int" in v.type
+             else v.type if v.type in ("Boolean", "String") else "Real")
+        rows.append(f'<ssd:Connector name="{var}" kind="{kind}"><ssc:{t}/></ssd:Connector>')
+    return f"<ssd:Connectors>{''.join(rows)}</ssd:Connectors>" if rows else ""
+
+
 def make_ssp(path: Path, components, connections=(), start=0.0, stop=1.0, step=0.01, inline=False,
              members: dict | None = None, ssd: str | None = None) -> Path:
     """An SSP at ``path``: components [(name, fmu path, {parameter: value})], connections
@@ -32,6 +54,7 @@ def make_ssp(path: Path, components, connections=(), start=0.0, stop=1.0, step=0
     files: dict[str, bytes] = {}
     elements = []
     for name, fmu, params in components:
+        connectors = _connectors(name, fmu, connections)
         source = f"resources/{name}.fmu"
         if fmu is not None:
             files[source] = Path(fmu).read_bytes()
@@ -46,7 +69,7 @@ def make_ssp(path: Path, components, connections=(), start=0.0, stop=1.0, step=0
                 binding = (f'<ssd:ParameterBindings><ssd:ParameterBinding source="parameters/{name}.ssv"/>'
                            '</ssd:ParameterBindings>')
         elements.append(f'<ssd:Component name={quoteattr(name)} type="application/x-fmu-sharedlibrary" '
-                        f'source="{source}">{binding}</ssd:Component>')
+                        f'source="{source}">{connectors}{binding}</ssd:Component>')
     conns = "".join(f'<ssd:Connection startElement="{a}" startConnector="{av}" endElement="{b}" endConnector="{bv}"/>'
                     for a, av, b, bv in connections)
     text = ssd or (

@@ -84,3 +84,39 @@ def test_engine_refuses_by_capability(c_fmu, tmp_path, engine, says):
     r = pmarm("run", "--ssp", ssp, "--no-plots", "--out", out, "--engine", engine)
     assert r.returncode == 2 and says in r.stderr and r.stderr.count("error:") == 1, r.stderr
     assert not out.exists()
+
+
+def _chain(tmp_path, c_fmu, first: int, second: int):
+    return make_ssp(tmp_path / f"chain{first}{second}.ssp", [("a", c_fmu("lag", first), {"T": 0.2, "u": 1.0}),
+                                                             ("b", c_fmu("lag", second), {"T": 0.1})],
+                    [("a", "y", "b", "u")], stop=1.0, step=0.01)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("versions", [(2, 2), (3, 2), (2, 3), (3, 3)], ids=lambda v: f"fmi{v[0]}-fmi{v[1]}")
+def test_mixed_system_in_ecos_equals_harness_jacobi(c_fmu, tmp_path, versions):
+    """Ecos (Jacobi) and our master under Jacobi agree on FMI 2.0 / 3.0 chains to rounding."""
+    from harness.engines import engine_module
+    from harness.errors import EngineUnavailable
+
+    try:
+        engine_module("ecos")
+    except EngineUnavailable as exc:
+        pytest.skip(str(exc))
+    ssp = _chain(tmp_path, c_fmu, *versions)
+    runs = {}
+    for engine, extra in (("ecos", []), ("harness", ["--coupling", "jacobi"])):
+        r = pmarm("run", "--ssp", ssp, "--no-plots", "--out", tmp_path / engine, "--engine", engine, *extra)
+        assert r.returncode == 0, r.stderr
+        runs[engine] = Result.from_csv(tmp_path / engine / "results.csv")
+    assert runs["ecos"].names == runs["harness"].names == ["a.y", "b.y"]
+    for name in ("a.y", "b.y"):
+        np.testing.assert_allclose(runs["ecos"][name], runs["harness"][name], rtol=0, atol=1e-12)
+    assert runs["harness"]["b.y"][-1] > 1.0  # the chain moved (gain 2 of the second lag)
+
+
+def test_libcosim_refuses_an_fmi3_component_up_front(c_fmu, tmp_path):
+    ssp = _chain(tmp_path, c_fmu, 2, 3)
+    r = pmarm("run", "--ssp", ssp, "--no-plots", "--out", tmp_path / "o", "--engine", "libcosim")
+    assert r.returncode == 2 and r.stderr.count("error:") == 1, r.stderr
+    assert "libcosim engine loads FMI 2.0 units only: component b is FMI 3.0" in r.stderr

@@ -68,7 +68,7 @@ CAPABILITIES = {
         uses_fmus=True, records_every=False, runs_ssp=True, any_system=True, fmi_versions=("2.0",),
         couplings=("jacobi",), in_process=False, record_types=("Real", "Integer"))),
     "ecos": ("harness.engines.ecos", Capabilities(
-        uses_fmus=True, records_every=False, runs_ssp=True, any_system=True, fmi_versions=("2.0",),
+        uses_fmus=True, records_every=False, runs_ssp=True, any_system=True, fmi_versions=("2.0", "3.0"),
         couplings=("jacobi",), in_process=False, record_types=("Real", "Integer", "Boolean"))),
 }
 ENGINES = {name: module for name, (module, _) in CAPABILITIES.items()}  # engine name -> module

@@ -161,7 +161,8 @@ def run_ssp(
 
 def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_steps: int):
     """Initialize, step ``n_steps`` times recording ``table``; (times, rows, readers, error)."""
-    getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
+    getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool,
+               "Float64": sim.get_real, "Int32": sim.get_integer}  # FMI 3.0 (any system)
     readers = [(column, getters[v.type], f"{inst}::{name}") for column, inst, name, v in table]
     rows: list[list[float]] = []
     times: list[float] = []

@@ -188,6 +188,7 @@ def prepare(engine: str, ssp_path, variables, stop_time, step, types: tuple[str,
     types: the variable types the engine can record (SspError for others).
     stop_time, step: override the SSP's DefaultExperiment stopTime / OSP baseStepSize.
     """
+    from ..cosim.slave import exchange_type
     from ..ssp import read_experiment
 
     ssp_path = Path(ssp_path).resolve()
@@ -195,7 +196,7 @@ def prepare(engine: str, ssp_path, variables, stop_time, step, types: tuple[str,
         raise EngineError(engine, f"no such SSP: {ssp_path}")
     table = resolve_variables(ssp_path, variables)
     for column, _, _, v in table:
-        if v.type not in types:
+        if exchange_type(v.type) not in {exchange_type(t) for t in types}:
             raise SspError(f"{column}: {engine} records only {'/'.join(types)} variables, not {v.type}")
     exp = read_experiment(ssp_path)
     h = exp.step if step is None else float(step)
@@ -231,7 +232,8 @@ def run_any_ssp(run_ssp, system, ssp_path, types: tuple[str, ...]):
     from ..cosim.fmi import model_variables
     from ..cosim.slave import exchange_type
 
+    kinds = {exchange_type(t) for t in types}
     names = [f"{c.name}.{v.name}" for c in system.components for v in model_variables(c.fmu).values()
-             if v.causality == "output" and exchange_type(v.type) in types]
+             if v.causality == "output" and exchange_type(v.type) in kinds]
     e = system.experiment
     return run_ssp(ssp_path, names, stop_time=e.stop_time, step=e.step)
