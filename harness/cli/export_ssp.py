@@ -11,8 +11,12 @@ from .common import scenario_from_options, scenario_options
 @click.command("export-ssp")
 @scenario_options
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False))
+@click.option("--own-controller", type=click.Choice(["2", "3"]),
+              help="Put the example of a user's own controller (JointPID, C, FMI 2.0 or 3.0) in place of the "
+                   "sliding-mode controller (docs/OWN_CONTROLLER.md).")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("out/pmarm.ssp"), show_default=True)
-def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, fmu_dir, out) -> None:
+def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, fmu_dir,
+            own_controller, out) -> None:
     """Write the scenario's system as an SSP 1.0 package (FMUs inside).
 
     The coupling (--coupling or the scenario's) and the transient window go into the SSP
@@ -25,5 +29,9 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
                                max_steps=max_steps)
     loop = sc.closed_loop()
     system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir).paper_system()
+    if own_controller is not None:
+        from ..ssp.own_controller import own_controller_system
+
+        system = own_controller_system(system, int(own_controller))
     write_ssp(system, out, experiment={"coupling": loop.experiment.coupling, "transient": loop.experiment.transient})
     click.echo(str(out))

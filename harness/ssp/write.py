@@ -25,6 +25,15 @@ _SSD_NSMAP = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV, "osp": NS_OSP, "pmarm
 EXPERIMENT_KEYS = ("coupling", "transient")  # what the pmarm annotation may hold
 _SSV_NSMAP = {"ssv": NS_SSV, "ssc": NS_SSC}
 _SSC_TYPES = ("Real", "Integer", "Boolean", "String")
+
+
+def _ssc_type(fmi_type: str) -> str | None:
+    """The SSP type of an FMI 2.0 or 3.0 variable type (None: none, e.g. Binary)."""
+    if fmi_type in _SSC_TYPES:
+        return fmi_type
+    if fmi_type in ("Float64", "Float32"):
+        return "Real"
+    return "Integer" if fmi_type.startswith(("Int", "UInt")) else None
 _BASE_UNIT_ATTRS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
@@ -98,8 +107,8 @@ def _model_descriptions(system: System) -> dict:
         if not fmu.is_file():
             raise SspError(f"{c.name}: FMU {fmu} not found")
         md = read_md(fmu)
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise SspError(f"{c.name}: {fmu} is not an FMI 2.0 co-simulation FMU")
+        if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
+            raise SspError(f"{c.name}: {fmu} is not an FMI 2.0 or 3.0 co-simulation FMU")
         mds[c.name] = md
     return mds
 
@@ -180,10 +189,10 @@ def _build_ssd(system, name, used, starts, arcnames, unit_defs):
         if used[c.name]:
             connectors = etree.SubElement(comp, q(NS_SSD, "Connectors"))
             for v in used[c.name].values():
-                if v.type not in _SSC_TYPES:
+                if _ssc_type(v.type) is None:
                     raise SspError(f"{c.name}.{v.name}: type {v.type} is not supported in SSP export")
                 conn = etree.SubElement(connectors, q(NS_SSD, "Connector"), name=v.name, kind=v.causality)
-                t = etree.SubElement(conn, q(NS_SSC, v.type))
+                t = etree.SubElement(conn, q(NS_SSC, _ssc_type(v.type)))
                 unit = unit_of(v)
                 if unit:
                     t.set("unit", unit)
@@ -232,8 +241,8 @@ def _build_ssv(instance, values, variables, unit_defs):
     for name, value in values.items():
         v = variables[name]
         p = etree.SubElement(params, q(NS_SSV, "Parameter"), name=name)
-        t = etree.SubElement(p, q(NS_SSV, v.type))
-        t.set("value", format_value(v.type, value, f"{instance}.{name}"))
+        t = etree.SubElement(p, q(NS_SSV, _ssc_type(v.type) or v.type))
+        t.set("value", format_value(_ssc_type(v.type) or v.type, value, f"{instance}.{name}"))
         unit = unit_of(v)
         if unit:
             t.set("unit", unit)
