@@ -32,8 +32,11 @@ class _HostsHelp(click.Option):
               cls=_HostsHelp)
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), required=True,
               help="Folder for crosscheck.json, junit.xml and crosscheck.md.")
+@click.option("--ssp", "ssps", multiple=True, type=click.Path(path_type=Path, exists=True, dir_okay=False),
+              help="Crosscheck the system of an SSP file (repeatable) instead of scenarios: any system of "
+                   "FMI 2.0 / 3.0 co-simulation units, compared with the harness's runs.")
 @click.option("--keep-work", is_flag=True, help="Keep the hosts' files (SSPs, CSVs) in OUT/work.")
-def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, keep_work) -> int:
+def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, ssps, keep_work) -> int:
     """Run the same system in every host and compare: exit 1 when a host fails, 0 otherwise.
 
     Hosts that are not installed are reported as skipped, with what to install."""
@@ -42,7 +45,7 @@ def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, keep_wor
 
     if out.exists() and not out.is_dir():
         raise CrosscheckError(f"--out {out} is not a folder")
-    p = plan(scenarios, examples, paper, hosts=hosts, fmu_dir=fmu_dir, tolerance=tolerance)
+    p = plan(scenarios, examples, paper, hosts=hosts, fmu_dir=fmu_dir, tolerance=tolerance, ssps=ssps)
 
     def show(check) -> None:
         theta = check.max_theta()

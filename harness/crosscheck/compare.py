@@ -94,8 +94,10 @@ class Check:
         }
 
 
-def compare(check: Check, result, baseline, tolerance: float, per_signal: dict | None = None) -> Check:
-    """Fill ``check`` with every signal of :data:`SIGNALS` ``result`` has, against ``baseline``.
+def compare(check: Check, result, baseline, tolerance: float, per_signal: dict | None = None,
+            compared: list[str] | None = None) -> Check:
+    """Fill ``check`` with every signal of :data:`SIGNALS` (or of ``compared``, and the
+    time) ``result`` has, against ``baseline``.
 
     tolerance: for every signal (times its scale), unless ``per_signal`` names one (an
     absolute bound). A result with another number of rows, or none of the compared
@@ -103,8 +105,9 @@ def compare(check: Check, result, baseline, tolerance: float, per_signal: dict |
     """
     per_signal = per_signal or {}
     check.rows = len(result.time)
-    missing = [n for n in COMPARED if n not in result.columns]
-    for name in SIGNALS:
+    compared = COMPARED if compared is None else compared
+    missing = [n for n in compared if n not in result.columns]
+    for name in ["time", *compared]:
         if name != "time" and name in missing:
             continue
         diff = max_abs(result[name], baseline[name])

@@ -28,6 +28,7 @@ class Plan:
     hosts: list[Host]
     fmu_dir: Path | None = None
     tolerance: float | None = None
+    ssps: tuple = ()  # SSP files (harness.crosscheck.anyssp), crosschecked instead of scenarios
 
 
 @dataclass
@@ -54,16 +55,16 @@ class Report:
         return next((c for c in self.checks if c.label == label and c.experiment == experiment), None)
 
 
-def select_hosts(names: str | None) -> list[Host]:
-    """The host rows of a comma-separated list (None or "all": every host)."""
+def select_hosts(names: str | None, rows: list[Host] = HOSTS) -> list[Host]:
+    """The host rows of a comma-separated list (None or "all": every host of ``rows``)."""
     if names is None or names.strip() == "all":
-        return list(HOSTS)
+        return list(rows)
     wanted = [n.strip() for n in names.split(",") if n.strip()]
     unknown = [n for n in wanted if n not in HOST_NAMES]
     if unknown or not wanted:
         raise CrosscheckError(f"--hosts: unknown host(s) {', '.join(unknown) or '(none given)'}: "
                               f"expected a comma-separated list of {', '.join(HOST_NAMES)}")
-    return [h for h in HOSTS if h.name in wanted]
+    return [h for h in rows if h.name in wanted]
 
 
 def load_experiments(scenarios, examples=(), paper: bool = False) -> list:
@@ -89,17 +90,34 @@ def load_experiments(scenarios, examples=(), paper: bool = False) -> list:
 
 
 def plan(scenarios=(), examples=(), paper=False, hosts: str | None = None, fmu_dir: Path | None = None,
-         tolerance: float | None = None) -> Plan:
+         tolerance: float | None = None, ssps=()) -> Plan:
     """A checked crosscheck: UserError (one line) for anything wrong, before any run."""
     from ..fmu_cache import ensure_fmus
 
     if tolerance is not None and not (math.isfinite(tolerance) and tolerance >= 0):
         raise CrosscheckError(f"--tolerance must be a finite number >= 0, got {tolerance!r}")
+    if ssps:
+        return _plan_ssps(ssps, scenarios or examples or paper or fmu_dir, hosts, tolerance)
     rows = select_hosts(hosts)
     experiments = load_experiments(scenarios, examples, paper)
     if fmu_dir is not None:
         ensure_fmus(Path(fmu_dir))  # FmuError naming the missing FMUs
     return Plan(experiments, rows, Path(fmu_dir) if fmu_dir else None, tolerance)
+
+
+def _plan_ssps(ssps, others, hosts, tolerance) -> Plan:
+    """The plan of ``--ssp`` files, each checked as ``pmarm run --ssp`` checks it."""
+    from ..archives import check_archive
+    from ..errors import SspError
+    from ..ssp.common import SSD_NAME
+    from .anyssp import SSP_HOSTS
+
+    if others:
+        raise CrosscheckError("--ssp crosschecks the SSP's own system: scenarios, --example, --paper and "
+                              "--fmu-dir cannot be combined with it")
+    for ssp in ssps:
+        check_archive(ssp, SSD_NAME, error=SspError)
+    return Plan([], select_hosts(hosts, SSP_HOSTS), None, tolerance, tuple(Path(s) for s in ssps))
 
 
 def run_check(host: Host, trial: Trial, tolerance: float | None) -> Check:
@@ -121,7 +139,7 @@ def run_check(host: Host, trial: Trial, tolerance: float | None) -> Check:
             return check
         per_signal = None if tolerance is not None else observed.tolerances
         default = tolerance if tolerance is not None else (host.tolerance or 0.0)
-        compare(check, observed.result, baseline, default, per_signal)
+        compare(check, observed.result, baseline, default, per_signal, getattr(trial, "compared", None))
     except HostSkipped as exc:
         check.status, check.message = "skipped", str(exc)
     except PmarmError as exc:
@@ -137,14 +155,14 @@ def run_check(host: Host, trial: Trial, tolerance: float | None) -> Check:
 
 def run_crosscheck(p: Plan, workdir: Path, on_check: Callable[[Check], None] | None = None) -> Report:
     """Every host row of ``p`` on every experiment (files of the runs in ``workdir``)."""
-    report = Report([name for name, _ in p.experiments], p.hosts, p.tolerance)
+    names = [name for name, _ in p.experiments] + [Path(s).stem for s in p.ssps]
+    report = Report(names, p.hosts, p.tolerance)
     for host in p.hosts:
         reason = host.available()
         if reason:
             report.skipped[host.label] = reason
     tools: dict = {}
-    for name, scenario in p.experiments:
-        trial = Trial(name, scenario, p.fmu_dir, Path(workdir) / name, tools)
+    for name, trial in _trials(p, Path(workdir), tools):
         for host in p.hosts:
             if host.label in report.skipped:
                 check = Check(host.name, host.label, name, host.baseline_label, "skipped",
@@ -155,3 +173,14 @@ def run_crosscheck(p: Plan, workdir: Path, on_check: Callable[[Check], None] | N
             if on_check is not None:
                 on_check(check)
     return report
+
+
+def _trials(p: Plan, workdir: Path, tools: dict):
+    """(name, Trial) of every experiment of ``p``: scenarios, then SSP files."""
+    for name, scenario in p.experiments:
+        yield name, Trial(name, scenario, p.fmu_dir, workdir / name, tools)
+    if p.ssps:
+        from .anyssp import SspTrial
+
+        for ssp in p.ssps:
+            yield Path(ssp).stem, SspTrial(ssp, workdir / Path(ssp).stem, tools)

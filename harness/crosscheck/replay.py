@@ -41,14 +41,15 @@ def unit_inputs(system, baseline: Result, instance: str) -> dict[str, np.ndarray
             for c in system.connections if c.target == instance}
 
 
-def replay(system, baseline: Result, run_unit, engine: str) -> Result:
+def replay(system, baseline: Result, run_unit, engine: str, outputs_of=unit_outputs) -> Result:
     """Every unit of ``system`` alone: ``run_unit(component, inputs, outputs, n_steps, h, start_time)``
-    returns rows (time, *outputs); the Result holds the compared outputs of all units."""
+    returns rows (time, *outputs); the Result holds the compared outputs of all units
+    (``outputs_of(instance)``: their names, default the paper's :data:`COMPARED`)."""
     setup = system.experiment
     columns: dict[str, np.ndarray] = {}
     time = None
     for comp in system.components:
-        outputs = unit_outputs(comp.name)
+        outputs = outputs_of(comp.name)
         if not outputs:
             continue
         inputs = unit_inputs(system, baseline, comp.name)
