@@ -77,7 +77,7 @@ def test_unconnected_inputs_are_one_warning(c_fmu, tmp_path):
     assert len(warnings) == 1 and "a.u" in warnings[0] and "b.u" in warnings[0]
 
 
-@pytest.mark.parametrize("engine,says", [("reference", "runs only the paper's system")])
+@pytest.mark.parametrize("engine,says", [("reference", "the reference engine runs scenarios, not SSPs")])
 def test_engine_refuses_by_capability(c_fmu, tmp_path, engine, says):
     ssp = make_ssp(tmp_path / "one.ssp", [("a", c_fmu("lag", 3), {})])
     out = tmp_path / "out"

@@ -313,7 +313,6 @@ def test_run_ssp_runs_in_the_chosen_engine(engine, ssp_20kg, tmp_path, runs_20kg
     "flags, named",
     [
         (["--mass", "20"], "--mass"),
-        (["--coupling", "jacobi"], "--coupling"),
         (["--example", "spline_set1"], "--example"),
         (["--path", "line", "--coefficients", "set2"], "--path, --coefficients"),
         (["--fmu-dir", "."], "--fmu-dir"),

@@ -55,8 +55,10 @@ class Report:
         return next((c for c in self.checks if c.label == label and c.experiment == experiment), None)
 
 
-def select_hosts(names: str | None, rows: list[Host] = HOSTS) -> list[Host]:
-    """The host rows of a comma-separated list (None or "all": every host of ``rows``)."""
+def select_hosts(names: str | None, rows: list[Host] | None = None) -> list[Host]:
+    """The host rows of a comma-separated list (None or "all": every host of ``rows``,
+    default :data:`HOSTS`)."""
+    rows = HOSTS if rows is None else rows
     if names is None or names.strip() == "all":
         return list(rows)
     wanted = [n.strip() for n in names.split(",") if n.strip()]

@@ -85,13 +85,17 @@ def execute_any(ssp: Path, engine: str, progress, record_every: int, step: float
     """(result, what ran, the paper's StepMetrics or None) of running the SSP at ``ssp``
     on ``engine``; None when it is the
     paper's system as export-ssp writes it and nothing overrides the SSD (that runs
-    through the closed loop, :func:`harness.run.execute`)."""
+    through the closed loop, :func:`harness.run.execute`), or ``engine`` runs no SSP."""
     from ..archives import check_archive
     from ..errors import SspError
     from .anysystem import is_paper_system, preflight, roles, with_experiment
     from .common import SSD_NAME
     from .read import read_pmarm_experiment, read_ssp
 
+    from ..engines import capabilities
+
+    if not capabilities(engine).runs_ssp:
+        return None  # refused by harness.run with what it runs
     if not Path(ssp).is_dir():
         check_archive(ssp, SSD_NAME, error=SspError)
     settings = read_pmarm_experiment(ssp)
