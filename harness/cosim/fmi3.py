@@ -34,7 +34,8 @@ from fmpy.fmi3 import (
 )
 
 from ..errors import SlaveError, SystemCheckError
-from .fmi import LOGGER, FMUSlave, checked_description, unpacked
+from ..unpack_cache import unpacked
+from .fmi import LOGGER, FMUSlave, checked_description
 from .slave import variable_infos
 
 __all__ = ["FMU3Slave", "open_slave", "FMI3_CTYPES"]
