@@ -50,9 +50,9 @@ class Outcome:
         return self.result.error
 
     def summary(self) -> dict:
-        """summary.json of the run (of any SSP system: :func:`harness.ssp.anyrun.summarize_any`)."""
+        """summary.json of the run (of any SSP system: :func:`harness.anyrun.summarize_any`)."""
         if self.loop is None:
-            from .ssp.anyrun import summarize_any
+            from .anyrun import summarize_any
 
             summary = summarize_any(self.result, self.described, self.metrics)
         else:
@@ -76,13 +76,13 @@ def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | Non
     for the summary), the time grid, and — from its pmarm annotation (``export-ssp``) —
     the coupling our master uses and the summary's transient window; an engine that
     couples otherwise runs its own coupling (logged). An SSP of any other system runs
-    through :func:`harness.ssp.anyrun.execute_any` (``step``, ``stop_time``, ``coupling``
+    through :func:`harness.anyrun.execute_any` (``step``, ``stop_time``, ``coupling``
     override the SSD's; the Outcome's ``loop`` is None).
     """
     from .engines import RunRequest, check_coupling, run_engine
 
     if isinstance(source, (str, Path)):
-        from .ssp.anyrun import execute_any
+        from .anyrun import execute_any
 
         given = {"step": step, "stop_time": stop_time, "coupling": coupling}
         ran = execute_any(Path(source), engine or "harness", progress, record_every or 1, **given)

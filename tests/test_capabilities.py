@@ -79,10 +79,9 @@ def test_the_foreign_engines_record_what_they_declare():
     assert ecos.RECORDS == capabilities("ecos").record_types == ("Real", "Integer", "Boolean")
 
 
-def test_our_master_declares_what_its_recorder_records_of_fmi_2_units():
+def test_our_master_declares_what_its_recorder_records_of_fmi_2_and_3_units():
     from harness.cosim.observers import RECORDABLE_TYPES
 
     caps = capabilities("harness")
-    assert caps.fmi_versions == ("2.0",)
-    assert set(caps.record_types) <= set(RECORDABLE_TYPES)
-    assert caps.record_types == ("Real", "Integer", "Boolean", "Enumeration")  # the FMI 2.0 number types
+    assert caps.fmi_versions == ("2.0", "3.0")
+    assert caps.record_types == RECORDABLE_TYPES  # the FMI 2.0 and 3.0 number types

@@ -30,8 +30,20 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     loop = sc.closed_loop()
     system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir).paper_system()
     if own_controller is not None:
-        from ..ssp.own_controller import own_controller_system
-
-        system = own_controller_system(system, int(own_controller))
+        system = _with_own_controller(system, int(own_controller))
     write_ssp(system, out, experiment={"coupling": loop.experiment.coupling, "transient": loop.experiment.transient})
     click.echo(str(out))
+
+
+def _with_own_controller(paper, version: int):
+    """The paper's system with JointPID (harness/examples/own_controller, built with ``cc``,
+    FMI ``version``) as its controller instance: the instance names and connections stay
+    the paper's, JointPID keeps its own start values (the gains of its model.toml)."""
+    from dataclasses import replace
+
+    from ..cfmu import OWN_CONTROLLER, build_fmu
+    from ..cosim.system import Component
+
+    fmu = build_fmu(OWN_CONTROLLER, version)
+    return replace(paper, components=tuple(Component(c.name, fmu, {}) if c.name == "controller" else c
+                                           for c in paper.components))

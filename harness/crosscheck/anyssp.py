@@ -65,9 +65,10 @@ class SspTrial:
 
     def run(self, engine: str, coupling: str) -> Result:
         """The harness's run of the SSP in ``coupling``, every step recorded (made once)."""
+        from ..engines import capabilities
         from ..run import execute
 
-        if engine != "harness":
+        if not capabilities(engine).any_system:
             raise HostSkipped(f"the {engine} engine runs only the paper's system")
         if coupling not in self._runs:
             self._runs[coupling] = execute(self.ssp, "harness", coupling=coupling).result

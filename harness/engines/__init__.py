@@ -54,13 +54,15 @@ class Capabilities:
 
 _BOTH = ("gauss-seidel", "jacobi")
 _NUMBERS = ("Real", "Integer", "Boolean", "Enumeration")
-_FMI3_NUMBERS = ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+# what our recorder records (harness.cosim.observers.RECORDABLE_TYPES, not imported: it needs numpy)
+_NUMBERS_2_AND_3 = _NUMBERS + ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
+                               "UInt64")
 
 # engine name -> (its module, imported on first use; what it can do)
 CAPABILITIES = {
     "harness": ("harness.engines.harness", Capabilities(
         uses_fmus=True, records_every=True, runs_ssp=True, any_system=True, fmi_versions=("2.0", "3.0"),
-        couplings=_BOTH, in_process=True, record_types=_NUMBERS + _FMI3_NUMBERS)),
+        couplings=_BOTH, in_process=True, record_types=_NUMBERS_2_AND_3)),
     "reference": ("harness.engines.reference", Capabilities(
         uses_fmus=False, records_every=False, runs_ssp=False, any_system=False, fmi_versions=(),
         couplings=_BOTH, in_process=True, record_types=_NUMBERS)),

@@ -20,7 +20,7 @@ import logging
 import tempfile
 from pathlib import Path
 
-from ..errors import ScenarioError
+from .errors import ScenarioError
 
 __all__ = ["execute_any", "summarize_any", "check_engine"]
 
@@ -29,8 +29,8 @@ _log = logging.getLogger("pmarm.run")
 
 def check_engine(engine: str, system, found: dict) -> None:
     """ScenarioError (one line) when ``engine`` cannot run ``system`` by its capabilities."""
-    from ..cosim.fmi import read_fmu_description
-    from ..engines import capabilities
+    from .cosim.fmi import read_fmu_description
+    from .engines import capabilities
 
     caps = capabilities(engine)
     if not caps.runs_ssp or not caps.any_system:
@@ -56,8 +56,8 @@ def _paper_metrics(found: dict, transient: float | None):
 
 
 def _reduce(result, metrics, found: dict) -> None:
-    from ..results import metric_row
-    from .anysystem import metric_columns
+    from .results import metric_row
+    from .ssp.anysystem import metric_columns
 
     cols = [result[n].tolist() for n in metric_columns(found)]
     for k, t in enumerate(result.time.tolist()):
@@ -65,8 +65,8 @@ def _reduce(result, metrics, found: dict) -> None:
 
 
 def _run(engine: str, system, ssp: Path, coupling: str, progress, record_every: int):
-    from ..engines import capabilities, engine_module
-    from ..results import first_non_finite, subsample
+    from .engines import capabilities, engine_module
+    from .results import first_non_finite, subsample
 
     module = engine_module(engine)
     caps = capabilities(engine)
@@ -86,13 +86,13 @@ def execute_any(ssp: Path, engine: str, progress, record_every: int, step: float
     on ``engine``; None when it is the
     paper's system as export-ssp writes it and nothing overrides the SSD (that runs
     through the closed loop, :func:`harness.run.execute`), or ``engine`` runs no SSP."""
-    from ..archives import check_archive
-    from ..errors import SspError
-    from .anysystem import is_paper_system, preflight, roles, with_experiment
-    from .common import SSD_NAME
-    from .read import read_pmarm_experiment, read_ssp
+    from .archives import check_archive
+    from .errors import SspError
+    from .ssp.anysystem import is_paper_system, preflight, roles, with_experiment
+    from .ssp.common import SSD_NAME
+    from .ssp.read import read_pmarm_experiment, read_ssp
 
-    from ..engines import capabilities
+    from .engines import capabilities
 
     if not capabilities(engine).runs_ssp:
         return None  # refused by harness.run with what it runs
@@ -102,7 +102,7 @@ def execute_any(ssp: Path, engine: str, progress, record_every: int, step: float
     with tempfile.TemporaryDirectory(prefix="pmarm-ssp-") as tmp:
         system = read_ssp(ssp, Path(tmp))
         for comp in system.components:  # a missing or broken unit is named before anything else is read
-            from .anysystem import _description
+            from .ssp.anysystem import _description
 
             _description(comp.name, comp.fmu)
         found = roles(system)
@@ -126,7 +126,7 @@ def execute_any(ssp: Path, engine: str, progress, record_every: int, step: float
 def summarize_any(result, described: dict, metrics) -> dict:
     """summary.json of a run of any system: the run, and the paper's metrics when
     ``metrics`` (our plant and trajectory were in it)."""
-    from ..results import _finite_or_none
+    from .results import _finite_or_none
 
     summary = {
         **(metrics.summary() if metrics is not None else {}),
