@@ -1,4 +1,4 @@
-"""Our engine: the master of :mod:`harness.cosim` over the three FMUs (fmpy)."""
+"""Our engine: the master of :mod:`harness.cosim` over the FMUs of the paper's or any SSP system (fmpy)."""
 from __future__ import annotations
 
 import logging
