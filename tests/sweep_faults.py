@@ -1,4 +1,6 @@
-"""Test-only faults for sweeps, passed as ``run_sweep(fault=...)`` (never part of a row).
+"""Test-only faults for sweeps, put into a plan with :func:`with_faults` (never part of a row),
+:func:`sweep`, run_sweep with the executor the command line's flags would pick, and
+:func:`committed_rows`, what another process sees of a running sweep's store.
 
 Each is applied on the worker before the row runs. They are pickled by value
 (``cloudpickle.register_pickle_by_value``), so Dask workers need not import this module.
@@ -70,6 +72,40 @@ class ExitAlways:
         if spec.sample_id == self.sample:
             os._exit(70)
         return spec
+
+
+
+def with_faults(plan, rows=None, checks=None):
+    """``plan`` with test faults: ``rows`` applied before each row runs (on the worker),
+    ``checks`` to the cross-check runs only (harness.sweep.plan.Faults)."""
+    from harness.sweep.plan import Faults
+
+    return dataclasses.replace(plan, faults=Faults(rows, checks))
+
+
+
+def committed_rows(store: Path) -> int:
+    """The rows another process sees committed in a sweep store (0 before it exists)."""
+    import sqlite3
+
+    if not store.exists():
+        return 0
+    try:
+        db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=1.0)
+        try:
+            return db.execute("SELECT count(*) FROM samples").fetchone()[0]
+        finally:
+            db.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+def sweep(plan, out, workers=0, scheduler=None, **options):
+    """run_sweep(plan, executor_for(workers, scheduler), SweepOptions(out, **options))."""
+    from harness.sweep.execute import SweepOptions, run_sweep
+    from harness.sweep.executors import executor_for
+
+    return run_sweep(plan, executor_for(None if scheduler else workers, scheduler), SweepOptions(out, **options))
 
 
 cloudpickle.register_pickle_by_value(__import__(__name__))
