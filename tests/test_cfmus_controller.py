@@ -50,7 +50,8 @@ def test_the_law_by_hand(own, version):
 
 
 def _paper_with(own_fmu, built_fmus, name="spline_set1"):
-    from harness.paper import INSTANCES, experiment_data, paper_system
+    from harness.experiments import experiment_data
+    from harness.paper import INSTANCES, paper_system
     from harness.scenario import scenario_from_dict
 
     loop = scenario_from_dict(experiment_data(name)).closed_loop()
