@@ -171,6 +171,39 @@ def _assemble(desc: dict, work: Path, loop) -> None:
     container.make_fmu(FMU_NAME, desc["step_size"], mt=False, profiling=False, sequential=desc["sequential"])
 
 
+def _reproducible(fmu: Path, unit: Path) -> None:
+    """Rewrite the toolbox's ``fmu`` so that the same loop gives the same bytes: no
+    generation date, a GUID derived from the content (as the units'), the author and
+    license of the units (``unit``'s), and the units' zip layout (sorted, fixed dates)."""
+    import re
+    from xml.sax.saxutils import quoteattr
+
+    from fmus.bundle import GUID_PLACEHOLDER, content_guid, with_guid, write_fmu
+    from fmus.native.shim import MARKER_NAME, PLATFORM_DIR
+
+    with zipfile.ZipFile(fmu) as z:
+        infos = [i for i in z.infolist() if not i.is_dir()]
+        entries = {i.filename: z.read(i) for i in infos}
+        executables = frozenset(i.filename for i in infos if (i.external_attr >> 16) & 0o111)
+    with zipfile.ZipFile(unit) as z:
+        own = re.search(rb"<fmiModelDescription[^>]*>", z.read("modelDescription.xml")).group(0).decode()
+    xml = entries["modelDescription.xml"].decode("utf-8")
+    head = re.search(r"<fmiModelDescription[^>]*>", xml)
+    root = re.sub(r'\s+generationDateAndTime="[^"]*"', "", head.group(0))
+    root = re.sub(r'guid="[^"]*"', f'guid="{GUID_PLACEHOLDER}"', root)
+    for attr in ("author", "license"):
+        value = re.search(rf'\s{attr}="([^"]*)"', own)
+        if value is not None:
+            root = re.sub(rf'\s{attr}="[^"]*"', lambda _: f" {attr}={quoteattr(value.group(1))}", root)
+    xml = xml[:head.start()] + root + xml[head.end():]
+    entries["modelDescription.xml"] = xml.encode("utf-8")
+    marker = f"{PLATFORM_DIR}/{MARKER_NAME}"  # the calling-sequence guard checks this GUID too
+    if marker in entries:
+        entries[marker] = re.sub(rb"(?m)^guid=.*$", f"guid={GUID_PLACEHOLDER}".encode(), entries[marker])
+    entries = with_guid(entries, content_guid(entries), marker if marker in entries else None)
+    write_fmu(fmu, entries, executables)
+
+
 def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv: Path | None = None,
                       sequential: bool = False) -> ClosedLoopFmu:
     """Write ``out_dir/PMArmClosedLoop.fmu`` for the closed loop ``loop``.
@@ -203,6 +236,8 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         for inst, name in _FILES.items():
             shutil.copyfile(units[inst], work / name)
         _assemble(desc, work, loop)
+        _guard_calling_sequence(work / FMU_NAME)
+        _reproducible(work / FMU_NAME, units["plant"])
         dest = out_dir / FMU_NAME
         os.replace(work / FMU_NAME, dest)
     except (FMUContainerError, AssemblyError) as exc:
@@ -216,3 +251,16 @@ def build_closed_loop(loop, out_dir: Path, fmu_dir: Path | None = None, path_csv
         shutil.rmtree(work, ignore_errors=True)
     return ClosedLoopFmu(dest, dest.stat().st_size, "sequential" if sequential else COUPLING,
                          loop.experiment.step, tuple(collect.messages))
+
+
+def _guard_calling_sequence(fmu: Path) -> None:
+    """The toolbox's container answers some calls the FMI 2.0 calling sequence forbids
+    (getters before initialization, setters after fmi2Terminate, any GUID): the units'
+    native shim goes in front of its linux64 library as the guard of the sequence
+    (fmus.native.shim.install_guard); the container's resources hold container.txt."""
+    from fmus.native.shim import ShimBuildError, install_guard
+
+    try:
+        install_guard(fmu, "container.txt")
+    except ShimBuildError as exc:
+        raise FmuError(f"the calling-sequence guard of {FMU_NAME}: {exc}") from None

@@ -6,6 +6,12 @@ plant would be stored as failed. While :func:`deferred` is active, SIGINT (and S
 set a flag; the execution calls :func:`check` between FMI calls, which raises
 :class:`Interrupted` there. Outside the main thread nothing is installed and Python's own
 handling applies.
+
+Which signal stopped a command decides its exit code (128 + the signal: 130 for Ctrl-C, 143
+for SIGTERM): every handler here records it (:func:`last_signal`). :func:`terminate_as_interrupt`
+makes SIGTERM raise :class:`Terminated` (a KeyboardInterrupt) for a whole command, so its
+``finally`` blocks remove what it made (temporary folders, half-built files) as Ctrl-C does.
+:func:`forwarding` passes a signal on to a child process started in its own session, once.
 """
 from __future__ import annotations
 
@@ -13,9 +19,10 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["Interrupted", "deferred", "check", "pending"]
+__all__ = ["Interrupted", "Terminated", "deferred", "check", "pending", "take", "last_signal", "terminate_as_interrupt",
+           "Forward", "forwarding", "ignore_signals"]
 
-_state = {"pending": False, "depth": 0}
+_state = {"pending": False, "depth": 0, "signal": None}
 
 
 class Interrupted(KeyboardInterrupt):
@@ -26,7 +33,17 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(message)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM outside a run's steps (under :func:`terminate_as_interrupt`)."""
+
+
+def last_signal() -> int | None:
+    """The last SIGINT/SIGTERM a handler of this module saw (None: none)."""
+    return _state["signal"]
+
+
 def _handler(signum, frame) -> None:
+    _state["signal"] = signum
     if _state["pending"]:  # a second Ctrl-C: stop at once
         raise Interrupted(f"interrupted by signal {signal.Signals(signum).name}")
     _state["pending"] = True
@@ -55,6 +72,77 @@ def deferred():
 
 def pending() -> bool:
     return _state["pending"]
+
+
+def take() -> bool:
+    """Whether a signal arrived while deferred (and forget it: the caller stops there)."""
+    was, _state["pending"] = _state["pending"], False
+    return was
+
+
+def _terminated(signum, frame) -> None:
+    _state["signal"] = signum
+    raise Terminated(f"interrupted by signal {signal.Signals(signum).name}")
+
+
+@contextmanager
+def terminate_as_interrupt():
+    """SIGTERM raises Terminated (a KeyboardInterrupt) until the block ends; ``last_signal``
+    starts afresh. Outside the main thread nothing is installed."""
+    _state["signal"] = None
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+class Forward:
+    """The signals a parent holds for its child process (see :func:`forwarding`)."""
+
+    def __init__(self):
+        self.pending: int | None = None
+        self.sent = False
+
+    def handler(self, signum, frame) -> None:
+        _state["signal"] = signum
+        if self.pending is not None:  # a second signal: stop at once
+            raise Interrupted(f"interrupted by signal {signal.Signals(signum).name}")
+        self.pending = signum
+
+    def send(self, proc, ready: bool) -> None:
+        """Pass a held signal on to ``proc`` once the child is ``ready`` to take it (once)."""
+        if self.pending is not None and not self.sent and ready and proc.poll() is None:
+            proc.send_signal(self.pending)
+            self.sent = True
+
+
+@contextmanager
+def forwarding():
+    """SIGINT/SIGTERM held for a child process (started in its own session and ignoring
+    both until it takes them itself, so a Ctrl-C at the terminal reaches it only this way):
+    the caller passes the first on with :meth:`Forward.send` when the child is ready; the
+    child stops between its steps and answers with its rows. A second signal raises
+    Interrupted here."""
+    forward = Forward()
+    if threading.current_thread() is not threading.main_thread():
+        yield forward
+        return
+    previous = (signal.signal(signal.SIGINT, forward.handler), signal.signal(signal.SIGTERM, forward.handler))
+    try:
+        yield forward
+    finally:
+        signal.signal(signal.SIGINT, previous[0])
+        signal.signal(signal.SIGTERM, previous[1])
+
+
+def ignore_signals() -> None:
+    """SIGINT and SIGTERM ignored (a child's preexec_fn: until it installs its own handlers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def check() -> None:

@@ -15,6 +15,7 @@ from typing import Callable
 
 from .errors import RunStopped
 from .results import RUN_FIGURES, Result, summarize, write_json
+from .writable import check_out_dir
 
 __all__ = ["RUN_FILES", "STOPS", "Outcome", "check_out_dir", "execute", "write_run"]
 
@@ -63,7 +64,8 @@ class Outcome:
 
 def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | None = None,
             progress: Callable[[int, int], None] | None = None, record_every: int | None = None,
-            step: float | None = None, stop_time: float | None = None, coupling: str | None = None) -> Outcome:
+            step: float | None = None, stop_time: float | None = None, coupling: str | None = None,
+            max_steps: int | None = None) -> Outcome:
     """Run ``source`` — a :class:`harness.scenario.Scenario` or the path of an SSP file —
     on ``engine`` (default: the scenario's, for an SSP harness).
 
@@ -75,7 +77,9 @@ def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | Non
     For an SSP everything comes from the file: the units' start values (the closed loop,
     for the summary), the time grid, and — from its pmarm annotation (``export-ssp``) —
     the coupling our master uses and the summary's transient window; an engine that
-    couples otherwise runs its own coupling (logged). An SSP of any other system runs
+    couples otherwise runs its own coupling (logged). An SSP whose plant would take more
+    than ``max_steps`` RK4 steps (default :data:`harness.scenario.MAX_STEPS`) is refused
+    before it runs, as a scenario is when it is loaded. An SSP of any other system runs
     through :func:`harness.anyrun.execute_any` (``step``, ``stop_time``, ``coupling``
     override the SSD's; the Outcome's ``loop`` is None).
     """
@@ -89,7 +93,7 @@ def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | Non
         if ran is not None:
             result, described, metrics = ran
             return Outcome(result, None, described, metrics)
-        return _execute_ssp(Path(source), engine or "harness", progress, record_every or 1)
+        return _execute_ssp(Path(source), engine or "harness", progress, record_every or 1, max_steps)
     engine = engine or source.engine
     check_coupling(engine, source.experiment.coupling)
     loop = loop or source.closed_loop()
@@ -99,7 +103,7 @@ def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | Non
     return Outcome(result, loop, source.model_dump(exclude={"base_dir"}), metrics)
 
 
-def _execute_ssp(ssp: Path, engine: str, progress, record_every: int) -> Outcome:
+def _execute_ssp(ssp: Path, engine: str, progress, record_every: int, max_steps: int | None) -> Outcome:
     import logging
 
     from .engines import CAPABILITIES, RunRequest, capabilities, engine_module, run_engine
@@ -111,30 +115,27 @@ def _execute_ssp(ssp: Path, engine: str, progress, record_every: int) -> Outcome
         can = [name for name, (_, c) in CAPABILITIES.items() if c.runs_ssp]
         raise ScenarioError(f"--ssp: the {engine} engine runs scenarios, not SSPs (use {', '.join(can[:-1])} or {can[-1]})")
     engine_module(engine)  # EngineUnavailable before the SSP is unpacked
+    given, ssp = str(ssp), ssp.resolve()  # the foreign engines run it from their own folder
     with tempfile.TemporaryDirectory(prefix="pmarm-ssp-") as tmp:
         system, loop = read_loop(ssp, Path(tmp))
+        _check_ssp_work(system, loop, ssp, max_steps)
         if loop.experiment.coupling not in caps.couplings:
             logging.getLogger("pmarm.run").info("%s couples %s: the SSP's coupling %r is the harness's", engine,
                                                 "/".join(caps.couplings), loop.experiment.coupling)
         request = RunRequest(loop=loop, progress=progress, ssp=ssp, system=system, record_every=record_every)
         result, metrics = run_engine(engine, request)
-    return Outcome(result, loop, {"ssp": str(ssp)}, metrics)
+    return Outcome(result, loop, {"ssp": given}, metrics)
 
 
-def check_out_dir(out: Path) -> None:
-    """UserError unless ``out`` is a folder we can write (checked before a run)."""
-    import os
+def _check_ssp_work(system, loop, ssp: Path, max_steps: int | None) -> None:
+    """ScenarioError when the SSP's plant would take more than ``max_steps`` RK4 steps."""
+    from fmus import parameters as fp
 
-    from .errors import UserError
+    from .scenario import MAX_STEPS, check_work
 
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a folder")
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise UserError(f"--out {out}: {probe} is not a writable folder")
+    plant = {**fp.defaults(fp.PLANT_PARAMETERS), **system.component("plant").start_values}
+    check_work(loop.experiment, MAX_STEPS if max_steps is None else max_steps, float(plant["max_internal_step"]),
+               origin=f"--ssp {ssp.name}")
 
 
 def write_run(outcome: Outcome, title: str, out: Path, plots: bool) -> dict:

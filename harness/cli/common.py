@@ -141,6 +141,9 @@ class Output:
         stderr.setFormatter(_Format())
         self._handlers.append(stderr)
         if log_file is not None:
+            from ..writable import check_out_file
+
+            check_out_file(log_file, "--log-file")
             file = _FileHandler(log_file, mode="w", encoding="utf-8", delay=True)
             file.setLevel(level)
             file.setFormatter(_Format(wall_time=True))
@@ -159,6 +162,11 @@ class Output:
             self._logger.removeHandler(h)
             h.close()
         self._logger.setLevel(self._old_level)
+
+    def note(self, message: str) -> None:
+        """A note or warning line on stderr (not with --quiet)."""
+        if not self.quiet:
+            click.echo(message, err=True)
 
     def echo(self, message: str) -> None:
         """A result line on stdout (not with --quiet)."""

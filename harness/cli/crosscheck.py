@@ -43,8 +43,11 @@ def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, ssps, ke
     from ..crosscheck import plan, run_crosscheck, write_report
     from ..errors import CrosscheckError
 
+    from ..writable import check_out_dir
+
     if out.exists() and not out.is_dir():
         raise CrosscheckError(f"--out {out} is not a folder")
+    check_out_dir(out)
     p = plan(scenarios, examples, paper, hosts=hosts, fmu_dir=fmu_dir, tolerance=tolerance, ssps=ssps)
 
     def show(check) -> None:
@@ -59,6 +62,10 @@ def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, ssps, ke
         with tempfile.TemporaryDirectory(prefix="pmarm-crosscheck-") as tmp:
             report = run_crosscheck(p, Path(tmp), on_check=show)
     paths = write_report(report, out)
+    if report.interrupted is not None:
+        from ..interrupts import Interrupted
+
+        raise Interrupted(f"{report.interrupted} (partial results in {out})")
     counts = ", ".join(f"{n} {s}" for s, n in report.counts().items() if n)
     click.echo(f"{'passed' if report.passed else 'FAILED'}: {counts} → {paths['junit']}")
     return 0 if report.passed else 1

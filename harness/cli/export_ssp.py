@@ -24,9 +24,11 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     """
     from ..engines import RunRequest
     from ..ssp import write_ssp
+    from ..writable import check_out_file
 
     sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling,
                                max_steps=max_steps)
+    check_out_file(out, "--out")
     loop = sc.closed_loop()
     system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir).paper_system()
     if own_controller is not None:

@@ -25,6 +25,8 @@ def command(out: Path, engine: str, fmu_dir: Path | None, refine: bool, log_leve
     """Every experiment of Section VI: OUT/report.md, OUT/reproduction.json, figures;
     with --refine, how the verdicts depend on the step (integration and sampling)."""
     from ..reproduce.run import reproduce
+    from ..writable import check_out_dir
 
+    check_out_dir(out)
     with Output(log_level, log_file, quiet, progress) as output:
         reproduce(out, engine=engine, fmu_dir=fmu_dir, echo=output.echo, refine=refine)

@@ -32,7 +32,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
         overrides = {}
         if ssp is not None:
             overrides = {"step": step, "stop_time": stop_time, "coupling": coupling}
-            _refuse_with_ssp({**flags, "coupling": None, "fmu_dir": fmu_dir})
+            _refuse_with_ssp({**{k: v for k, v in flags.items() if k != "max_steps"}, "coupling": None, "fmu_dir": fmu_dir})
             source = ssp
         else:
             _refuse_without_ssp(step, stop_time)
@@ -40,7 +40,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
         check_out_dir(out)
         cb, close = output.progress_bar("run")
         try:
-            outcome = execute(source, engine, fmu_dir=fmu_dir, progress=cb, **overrides)
+            outcome = execute(source, engine, fmu_dir=fmu_dir, progress=cb, max_steps=max_steps, **overrides)
         finally:
             close()
         if outcome.stop == "interrupted":

@@ -40,6 +40,7 @@ class Report:
     tolerance: float | None
     checks: list[Check] = field(default_factory=list)
     skipped: dict[str, str] = field(default_factory=dict)  # host row → why it is not available
+    interrupted: str | None = None  # what stopped it early (Ctrl-C, SIGTERM): the checks are those done
 
     @property
     def passed(self) -> bool:
@@ -156,9 +157,18 @@ def run_check(host: Host, trial: Trial, tolerance: float | None) -> Check:
 
 
 def run_crosscheck(p: Plan, workdir: Path, on_check: Callable[[Check], None] | None = None) -> Report:
-    """Every host row of ``p`` on every experiment (files of the runs in ``workdir``)."""
+    """Every host row of ``p`` on every experiment (files of the runs in ``workdir``).
+    Ctrl-C or SIGTERM ends it early: the report of the checks done, ``interrupted`` set."""
     names = [name for name, _ in p.experiments] + [Path(s).stem for s in p.ssps]
     report = Report(names, p.hosts, p.tolerance)
+    try:
+        _run_checks(p, workdir, report, on_check)
+    except KeyboardInterrupt as exc:
+        report.interrupted = str(exc) if str(exc) not in ("", "interrupted") else "interrupted"
+    return report
+
+
+def _run_checks(p: Plan, workdir: Path, report: Report, on_check) -> None:
     for host in p.hosts:
         reason = host.available()
         if reason:
@@ -174,7 +184,6 @@ def run_crosscheck(p: Plan, workdir: Path, on_check: Callable[[Check], None] | N
             report.checks.append(check)
             if on_check is not None:
                 on_check(check)
-    return report
 
 
 def _trials(p: Plan, workdir: Path, tools: dict):

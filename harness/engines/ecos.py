@@ -57,7 +57,9 @@ from ..errors import EngineError, EngineUnavailable
 from ..results import Result
 from ..ssp import parameter_set_names
 from . import capabilities
-from .foreign import run_any_ssp, child_main, finish, prepare, run_paper_system, run_ssp_isolated, unit_of
+from ..interrupts import take
+from .foreign import (child_main, run_any_ssp, finish, interrupted_at, own_tmpdir, prepare, run_paper_system, run_ssp_isolated,
+                      stepping, unit_of)
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
@@ -139,15 +141,15 @@ def run_ssp(
     parameter_set = sets[0] if sets else None
 
     EcosLib.set_log_level("warn")
-    try:
-        sim = EcosSimulation(step_size=h, ssp_path=str(ssp_path))
-    except Exception as e:  # ecospy raises a bare Exception with Ecos' last error
-        raise EngineError(ENGINE, f"cannot load {ssp_path}: {e}") from None
-
-    try:
-        times, rows, readers, error = _run_and_record(sim, EcosLib, table, req.start_time, parameter_set, n_steps)
-    finally:
-        sim.free()
+    with own_tmpdir(ENGINE):  # Ecos unpacks the SSP into TMPDIR/ecos_ssp_<uuid> and leaves it
+        try:
+            sim = EcosSimulation(step_size=h, ssp_path=str(ssp_path))
+        except Exception as e:  # ecospy raises a bare Exception with Ecos' last error
+            raise EngineError(ENGINE, f"cannot load {ssp_path}: {e}") from None
+        try:
+            times, rows, readers, error = _run_and_record(sim, EcosLib, table, req.start_time, parameter_set, n_steps)
+        finally:
+            sim.free()
 
     data = np.array(rows, dtype=float).reshape(len(rows), len(readers))
     return finish(
@@ -181,13 +183,17 @@ def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_ste
     if not sim.init(start_time, parameter_set):
         raise EngineError(ENGINE, f"init failed: {EcosLib.get_last_error()}")
     record()
-    for _ in range(n_steps):
-        before = sim.get_time()
-        t = sim.step(1)
-        if not math.isfinite(t) or t <= before:
-            error = EcosLib.get_last_error() or f"step returned {t!r}"
-            break
-        record()
+    with stepping():
+        for _ in range(n_steps):
+            if take():
+                error = interrupted_at(times[-1])
+                break
+            before = sim.get_time()
+            t = sim.step(1)
+            if not math.isfinite(t) or t <= before:
+                error = EcosLib.get_last_error() or f"step returned {t!r}"
+                break
+            record()
     try:
         sim.terminate()
     except Exception as e:
