@@ -116,7 +116,10 @@ def check_toolbox(fmu: Path) -> CheckResult:
 
 _LOAD = ("import ctypes, sys\n"
          "lib = ctypes.CDLL(sys.argv[1])\n"
-         "missing = [f for f in ('fmi2Instantiate', 'fmi2DoStep', 'fmi2FreeInstance') if not hasattr(lib, f)]\n"
+         "v = sys.argv[2] if len(sys.argv) > 2 else '2'\n"
+         "names = ('fmi2Instantiate', 'fmi2DoStep', 'fmi2FreeInstance') if v == '2' else "
+         "('fmi3InstantiateCoSimulation', 'fmi3DoStep', 'fmi3FreeInstance')\n"
+         "missing = [f for f in names if not hasattr(lib, f)]\n"
          "sys.exit('does not export ' + ', '.join(missing) if missing else 0)\n")
 
 
@@ -160,6 +163,8 @@ def check_archive(fmu: Path) -> CheckResult:
             identifier = cs.get("modelIdentifier") if cs is not None else None
             if not identifier:
                 return CheckResult("archive", "invalid", ("no CoSimulation modelIdentifier",), checks)
+            if root.get("fmiVersion", "").startswith("3."):  # FMI 3.0 names platforms by tuple
+                from fmpy import platform_tuple as platform
             library = f"binaries/{platform}/{identifier}{suffix}"
             if library not in names:
                 have = sorted({n.split("/")[1] for n in names
@@ -171,7 +176,8 @@ def check_archive(fmu: Path) -> CheckResult:
             with tempfile.TemporaryDirectory(prefix="pmarm-validate-") as tmp:
                 folder = f"binaries/{platform}/"
                 z.extractall(tmp, [n for n in names if n.startswith(folder)])
-                proc = subprocess.run([sys.executable, "-c", _LOAD, str(Path(tmp) / library)],
+                version = root.get("fmiVersion", "2")[0]
+                proc = subprocess.run([sys.executable, "-c", _LOAD, str(Path(tmp) / library), version],
                                       capture_output=True, text=True, timeout=120)
     except (zipfile.BadZipFile, OSError, KeyError, ElementTree.ParseError) as exc:
         return CheckResult("archive", "invalid", (f"{type(exc).__name__}: {exc}",), checks)

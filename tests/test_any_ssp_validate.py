@@ -49,4 +49,5 @@ def test_paper_ssp_is_valid(tmp_path):
     r = CliRunner().invoke(cli, ["export-ssp", "--example", "circle_set1", "--out", str(tmp_path / "c.ssp")])
     assert r.exit_code == 0, r.output
     r = _validate(tmp_path / "c.ssp")
-    assert r.exit_code == 0 and r.output.count(": valid (") == 6, r.output
+    assert r.exit_code == 0 and "problem" not in r.output, r.output
+    assert r.output.count("fmpy: valid") == r.output.count("fmu-manipulation-toolbox: valid") == 3, r.output

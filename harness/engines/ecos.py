@@ -58,8 +58,8 @@ from ..results import Result
 from ..ssp import parameter_set_names
 from . import capabilities
 from ..interrupts import take
-from .foreign import (child_main, run_any_ssp, finish, interrupted_at, own_tmpdir, prepare, run_paper_system, run_ssp_isolated,
-                      stepping, unit_of)
+from .foreign import (child_main, finish, interrupted_at, own_tmpdir, prepare, run_any_ssp, run_paper_system,
+                      run_ssp_isolated, stepping, unit_of)
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 

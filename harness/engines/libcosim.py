@@ -66,7 +66,8 @@ from ..results import Result
 from ..ssp import NS_OSP, NS_SSC, NS_SSD, OSP_ANNOTATION_TYPE, open_ssd
 from . import capabilities
 from ..interrupts import take
-from .foreign import child_main, run_any_ssp, finish, prepare, run_paper_system, run_ssp_isolated, interrupted_at, stepping, unit_of
+from .foreign import (child_main, finish, interrupted_at, prepare, run_any_ssp, run_paper_system, run_ssp_isolated,
+                      stepping, unit_of)
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
