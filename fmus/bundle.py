@@ -44,6 +44,7 @@ __all__ = [
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RUNTIME_MODULES = ("__init__.py", "_access.py", "_slave.py", "interface.py", "parameters.py", "path_csv.py")  # of fmus
+RUNTIME_MODULES3 = ("_slave3.py",)  # of fmus, bundled in the FMI 3.0 editions only
 #: pythonfmu's modules the slaves need (its __init__ imports builder, which needs osutil);
 #: not __main__, csvbuilder (absolute imports) nor deploy (runs pip)
 PYTHONFMU_MODULES = ("__init__.py", "_version.py", "builder.py", "default_experiment.py", "enums.py",
@@ -68,6 +69,20 @@ def pythonfmu_dir() -> Path:
     if not dist.version.startswith("0.7."):
         raise BuildError(f"pythonfmu {dist.version} is installed, the build needs 0.7")
     return Path(dist.locate_file("pythonfmu")).resolve()
+
+
+def pythonfmu3_dir() -> Path:
+    """The installed pythonfmu3 package, whose library runs the FMI 3.0 editions (found by its
+    distribution, not imported: none of its Python code is used)."""
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("pythonfmu3")
+    except metadata.PackageNotFoundError:
+        raise BuildError("pythonfmu3 is not installed (pip install pythonfmu3==0.3.4)") from None
+    if not dist.version.startswith("0.3."):
+        raise BuildError(f"pythonfmu3 {dist.version} is installed, the FMI 3.0 build needs 0.3")
+    return Path(dist.locate_file("pythonfmu3")).resolve()
 
 
 def source_paths(adapters: tuple[str, ...]) -> dict[str, Path]:
@@ -175,18 +190,21 @@ __import__("{fmus}").unit_entry(globals(), "{fmus}.{stem}", "{model}", ("{models
 '''
 
 
-def bundle_entries(files: dict[str, bytes], digest: str, adapter: str, model: str) -> dict[str, bytes]:
+def bundle_entries(files: dict[str, bytes], digest: str, adapter: str, model: str,
+                   entry_source: str = ENTRY_SOURCE) -> dict[str, bytes]:
     """{path inside the FMU: bytes}: the private packages and the private slave module that
     binds ``adapter``'s (a script of fmus/) class ``model``, with its name in
     resources/slavemodule.txt. Every unit carries the whole private fmus package (all the
-    adapters): units of the same sources share it in a process, whichever loads first."""
+    adapters): units of the same sources share it in a process, whichever loads first.
+    ``entry_source``: the slave module's text (formatted with model, fmus and stem), the
+    pythonfmu 0.7 one by default (fmus.build3 has the pythonfmu3 one)."""
     names = module_names(digest)
     out: dict[str, bytes] = {}
     for path, data in files.items():
         package, name = path.split("/", 1)
         text = rewrite_imports(data.decode("utf-8"), names, path)
         out[f"resources/{names[package]}/{name}"] = text.encode("utf-8")
-    entry = ENTRY_SOURCE.format(model=model, stem=Path(adapter).stem, models=names["pmarm_models"],
+    entry = entry_source.format(model=model, stem=Path(adapter).stem, models=names["pmarm_models"],
                                 fmus=names["fmus"], pythonfmu=names["pythonfmu"])
     out[f"resources/{slave_module_name(digest, adapter)}.py"] = entry.encode("utf-8")
     out["resources/slavemodule.txt"] = slave_module_name(digest, adapter).encode()

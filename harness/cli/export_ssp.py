@@ -15,8 +15,10 @@ from .common import scenario_from_options, scenario_options
               help="Put the example of a user's own controller (JointPID, C, FMI 2.0 or 3.0) in place of the "
                    "sliding-mode controller (docs/OWN_CONTROLLER.md).")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("out/pmarm.ssp"), show_default=True)
+@click.option("--fmi", type=click.Choice(["2", "3"]), default="2", show_default=True,
+              help="The units' FMI edition (3: the FMI 3.0 editions).")
 def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, fmu_dir,
-            own_controller, out) -> None:
+            own_controller, out, fmi) -> None:
     """Write the scenario's system as an SSP 1.0 package (FMUs inside).
 
     The coupling (--coupling or the scenario's) and the transient window go into the SSP
@@ -30,7 +32,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
                                max_steps=max_steps)
     check_out_file(out, "--out")
     loop = sc.closed_loop()
-    system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir).paper_system()
+    system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir, fmi=int(fmi)).paper_system()
     if own_controller is not None:
         system = _with_own_controller(system, int(own_controller))
     write_ssp(system, out, experiment={"coupling": loop.experiment.coupling, "transient": loop.experiment.transient})

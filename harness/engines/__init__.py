@@ -96,7 +96,8 @@ class RunRequest:
     metrics: a ``pmarm_models.metrics.StepMetrics`` an engine that records every K-th
     step feeds at every step (None: the caller reduces the rows it gets);
     ssp, system: run this SSP file (an engine that ``runs_ssp``) whose System was read
-    with its FMUs unpacked, instead of the paper's system.
+    with its FMUs unpacked, instead of the paper's system; fmi: the FMI edition of the
+    units the paper's system is built from (2 or 3).
     """
 
     loop: object
@@ -107,6 +108,7 @@ class RunRequest:
     metrics: object | None = None
     ssp: Path | None = None
     system: object | None = None
+    fmi: int = 2
 
     def paper_system(self):
         """The paper's system of this request: its loop over the FMUs of ``fmu_dir``
@@ -114,7 +116,7 @@ class RunRequest:
         from ..fmu_cache import ensure_fmus
         from ..paper import paper_system
 
-        return paper_system(self.loop, ensure_fmus(self.fmu_dir, path_csv=self.path_csv))
+        return paper_system(self.loop, ensure_fmus(self.fmu_dir, path_csv=self.path_csv, fmi=self.fmi))
 
 
 def engine_module(name: str):
