@@ -1,10 +1,10 @@
 """``python -m benchmarks`` (``make bench``): every benchmark, a table each, and
-benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "loops": ...,
-"sweep": ..., "sweep_before": ..., "batch": ..., "cfmu": ...}).
+benchmarks/results.json with all results ({"startup": ..., "kernel": ..., "master": ..., "fmi": ..., "cfmu": ..., "loops": ...,
+"sweep": ..., "sweep_before": ..., "batch": ...}).
 
 The sweep benchmark's options (--engine, --samples, --target, --repeat, --before) and the batch
 benchmark's (--chunk, --scalar-samples, --harness-samples, --rounds, --study, --workers)
-pass through; ``--only startup``, ``kernel``, ``master``, ``fmi``, ``loops``, ``sweep``, ``batch`` or ``cfmu`` runs one.
+pass through; ``--only startup``, ``kernel``, ``master``, ``fmi``, ``cfmu``, ``loops``, ``sweep`` or ``batch`` runs one.
 """
 from __future__ import annotations
 
