@@ -252,6 +252,9 @@ def _interrupt_and_resume(tmp_path: Path, sig: int, workers: str) -> None:
     cmd = [sys.executable, "-m", "harness.cli", "sweep", "--engine", "batch", "--samples", "3000", "--spreads", "0.3,0.7",
            "--seed", "5", "--chunk", "100", "--check-every", "0", "--workers", workers, "--no-plots", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
+    if sig == signal.SIGKILL:  # a killed process cannot remove its temporary folder: not the session's
+        (tmp_path / "tmp").mkdir()
+        env["TMPDIR"] = str(tmp_path / "tmp")
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
