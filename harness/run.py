@@ -65,12 +65,13 @@ class Outcome:
 def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | None = None,
             progress: Callable[[int, int], None] | None = None, record_every: int | None = None,
             step: float | None = None, stop_time: float | None = None, coupling: str | None = None,
-            max_steps: int | None = None) -> Outcome:
+            max_steps: int | None = None, fmi: int = 2) -> Outcome:
     """Run ``source`` — a :class:`harness.scenario.Scenario` or the path of an SSP file —
     on ``engine`` (default: the scenario's, for an SSP harness).
 
     loop: the scenario's closed loop when the caller built it already (a sweep's path);
-    fmu_dir: prebuilt FMUs (scenarios only; default the build cache); record_every: steps
+    fmu_dir: prebuilt FMUs (scenarios only; default the build cache); fmi: the FMI edition
+    of the units a scenario runs on (2 or 3; an engine that cannot load it is refused); record_every: steps
     between recorded rows (default: the scenario's record_interval; an SSP's: 1). What the engine
     cannot do (an SSP, a coupling the user gave) is refused before anything runs.
 
@@ -83,7 +84,7 @@ def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | Non
     through :func:`harness.anyrun.execute_any` (``step``, ``stop_time``, ``coupling``
     override the SSD's; the Outcome's ``loop`` is None).
     """
-    from .engines import RunRequest, check_coupling, run_engine
+    from .engines import RunRequest, check_coupling, check_fmi, run_engine
 
     if isinstance(source, (str, Path)):
         from .anyrun import execute_any
@@ -96,9 +97,10 @@ def execute(source, engine: str | None = None, *, loop=None, fmu_dir: Path | Non
         return _execute_ssp(Path(source), engine or "harness", progress, record_every or 1, max_steps)
     engine = engine or source.engine
     check_coupling(engine, source.experiment.coupling)
+    check_fmi(engine, fmi)
     loop = loop or source.closed_loop()
     request = RunRequest(loop=loop, path_csv=source.path_csv_file, fmu_dir=fmu_dir,
-                         record_every=record_every or source.record_every, progress=progress)
+                         record_every=record_every or source.record_every, progress=progress, fmi=fmi)
     result, metrics = run_engine(engine, request)
     return Outcome(result, loop, source.model_dump(exclude={"base_dir"}), metrics)
 

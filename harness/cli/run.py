@@ -17,11 +17,12 @@ from .common import SCENARIO_FLAGS, Output, output_options, scenario_from_option
 @click.option("--step", type=float, help="With --ssp: the communication step [s] (default: the SSD's).")
 @click.option("--stop-time", type=float, help="With --ssp: the stop time [s] (default: the SSD's).")
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
+@click.option("--fmi", type=click.Choice(["2", "3"]), help="The units' FMI edition (default 2; 3: the FMI 3.0 editions).")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/run"), show_default=True)
 @output_options
 def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, engine, ssp,
-            step, stop_time, fmu_dir, no_plots, out, log_level, log_file, quiet, progress) -> None:
+            step, stop_time, fmu_dir, fmi, no_plots, out, log_level, log_file, quiet, progress) -> None:
     """Run one scenario: OUT/results.csv, OUT/summary.json, OUT/*.png."""
     from ..interrupts import Interrupted
     from ..run import check_out_dir, execute, write_run
@@ -32,7 +33,8 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
         overrides = {}
         if ssp is not None:
             overrides = {"step": step, "stop_time": stop_time, "coupling": coupling}
-            _refuse_with_ssp({**{k: v for k, v in flags.items() if k != "max_steps"}, "coupling": None, "fmu_dir": fmu_dir})
+            _refuse_with_ssp({**{k: v for k, v in flags.items() if k != "max_steps"}, "coupling": None, "fmu_dir": fmu_dir,
+                              "fmi": fmi})
             source = ssp
         else:
             _refuse_without_ssp(step, stop_time)
@@ -40,7 +42,8 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
         check_out_dir(out)
         cb, close = output.progress_bar("run")
         try:
-            outcome = execute(source, engine, fmu_dir=fmu_dir, progress=cb, max_steps=max_steps, **overrides)
+            edition = {} if ssp is not None else {"fmi": int(fmi or 2)}
+            outcome = execute(source, engine, fmu_dir=fmu_dir, progress=cb, max_steps=max_steps, **overrides, **edition)
         finally:
             close()
         if outcome.stop == "interrupted":
@@ -85,7 +88,7 @@ def _refuse_with_ssp(given: dict) -> None:
     """An SSP carries its own system: scenario flags (and --fmu-dir) with --ssp are a user error."""
     from ..errors import ScenarioError
 
-    names = [SCENARIO_FLAGS.get(k, "--fmu-dir") for k, v in given.items() if v is not None]
+    names = [SCENARIO_FLAGS.get(k, f"--{k.replace('_', '-')}") for k, v in given.items() if v is not None]
     if names:
         raise ScenarioError(
             f"--ssp runs the SSP's own system: {', '.join(names)} cannot be combined with it "

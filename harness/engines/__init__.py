@@ -137,6 +137,14 @@ def check_coupling(engine: str, coupling: str | None) -> None:
         raise ScenarioError(f"coupling {coupling!r}: the {engine} engine couples {' or '.join(can)} only")
 
 
+def check_fmi(engine: str, fmi: int) -> None:
+    """ScenarioError when ``engine`` cannot load the FMI ``fmi`` (2 or 3) editions of the units."""
+    caps = capabilities(engine)
+    if f"{fmi}.0" not in caps.fmi_versions and (fmi != 2 or caps.uses_fmus):
+        what = "runs no FMUs" if not caps.uses_fmus else f"loads FMI {' and '.join(caps.fmi_versions)} units only"
+        raise ScenarioError(f"--fmi {fmi}: the {engine} engine {what}")
+
+
 def run_engine(engine: str, request: RunRequest):
     """Run ``request`` on ``engine``: (its Result, rows every ``request.record_every``
     steps, ``error`` set when it stopped; the StepMetrics of every step). The one place
