@@ -23,15 +23,19 @@ MODELS = ("PMArmPlant", "SlidingModeController", "TrajectorySource")
 @pytest.mark.integration
 @pytest.mark.parametrize("model", MODELS)
 def test_an_instance_leaves_no_class_copy_and_no_sys_path_entry(built_fmus, tmp_path, model):
+    def classes() -> list:
+        gc.collect()
+        return [o for o in gc.get_objects()
+                if isinstance(o, type) and o.__name__ == model and o.__module__.startswith("_pmarm_")]
+
     cycle = fmu_life_cycle(built_fmus[model], tmp_path / model)
     cycle()
-    path_length = len(sys.path)
+    path_length, before = len(sys.path), classes()
     for _ in range(20):
         cycle()
-    gc.collect()
-    classes = [o for o in gc.get_objects()
-               if isinstance(o, type) and o.__name__ == model and o.__module__.startswith("_pmarm_")]
-    assert len(classes) == 1, classes  # the unit's (private) adapter class, not one copy per fmi2Instantiate
+    # the unit's (private) adapter class, not one copy per fmi2Instantiate (other tests of this
+    # process may have loaded the same unit from other folders: count what these cycles add)
+    assert before and len(classes()) == len(before), (before, classes())
     assert len(sys.path) == path_length
 
 

@@ -85,6 +85,14 @@ class VersionRun:
     engine_named: dict[str, str] = field(default_factory=dict)  # engine asked -> summary.json's engine
     fmu_python: dict[str, str] = field(default_factory=dict)  # FMU file -> interpreter version in its shim
     venv: list[str] = field(default_factory=list)  # the venv's version, harness and pmarm_models files
+    late_fmi3: list[float] = field(default_factory=list)  # the harness on the FMI 3.0 editions
+
+
+def _built(folder: Path) -> list[str]:
+    """The .fmu files a build wrote into ``folder`` (a validate with none would check nothing)."""
+    found = sorted(str(f) for f in folder.glob("*.fmu"))
+    assert len(found) == 3, f"{folder}: {found}"
+    return found
 
 
 def candidates(version: str) -> list[str]:
@@ -148,13 +156,18 @@ def run_version(version: str, wheel: Path, work: Path) -> VersionRun:
         "install": [[interp.executable, "-m", "venv", str(venv)],
                     [python, "-m", "pip", "install", "--quiet", "--no-compile", str(wheel)],
                     [python, "-c", _COMPILE]],
-        "build": [[pmarm, "--help"], [pmarm, "build", "--out", str(fmus)], [pmarm, "validate", *map(str, fmus.glob("*.fmu"))]],
+        # (a command that names built files is a callable: its files are listed when it runs)
+        "build": [[pmarm, "--help"], [pmarm, "build", "--out", str(fmus)],
+                  lambda: [pmarm, "validate", *_built(fmus)]],
         "harness": [[pmarm, "run", "--example", EXAMPLE, "--no-plots", "--fmu-dir", str(fmus), "--out", str(work / "harness")]],
         "reference": [[pmarm, "run", "--example", EXAMPLE, "--no-plots", "--engine", "reference", "--out", str(work / "reference")]],
+        "fmi3": [[pmarm, "build", "--fmi", "3", "--out", str(fmus)], lambda: [pmarm, "validate", *_built(fmus / "fmi3")],
+                 [pmarm, "run", "--example", EXAMPLE, "--no-plots", "--fmi", "3", "--out", str(work / "harness3")]],
     }
     for step, commands in steps.items():
         t0 = time.perf_counter()
         for cmd in commands:
+            cmd = cmd() if callable(cmd) else cmd
             p = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=TIMEOUT)
             if p.returncode != 0:
                 run.failed = f"{step}: `{' '.join(cmd)}` exited {p.returncode}:\n{_tail(p.stdout + p.stderr)}"
@@ -164,6 +177,8 @@ def run_version(version: str, wheel: Path, work: Path) -> VersionRun:
         summary = json.loads((work / engine / "summary.json").read_text())
         run.late[engine] = [float(e) for e in summary["max_error_after_transient_rad"]]
         run.engine_named[engine] = summary.get("engine", "")
+    summary3 = json.loads((work / "harness3" / "summary.json").read_text())
+    run.late_fmi3 = [float(e) for e in summary3["max_error_after_transient_rad"]]
     run.fmu_python = {f: _shim_version(fmus / f) for f in FMU_FILES}
     p = subprocess.run([python, "-c", _WHERE], cwd=work, env=env, capture_output=True, text=True)
     run.venv = json.loads(p.stdout) if p.returncode == 0 else [f"failed: {_tail(p.stderr, 3)}"]
@@ -249,6 +264,7 @@ def test_the_quick_start_installs_builds_and_runs(runs, version):
     for engine in ENGINES:  # a real run: Section VI's late errors, within the paper's 0.2 rad
         assert all(math.isfinite(e) and 0.0 < e < 0.2 for e in r.late[engine]), r.late
     assert max(abs(a - b) for a, b in zip(*r.late.values(), strict=True)) <= TOLERANCE, r.late
+    assert r.late_fmi3 == r.late["harness"]  # the FMI 3.0 editions from the wheel: the same numbers, bit for bit
 
 
 def test_installed_wheel_gives_exactly_the_in_tree_results(runs):
