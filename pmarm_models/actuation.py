@@ -23,8 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 from .arm import ArmParameters, coriolis, gravity, inertia
-from .errors import ParameterError
-from .fields import param
+from .fields import param, require
 from .linalg2 import Mat2, Vec2, solve2
 from .muscle import P_MAX_KPA, P_MIN_KPA, IDEAL, MuscleCoefficients, muscle_force
 
@@ -65,14 +64,10 @@ class ActuatorParameters:
     elbow: MuscleCoefficients = field(default=IDEAL)
 
     def __post_init__(self) -> None:
-        for name in ("n_s", "n_e"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and v >= 1):
-                raise ParameterError(f"{name} must be a whole number >= 1, got {v!r}")
-        for name in ("r_s", "r_e"):
-            v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise ParameterError(f"pulley radius {name} must be positive and finite, got {v!r}")
+        require(self, ("n_s", "n_e"), lambda v: isinstance(v, int) and v >= 1,
+                "{name} must be a whole number >= 1, got {v!r}")
+        require(self, ("r_s", "r_e"), lambda v: v > 0 and math.isfinite(v),
+                "pulley radius {name} must be positive and finite, got {v!r}")
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 from .errors import ParameterError, WorkspaceError
-from .fields import param
+from .fields import param, require
 from .linalg2 import Mat2, Vec2, solve2
 
 __all__ = [
@@ -50,10 +50,9 @@ class ArmParameters:
     g: float = param(9.81, "m/s2", "gravitational acceleration g", min=0.0)
 
     def __post_init__(self) -> None:
-        for name in ("l1", "l2", "lc1", "lc2", "m1", "m2"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
-                raise ParameterError(f"arm parameter {name} must be a positive finite number, got {v!r}")
+        require(self, ("l1", "l2", "lc1", "lc2", "m1", "m2"),
+                lambda v: isinstance(v, (int, float)) and v > 0 and math.isfinite(v),
+                "arm parameter {name} must be a positive finite number, got {v!r}")
         if not (math.isfinite(self.g) and self.g >= 0):
             raise ParameterError(f"arm parameter g must be finite and >= 0, got {self.g!r}")
 

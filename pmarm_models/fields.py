@@ -8,8 +8,11 @@ docs are generated from it. ``min``/``max`` are the inclusive bounds an FMU may 
 from __future__ import annotations
 
 from dataclasses import MISSING, Field, field
+from typing import Callable
 
-__all__ = ["param", "meta"]
+from .errors import ParameterError
+
+__all__ = ["param", "meta", "require"]
 
 
 def param(default=MISSING, unit: str | None = None, description: str = "", *, min: float | None = None,
@@ -24,3 +27,12 @@ def meta(f: Field) -> dict:
     if "description" not in f.metadata:
         raise KeyError(f"field {f.name} has no unit and description: declare it with pmarm_models.fields.param")
     return dict(f.metadata)
+
+
+def require(obj, names: tuple[str, ...], ok: Callable[[object], bool], message: str) -> None:
+    """ParameterError ``message`` (a format string of ``name`` and ``v``) for the first field
+    of ``names`` on ``obj`` whose value ``v`` fails ``ok``."""
+    for name in names:
+        v = getattr(obj, name)
+        if not ok(v):
+            raise ParameterError(message.format(name=name, v=v))

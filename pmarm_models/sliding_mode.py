@@ -21,7 +21,7 @@ from functools import cached_property
 from .actuation import ActuatorParameters, Direction, NominalPressures
 from .arm import ArmParameters
 from .errors import ModelError, ParameterError
-from .fields import param
+from .fields import param, require
 from .kernel import drift_and_gain as kernel_drift_and_gain
 from .kernel import model_constants, pulleys
 from .linalg2 import Mat2, Vec2, solve2
@@ -72,14 +72,10 @@ class SlidingModeParameters:
     def __post_init__(self) -> None:
         if self.gain_mode not in GAIN_MODES:
             raise ParameterError(f"gain_mode must be 'fixed' or 'bound', got {self.gain_mode!r}")
-        for name in ("mu1", "mu2", "Gamma1", "Gamma2"):
-            v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise ParameterError(f"{name} must be positive and finite, got {v!r}")
-        for name in ("k1", "k2", "A1", "A2", "delta11", "delta12", "delta21", "delta22", "eta1", "eta2"):
-            v = getattr(self, name)
-            if not (v >= 0 and math.isfinite(v)):
-                raise ParameterError(f"{name} must be >= 0 and finite, got {v!r}")
+        require(self, ("mu1", "mu2", "Gamma1", "Gamma2"), lambda v: v > 0 and math.isfinite(v),
+                "{name} must be positive and finite, got {v!r}")
+        require(self, ("k1", "k2", "A1", "A2", "delta11", "delta12", "delta21", "delta22", "eta1", "eta2"),
+                lambda v: v >= 0 and math.isfinite(v), "{name} must be >= 0 and finite, got {v!r}")
         if self.gain_mode == "bound":
             d = self.delta
             if not (d[0][0] < 1 and d[1][1] < 1):
