@@ -194,13 +194,7 @@ def control_values(
     return dp, sigma, k, e
 
 
-def control_law(
-    theta: Vec2,
-    dtheta: Vec2,
-    ref: JointReference,
-    p: SlidingModeParameters,
-    model: ControllerModel,
-    direction: Direction,
-) -> ControlOutput:
+def control_law(theta: Vec2, dtheta: Vec2, ref: JointReference, p: SlidingModeParameters,
+                model: ControllerModel, direction: Direction) -> ControlOutput:
     """Δp of (5.10) for the measured state (θ, θ̇) and the reference."""
     return ControlOutput(*control_values(theta, dtheta, ref, p, model, direction))
