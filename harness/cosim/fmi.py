@@ -191,19 +191,24 @@ class FMUSlave:
         return Port(self, names)
 
     def set_start(self, name: str, value) -> None:
-        p = Port(self, [name])
+        p = self.port([name])
         p.values[0] = value
         p.write()
+
+
+def port_type(variables: dict, names: list[str]) -> str:
+    """The one type of the variables ``names`` (ValueError naming them when they have several)."""
+    types = {variables[n].type for n in names}
+    if len(types) != 1:
+        raise ValueError(f"a port holds one type, got {types} for {names}")
+    return types.pop()
 
 
 class Port:
     """Preallocated arrays for one batch of variables of one type."""
 
     def __init__(self, slave: FMUSlave, names: list[str]):
-        types = {slave.variables[n].type for n in names}
-        if len(types) != 1:
-            raise ValueError(f"a port holds one type, got {types} for {names}")
-        self.slave, self.names, self.type = slave, list(names), types.pop()
+        self.slave, self.names, self.type = slave, list(names), port_type(slave.variables, names)
         n = len(names)
         self.n = n
         self.vr = (fmi2ValueReference * n)(*[slave.variables[x].value_reference for x in names])

@@ -35,7 +35,7 @@ from fmpy.fmi3 import (
 
 from ..errors import SlaveError, SystemCheckError
 from ..unpack_cache import unpacked
-from .fmi import LOGGER, FMUSlave, checked_description
+from .fmi import LOGGER, FMUSlave, checked_description, port_type
 from .slave import variable_infos
 
 __all__ = ["FMU3Slave", "open_slave", "FMI3_CTYPES"]
@@ -160,7 +160,7 @@ class FMU3Slave:
         return Port3(self, names)
 
     def set_start(self, name: str, value) -> None:
-        p = Port3(self, [name])
+        p = self.port([name])
         p.values[0] = value
         p.write()
 
@@ -169,10 +169,7 @@ class Port3:
     """Preallocated arrays for one batch of scalar variables of one FMI 3.0 type."""
 
     def __init__(self, slave: FMU3Slave, names: list[str]):
-        types = {slave.variables[n].type for n in names}
-        if len(types) != 1:
-            raise ValueError(f"a port holds one type, got {types} for {names}")
-        self.slave, self.names, self.type = slave, list(names), types.pop()
+        self.slave, self.names, self.type = slave, list(names), port_type(slave.variables, names)
         self.n = n = len(names)
         self.vr = (fmi3ValueReference * n)(*[slave.variables[x].value_reference for x in names])
         f = slave._f
