@@ -117,7 +117,9 @@ class _Failed:
 
 
 class PmarmSlave(ValueAccess, Fmi2Slave):
-    """Base of the pmarm adapters. Subclasses set ``interface`` and implement
+    """Base of the pmarm adapters. Subclasses name their interface and parameter table,
+    ``class Unit(PmarmSlave, interface=..., parameters=...)`` (the description is the
+    interface's), and implement
 
     * ``_configure(params) -> object``: the model objects from the parameter values
       (one call into fmus.parameters; raises ParameterError);
@@ -142,6 +144,12 @@ class PmarmSlave(ValueAccess, Fmi2Slave):
         stop_time=_DEFAULT_EXPERIMENT.stop_time,
         step_size=_DEFAULT_EXPERIMENT.step,
     )
+
+    def __init_subclass__(cls, interface: Interface | None = None, parameters: dict[str, Parameter] | None = None,
+                          **kwargs: Any):
+        super().__init_subclass__(**kwargs)
+        if interface is not None:
+            cls.interface, cls.parameter_table, cls.description = interface, parameters, interface.description
 
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)

@@ -43,11 +43,7 @@ _PRESSURES = ("P_bs", "P_ts", "P_be", "P_te")
 MAX_RK4_STEPS_PER_DOSTEP = 1_000_000
 
 
-class PMArmPlant(PmarmSlave):
-    interface = PLANT
-    parameter_table = parameters.PLANT_PARAMETERS
-    description = PLANT.description
-
+class PMArmPlant(PmarmSlave, interface=PLANT, parameters=parameters.PLANT_PARAMETERS):
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
         self.s = tuple(float(self.params[f"{n}_0"]) for n in ("theta1", "theta2", "dtheta1", "dtheta2"))

@@ -31,11 +31,7 @@ from fmus.interface import CONTROLLER
 from fmus._slave import PmarmSlave
 
 
-class SlidingModeController(PmarmSlave):
-    interface = CONTROLLER
-    parameter_table = parameters.CONTROLLER_PARAMETERS
-    description = CONTROLLER.description
-
+class SlidingModeController(PmarmSlave, interface=CONTROLLER, parameters=parameters.CONTROLLER_PARAMETERS):
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
         self.direction = INITIAL_DIRECTION

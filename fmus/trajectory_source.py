@@ -20,11 +20,7 @@ from fmus.interface import TRAJECTORY
 from fmus._slave import PmarmSlave
 
 
-class TrajectorySource(PmarmSlave):
-    interface = TRAJECTORY
-    parameter_table = parameters.TRAJECTORY_PARAMETERS
-    description = TRAJECTORY.description
-
+class TrajectorySource(PmarmSlave, interface=TRAJECTORY, parameters=parameters.TRAJECTORY_PARAMETERS):
     def __init__(self, **kwargs: Any):
         super().__init__(**kwargs)
         self.point = None  # (PathPoint, JointReference) at self.time
