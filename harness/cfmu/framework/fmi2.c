@@ -219,27 +219,27 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_se
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) { return unsupported(c, "fmi2CancelStep"); }
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v) {
-    (void)k; (void)v;
-    return unsupported(c, "fmi2GetStatus");
-}
+
+/* fmi2Get<type>Status(c, kind, value) for a status this unit does not report */
+#define UNSUPPORTED_STATUS(name, type)                                        \
+    fmi2Status name(fmi2Component c, const fmi2StatusKind k, type *v) {       \
+        (void)k; (void)v;                                                     \
+        return unsupported(c, #name);                                         \
+    }
+UNSUPPORTED_STATUS(fmi2GetStatus, fmi2Status)
+UNSUPPORTED_STATUS(fmi2GetIntegerStatus, fmi2Integer)
+UNSUPPORTED_STATUS(fmi2GetStringStatus, fmi2String)
+#undef UNSUPPORTED_STATUS
+
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
     if (k != fmi2LastSuccessfulTime) return unsupported(c, "fmi2GetRealStatus");
     *v = ((CfmuInstance *)c)->d.time;
     return fmi2OK;
 }
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v) {
-    (void)k; (void)v;
-    return unsupported(c, "fmi2GetIntegerStatus");
-}
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
     if (k != fmi2Terminated) return unsupported(c, "fmi2GetBooleanStatus");
     *v = fmi2False;
     return fmi2OK;
-}
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v) {
-    (void)k; (void)v;
-    return unsupported(c, "fmi2GetStringStatus");
 }
 
 /* ---- model exchange ---- */
