@@ -1,14 +1,19 @@
 """Test-only faults for sweeps, put into a plan with :func:`with_faults` (never part of a row),
-:func:`sweep`, run_sweep with the executor the command line's flags would pick, and
-:func:`committed_rows`, what another process sees of a running sweep's store.
+:func:`sweep`, run_sweep with the executor the command line's flags would pick,
+:func:`committed_rows`, what another process sees of a running sweep's store, and the
+reading of a finished store (:func:`store_rows`, :func:`by_key`), and :func:`running`, a
+command-line sweep in its own process group.
 
 Each is applied on the worker before the row runs. They are pickled by value
 (``cloudpickle.register_pickle_by_value``), so Dask workers need not import this module.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
+import signal
+import subprocess
 from pathlib import Path
 
 import cloudpickle
@@ -83,7 +88,6 @@ def with_faults(plan, rows=None, checks=None):
     return dataclasses.replace(plan, faults=Faults(rows, checks))
 
 
-
 def committed_rows(store: Path) -> int:
     """The rows another process sees committed in a sweep store (0 before it exists)."""
     import sqlite3
@@ -98,6 +102,32 @@ def committed_rows(store: Path) -> int:
             db.close()
     except sqlite3.OperationalError:
         return 0
+
+
+def store_rows(out: Path) -> list[dict]:
+    """The rows of the sweep store in folder ``out``."""
+    from harness.sweep.store import STORE_NAME, SweepStore
+
+    with SweepStore(out / STORE_NAME) as store:
+        return store.rows()
+
+
+def by_key(rows):
+    """``rows`` by their (sample_id, path, mass, spread)."""
+    return {(r["sample_id"], r["path"], r["mass"], r["spread"]): r for r in rows}
+
+
+@contextlib.contextmanager
+def running(cmd: list[str], cwd: Path, env: dict):
+    """``cmd`` started in a session of its own (its output piped); its process group killed
+    if it still runs when the block ends."""
+    proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
 
 
 def sweep(plan, out, workers=0, scheduler=None, **options):

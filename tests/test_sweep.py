@@ -26,7 +26,8 @@ from harness.errors import StoreMismatch, SweepError
 from harness.sweep.analysis import spearman
 from harness.sweep.plan import draw_plant, plan_sweep
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
-from sweep_faults import ExitAlways, ExitOnce, Unstable, committed_rows, sweep, with_faults
+from sweep_faults import ExitAlways, ExitOnce, Unstable, committed_rows, running, sweep, with_faults
+from sweep_faults import by_key as _by_key, store_rows as _rows
 from pmarm_models.muscle import IDEAL
 
 REPO = Path(__file__).resolve().parents[1]
@@ -37,13 +38,11 @@ def _plan(samples=4, spread=0.5, seed=7, engine="reference", **kw):
     return plan_sweep(scenario_from_dict({}), samples, spread, seed, engine=engine, **kw)
 
 
-def _rows(out: Path) -> list[dict]:
-    with SweepStore(out / STORE_NAME) as store:
-        return store.rows()
-
-
-def _by_key(rows):
-    return {(r["sample_id"], r["path"], r["mass"], r["spread"]): r for r in rows}
+def _faulted_sweep(out: Path, samples: int, fault):
+    """(plan, report, rows by key) of a sweep of ``samples`` samples on two workers with ``fault``."""
+    plan = _plan(samples=samples)
+    report = sweep(with_faults(plan, fault), out, workers=2, plots=False)
+    return plan, report, _by_key(_rows(out))
 
 
 def _dask_children() -> set[int]:
@@ -265,9 +264,7 @@ def test_interrupted_sweep_resumes_with_exactly_n_rows(tmp_path, no_stray_worker
 
 @pytest.mark.integration
 def test_failed_sample_is_stored_with_its_message_and_not_retried(tmp_path, no_stray_workers):
-    plan = _plan(samples=4)
-    report = sweep(with_faults(plan, Unstable(1)), tmp_path, workers=2, plots=False)
-    rows = _by_key(_rows(tmp_path))
+    _, report, rows = _faulted_sweep(tmp_path, 4, Unstable(1))
     failed = rows[(1, "spline", 10.0, 0.5)]
     assert failed["status"] == "failed"
     assert "plant state became non-finite" in failed["error"]
@@ -296,9 +293,7 @@ def test_a_dying_worker_has_its_sample_retried(tmp_path, no_stray_workers):
 
 @pytest.mark.integration
 def test_a_row_that_keeps_killing_workers_is_lost_then_retried_by_the_next_run(tmp_path, no_stray_workers):
-    plan = _plan(samples=2)
-    report = sweep(with_faults(plan, ExitAlways(1)), tmp_path, workers=2, plots=False)
-    rows = _by_key(_rows(tmp_path))
+    plan, report, rows = _faulted_sweep(tmp_path, 2, ExitAlways(1))
     assert rows[(1, "spline", 10.0, 0.5)]["status"] == "lost"
     assert "KilledWorker" in rows[(1, "spline", 10.0, 0.5)]["error"]
     assert report.missing >= 1 and report.summary["lost_rows"][-1]["sample_id"] == 1
@@ -348,9 +343,8 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
     cmd = [sys.executable, "-m", "harness.cli", "sweep", "--samples", "600", "--seed", "5", "--engine", "reference",
            "--workers", "2", "--no-plots", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     family: set[int] = set()
-    try:
+    with running(cmd, REPO, env) as proc:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             try:
@@ -367,10 +361,6 @@ def test_ctrl_c_on_the_command_line_stops_cleanly_and_resumes(tmp_path):
             time.sleep(0.05)
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
         _, err = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
     assert proc.returncode == 130, err.decode()[-2000:]
     assert b"run the same command to resume" in err
     procs = []
@@ -444,9 +434,7 @@ def test_a_second_sweep_on_a_running_sweeps_folder_is_refused_and_the_first_comp
     cmd = [sys.executable, "-m", "harness.cli", "sweep", "--engine", "reference", "--workers", "0", "--no-plots",
            "--samples", "600", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    first = subprocess.Popen([*cmd, "--seed", "1"], cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             start_new_session=True)
-    try:
+    with running([*cmd, "--seed", "1"], REPO, env) as first:
         deadline = time.monotonic() + 300
         while first.poll() is None and committed_rows(out / STORE_NAME) < 1 and time.monotonic() < deadline:
             time.sleep(0.02)
@@ -458,10 +446,6 @@ def test_a_second_sweep_on_a_running_sweeps_folder_is_refused_and_the_first_comp
             assert len(lines) == 1 and lines[0].startswith(f"error: {out / STORE_NAME} is in use by another sweep (pid "), lines
         assert first.poll() is None, "the first sweep ended before the second was refused"
         _, err = first.communicate(timeout=600)
-    finally:
-        if first.poll() is None:
-            os.killpg(first.pid, signal.SIGKILL)
-            first.wait()
     assert first.returncode == 0, err.decode()[-2000:]
     rows = _rows(out)
     assert sorted(r["sample_id"] for r in rows) == list(range(600))

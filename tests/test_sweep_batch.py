@@ -30,7 +30,8 @@ from harness.sweep.analysis import check_failure
 from harness.sweep.chunks import CHECK_TOLERANCE_RAD, check_keys, make_chunks
 from harness.sweep.plan import draw_plant, plan_sweep
 from harness.sweep.store import COEFFICIENT_COLUMNS, FLAG_COLUMNS, METRIC_COLUMNS, STORE_NAME, SweepStore
-from sweep_faults import ExitAlways, ExitOnce, Nudge, Unstable, committed_rows, sweep, with_faults
+from sweep_faults import ExitAlways, ExitOnce, Nudge, Unstable, committed_rows, running, sweep, with_faults
+from sweep_faults import by_key as _by_key, store_rows as _rows
 
 REPO = Path(__file__).resolve().parents[1]
 TOL = 1e-12
@@ -39,15 +40,6 @@ Z = 1.959963984540054  # the 97.5 % point of the standard normal
 
 def _plan(samples=6, spread=0.5, seed=7, engine="batch", **kw):
     return plan_sweep(scenario_from_dict({}), samples, spread, seed, engine=engine, **kw)
-
-
-def _rows(out: Path) -> list[dict]:
-    with SweepStore(out / STORE_NAME) as store:
-        return store.rows()
-
-
-def _by_key(rows):
-    return {(r["sample_id"], r["path"], r["mass"], r["spread"]): r for r in rows}
 
 
 def _close(a, b) -> bool:
@@ -252,18 +244,13 @@ def _interrupt_and_resume(tmp_path: Path, sig: int, workers: str) -> None:
     cmd = [sys.executable, "-m", "harness.cli", "sweep", "--engine", "batch", "--samples", "3000", "--spreads", "0.3,0.7",
            "--seed", "5", "--chunk", "100", "--check-every", "0", "--workers", workers, "--no-plots", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
-    try:
+    with running(cmd, REPO, env) as proc:
         deadline = time.monotonic() + 240
         while proc.poll() is None and committed_rows(out / STORE_NAME) < 300 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert proc.poll() is None, "the sweep ended before it was interrupted"
         os.killpg(proc.pid, sig)
         _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
     if sig == signal.SIGINT:
         assert proc.returncode == 130, err.decode()[-2000:]
         assert b"run the same command to resume" in err
