@@ -58,10 +58,10 @@ def test_a_sweep_whose_workers_are_all_gone_stops_within_its_timeout(tmp_path):
         # every worker process: the nanny (the `dask worker` process) and the worker it started
         victims = [psutil.Process(worker.pid), *psutil.Process(worker.pid).children(recursive=True)]
         assert len(victims) >= 2, "no nanny and worker to kill"
+        gone = time.monotonic()  # from the kill on: a loaded machine may see the deaths late
         for v in victims:
             v.kill()
         psutil.wait_procs(victims, timeout=60)
-        gone = time.monotonic()
         committed = _rows(store)
         out, err = sweep.communicate(timeout=TIMEOUT_S + 120)
         elapsed = time.monotonic() - gone

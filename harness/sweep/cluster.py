@@ -99,11 +99,16 @@ def _scheduler_client(distributed, scheduler: str, timeout: float):
 
 @contextmanager
 def _quiet(name: str):
-    """The logger ``name`` at CRITICAL while the block runs (as LocalCluster's silence_logs)."""
-    logger = logging.getLogger(name)
-    level = logger.level
-    logger.setLevel(logging.CRITICAL)
+    """The logger ``name`` and those below it at CRITICAL while the block runs (as
+    LocalCluster's silence_logs; distributed's configuration gives some of its loggers,
+    e.g. distributed.client, a level of their own, which the parent's would not override)."""
+    names = [name, *(n for n in logging.root.manager.loggerDict if n.startswith(name + "."))]
+    loggers = [logging.getLogger(n) for n in names]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
     try:
         yield
     finally:
-        logger.setLevel(level)
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
