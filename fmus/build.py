@@ -51,6 +51,7 @@ from ._access import description_digest
 from .bundle import BuildError
 from .cache_key import BINARIES, BINARIES3, MODELS, build_key, fmu_binding_ok  # noqa: F401 (the build's API)
 from .mdtext import number as _num
+from .mdtext import set_attributes
 from .path_csv import read_path_csv
 from .interface import DECLARED_TYPES, INTERFACES, UNITS, Interface, Variable
 
@@ -298,14 +299,7 @@ def model_description(pythonfmu_xml: bytes, iface: Interface, guid: str | None =
         sv = etree.SubElement(variables, "ScalarVariable", name=v.name, valueReference=str(i),
                               description=v.description, causality=v.causality, variability=v.variability)
         typed = etree.SubElement(sv, v.type)
-        if v.declared_type:
-            typed.set("declaredType", v.declared_type)
-        if v.unit and v.type == "Real":
-            typed.set("unit", v.unit)
-        if v.min is not None:
-            typed.set("min", _num(v.min))
-        if v.max is not None:
-            typed.set("max", _num(v.max))
+        set_attributes(typed, v)
         if v.start is not None:
             typed.set("start", _start_text(v))
 

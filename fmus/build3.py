@@ -32,6 +32,7 @@ from ._slave3 import TIME, time_value_reference
 from .bundle import BuildError
 from .interface import DECLARED_TYPES, UNITS, Interface, Variable
 from .mdtext import number as _num
+from .mdtext import set_attributes
 
 __all__ = ["CO_SIMULATION3", "ENTRY_SOURCE3", "FMI3_SUBDIR", "RUNTIME3", "model_description"]
 
@@ -94,14 +95,7 @@ def _variable(parent, v: Variable, vr: int) -> None:
     tag = _FMI3_TYPE[v.type]
     e = etree.SubElement(parent, tag, name=v.name, valueReference=str(vr), description=v.description,
                          causality=v.causality, variability=v.variability)
-    if v.declared_type:
-        e.set("declaredType", v.declared_type)
-    if v.unit and v.type == "Real":
-        e.set("unit", v.unit)
-    if v.min is not None:
-        e.set("min", _num(v.min))
-    if v.max is not None:
-        e.set("max", _num(v.max))
+    set_attributes(e, v)
     if v.start is None:
         return
     if v.type == "String":

@@ -5,7 +5,7 @@ import math
 
 from .bundle import BuildError
 
-__all__ = ["number"]
+__all__ = ["number", "set_attributes"]
 
 
 def number(v: float | int) -> str:
@@ -17,3 +17,17 @@ def number(v: float | int) -> str:
     if not math.isfinite(v):
         raise BuildError(f"non-finite number {v!r} in modelDescription.xml")
     return repr(float(v))
+
+
+def set_attributes(element, v) -> None:
+    """The attributes both editions write from an ``interface.Variable`` on its typed element
+    (FMI 2.0: the type child of ScalarVariable; FMI 3.0: the variable element): declaredType,
+    unit (Real only), min and max."""
+    if v.declared_type:
+        element.set("declaredType", v.declared_type)
+    if v.unit and v.type == "Real":
+        element.set("unit", v.unit)
+    if v.min is not None:
+        element.set("min", number(v.min))
+    if v.max is not None:
+        element.set("max", number(v.max))
