@@ -398,6 +398,24 @@ static void release_python_state(void)
     if (finalize) finalize();
 }
 
+/* dlopen the wrapped library kept beside the shim (PMARM_ORIGINAL_NAME); its path in
+ * ``path`` (``size`` bytes); NULL with load_error set when it cannot be found or loaded. */
+static void* open_original(char* path, size_t size)
+{
+    if (shim_dir(path, size - strlen(PMARM_ORIGINAL_NAME)) != 0) {
+        snprintf(load_error, sizeof load_error, "pmarm shim: cannot locate its own directory");
+        return NULL;
+    }
+    strcat(path, PMARM_ORIGINAL_NAME);
+    void* handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!handle) {
+        const char* why = dlerror();
+        snprintf(load_error, sizeof load_error, "pmarm shim: cannot load '%s': %s", path,
+                 why ? why : "unknown error");
+    }
+    return handle;
+}
+
 #ifndef PMARM_SHIM_COMMON_ONLY
 /* Runs once: load Python, then the original library and its entry points. */
 static void load_all(void)
@@ -407,18 +425,8 @@ static void load_all(void)
     int needs_python = !(read_marker("python", python, sizeof python) == 0 && strcmp(python, "no") == 0);
     if (needs_python && load_python() != 0) return;
 
-    if (shim_dir(path, sizeof path - strlen(PMARM_ORIGINAL_NAME)) != 0) {
-        snprintf(load_error, sizeof load_error, "pmarm shim: cannot locate its own directory");
-        return;
-    }
-    strcat(path, PMARM_ORIGINAL_NAME);
-    void* handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!handle) {
-        const char* why = dlerror();
-        snprintf(load_error, sizeof load_error, "pmarm shim: cannot load '%s': %s", path,
-                 why ? why : "unknown error");
-        return;
-    }
+    void* handle = open_original(path, sizeof path);
+    if (!handle) return;
 
 #define PMARM_RESOLVE(name)                                                    \
     if (!(*(void**)&orig.name = dlsym(handle, "fmi2" #name))) {                \

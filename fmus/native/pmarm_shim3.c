@@ -279,18 +279,8 @@ static void load_all3(void)
 {
     char path[PMARM_PATH_MAX];
     if (load_python() != 0) return;
-    if (shim_dir(path, sizeof path - strlen(PMARM_ORIGINAL_NAME)) != 0) {
-        snprintf(load_error, sizeof load_error, "pmarm shim: cannot locate its own directory");
-        return;
-    }
-    strcat(path, PMARM_ORIGINAL_NAME);
-    void* handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!handle) {
-        const char* why = dlerror();
-        snprintf(load_error, sizeof load_error, "pmarm shim: cannot load '%s': %s", path,
-                 why ? why : "unknown error");
-        return;
-    }
+    void* handle = open_original(path, sizeof path);
+    if (!handle) return;
 #define PMARM3_RESOLVE(name)                                                  \
     if (!(*(void**)&orig3.name = dlsym(handle, "fmi3" #name))) {              \
         snprintf(load_error, sizeof load_error,                               \
