@@ -58,8 +58,8 @@ from ..results import Result
 from ..ssp import parameter_set_names
 from . import capabilities
 from ..interrupts import take
-from .foreign import (child_main, finish, interrupted_at, own_tmpdir, prepare, run_any_ssp, run_paper_system,
-                      run_ssp_isolated, stepping, unit_of)
+from .foreign import (child_main, entry_points, finish, interrupted_at, own_tmpdir, prepare, run_ssp_isolated,
+                      stepping, unit_of)
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
@@ -203,17 +203,7 @@ def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_ste
 
 
 
-def run(request) -> Result:
-    """The paper's system of ``request``, exported as an SSP and run here (engine contract)."""
-    return run_paper_system(run_ssp, ENGINE, request, RECORDS)
-
-
-def run_any(system, ssp, coupling: str, progress=None, record_every: int = 1) -> Result:
-    """Any SSP system here (its own coupling), every recordable output."""
-    return run_any_ssp(run_ssp, system, ssp, RECORDS)
-
+run, run_any = entry_points(run_ssp, ENGINE, RECORDS)
 
 if __name__ == "__main__":
-    import sys
-
-    child_main(run_ssp, ENGINE, sys.argv[1:])
+    child_main(run_ssp, ENGINE)

@@ -37,7 +37,7 @@ from ..cosim.slave import unit_of
 from ..cosim.system import ExperimentSetup
 from ..errors import EngineError, SspError
 
-__all__ = ["EngineError", "Prepared", "prepare", "resolve_variables", "run_isolated", "unit_of", "finish", "child_main",
+__all__ = ["entry_points", "EngineError", "Prepared", "prepare", "resolve_variables", "run_isolated", "unit_of", "finish", "child_main",
            "run_paper_system", "forward_log"]
 
 _LEVEL = re.compile(r"\[(trace|debug|info|warn|warning|error|err|critical|fatal)\]\s*(.*)$", re.IGNORECASE)
@@ -205,8 +205,29 @@ def run_ssp_isolated(module: str, engine: str, ssp_path, variables, stop_time, s
     )
 
 
-def child_main(run, engine: str, argv: list[str]) -> None:
-    """Entry point of the child process: ``argv`` = [request.pkl, response.pkl]."""
+def entry_points(run_ssp, engine: str, types: tuple[str, ...]):
+    """(``run(request)``, ``run_any(system, ssp, coupling, progress=None, record_every=1)``):
+    the engine contract of a foreign engine whose ``run_ssp`` runs an SSP file there and
+    records variables of ``types``."""
+
+    def run(request):
+        """The paper's system of ``request``, exported as an SSP and run here (engine contract)."""
+        return run_paper_system(run_ssp, engine, request, types)
+
+    def run_any(system, ssp, coupling: str, progress=None, record_every: int = 1):
+        """Any SSP system here (its own coupling), every recordable output."""
+        return run_any_ssp(run_ssp, system, ssp, types)
+
+    return run, run_any
+
+
+def child_main(run, engine: str, argv: list[str] | None = None) -> None:
+    """Entry point of the child process: ``argv`` (default ``sys.argv[1:]``) = [request.pkl,
+    response.pkl]."""
+    if argv is None:
+        import sys
+
+        argv = sys.argv[1:]
     from ..interrupts import deferred, take
 
     request, response = Path(argv[0]), Path(argv[1])
