@@ -18,6 +18,7 @@ __all__ = [
     "EngineError",
     "EngineUnavailable",
     "RunStopped",
+    "OutputError",
     "SweepError",
     "StoreMismatch",
     "CrosscheckError",
@@ -100,5 +101,11 @@ class EngineError(PmarmError):
 
 class RunStopped(PmarmError):
     """A run started and stopped early; its partial results were written to ``out``."""
+
+    exit_code = 1
+
+
+class OutputError(PmarmError):
+    """Results computed but not written (a full disk, a folder gone): the previous ones stay."""
 
     exit_code = 1

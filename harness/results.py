@@ -5,13 +5,15 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RUN_FIGURES", "METRIC_COLUMNS", "Result", "current_umask", "write_atomic", "write_json", "summarize", "subsample",
+__all__ = ["RUN_FIGURES", "METRIC_COLUMNS", "Result", "current_umask", "write_atomic", "replacing_set", "write_json", "summarize", "subsample",
            "first_non_finite", "metric_row", "record_schedule", "reduce_metrics"]
 
 
@@ -126,6 +128,40 @@ def write_atomic(path: Path, writer, mode: str = "w", **open_kwargs) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+@contextmanager
+def replacing_set(out: Path, owned=()):
+    """Write a set of files into the folder ``out`` as a whole: yields a staging folder.
+
+    The files written into the staging folder (a hidden folder inside ``out``, so on the
+    same filesystem, each rename atomic) replace those of the same names in ``out`` once
+    the block has ended without error; then the names of ``owned`` that the new set does
+    not have are removed (the files of the previous set). On any error nothing in ``out``
+    changes: the staging folder goes and the previous set stays. Files of other names in
+    ``out`` (the user's) are never touched. Renames need no space, so a full disk stops
+    the writing, not the swap.
+    """
+    from .errors import OutputError
+
+    out, stage = Path(out), None
+    try:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            stage = Path(tempfile.mkdtemp(prefix=".pmarm-new-", dir=out))
+            yield stage
+        except OSError as exc:
+            raise OutputError(f"{out}: cannot write the results ({exc.strerror or exc}); "
+                              "the previous ones there are unchanged") from None
+        written = sorted(p.name for p in stage.iterdir())
+        for name in written:
+            os.replace(stage / name, out / name)
+        for name in owned:
+            if name not in written:
+                (out / name).unlink(missing_ok=True)
+    finally:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
 
 
 def write_json(path: Path, data) -> None:

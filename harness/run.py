@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Callable
 
 from .errors import RunStopped
-from .results import RUN_FIGURES, Result, summarize, write_json
+from .results import RUN_FIGURES, Result, replacing_set, summarize, write_json
 from .writable import check_out_dir
 
 __all__ = ["RUN_FILES", "STOPS", "Outcome", "check_out_dir", "execute", "write_run"]
@@ -124,21 +124,19 @@ def _check_ssp_work(system, loop, ssp: Path, max_steps: int | None) -> None:
 
 
 def write_run(outcome: Outcome, title: str, out: Path, plots: bool) -> dict:
-    """Write the run's files into ``out``; its summary. RunStopped when it stopped early
-    (not when it was interrupted: the caller goes on with the interruption)."""
+    """Write the run's files into ``out`` as a whole (:func:`harness.results.replacing_set`:
+    the previous run's stay until every new one is complete, then are replaced; a folder
+    never mixes two runs); its summary. RunStopped when it stopped early (not when it was
+    interrupted: the caller goes on with the interruption)."""
     result = outcome.result
-    out.mkdir(parents=True, exist_ok=True)
-    for name in RUN_FILES:  # a folder never mixes two runs: the files of an older one go first
-        (out / name).unlink(missing_ok=True)
-    result.to_csv(out / "results.csv")
     summary = outcome.summary()
-    write_json(out / "summary.json", summary)
-    if outcome.stop == "interrupted":
-        return summary
-    if outcome.stop == "completed" and plots:
-        from .plots import save_run_figures
+    with replacing_set(out, RUN_FILES) as stage:
+        result.to_csv(stage / "results.csv")
+        write_json(stage / "summary.json", summary)
+        if outcome.stop == "completed" and plots:
+            from .plots import save_run_figures
 
-        save_run_figures(result, outcome.loop.controller.error_bound, title, out)
+            save_run_figures(result, outcome.loop.controller.error_bound, title, stage)
     if outcome.stop == "stopped":
         raise RunStopped(f"run stopped: {result.error} (partial results in {out})")
     return summary

@@ -1,5 +1,6 @@
 """Output places checked before a command writes anything: a folder (``--out``) or a file
-(``--out`` of export-ssp, ``--log-file``) that can really be written.
+(``--out`` of export-ssp, ``--log-file``) that can really be written, and none of them one
+of the command's inputs (:func:`check_outputs`).
 
 The check tries it: a probe folder made (and removed at once) in the nearest folder that
 exists, so that ``/proc``, a read-only mount or a folder of another user are refused as
@@ -13,7 +14,7 @@ from pathlib import Path
 
 from .errors import UserError
 
-__all__ = ["check_out_dir", "check_out_file"]
+__all__ = ["check_out_dir", "check_out_file", "check_outputs"]
 
 
 def _nearest(path: Path) -> Path:
@@ -55,3 +56,75 @@ def check_out_file(path: Path, flag: str) -> None:
                 pass
         except OSError as exc:
             raise UserError(f"{flag} {path}: cannot be written ({exc.strerror})") from None
+
+
+
+def _real(path) -> Path:
+    return Path(os.path.realpath(path))
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    return path == folder or folder in path.parents
+
+
+def _same(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` are one file: one resolved path (symlinks followed) or one inode (hard links)."""
+    if _real(a) == _real(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist
+        return False
+
+
+def _replaces(out: Path, names, inp: Path) -> bool:
+    """Whether writing the folder ``out`` (the entries ``names`` in it, None: anything) can replace ``inp``."""
+    o, i = _real(out), _real(inp)
+    if i.is_dir() and _inside(o, i):  # results written into an input folder
+        return True
+    if names is None:
+        return _inside(i, o)
+    return any(_same(out / n, inp) or _inside(i, _real(out / n)) for n in names)
+
+
+def _overwrites(out: Path, inp: Path) -> bool:
+    """Whether writing the file ``out`` can replace ``inp`` (a file, or a folder it lies in)."""
+    if _real(inp).is_dir():
+        return _inside(_real(out), _real(inp))
+    return _same(out, inp)
+
+
+def check_outputs(inputs: dict, files: dict | None = None, folders: dict | None = None) -> None:
+    """UserError, naming both, when an output is one of the inputs, or empty.
+
+    inputs: flag → path of what the command reads (a file or a folder; None: not given);
+    files: flag → path of a file the command writes (``--log-file``, export-ssp's ``--out``);
+    folders: flag → (path, names): a folder the command writes into (``--out``) and the
+    entries it writes there (None: the folder is all the command's).
+    Paths are compared resolved (symlinks followed) and by inode (hard links): a file
+    output must not be an input file nor lie in an input folder; a folder output must not
+    lie in an input folder, and none of the entries it writes may be (or hold) an input.
+    Two file outputs must not be one file, nor a file output one of a folder's named entries.
+    """
+    files, folders = files or {}, folders or {}
+    for flag, path in [*files.items(), *((f, pn[0]) for f, pn in folders.items())]:
+        if path is not None and str(path).strip() == "":
+            raise UserError(f"{flag}: an empty path names no file (give a folder or file name)")
+    inputs = {flag: path for flag, path in inputs.items() if path is not None}
+    files = {flag: path for flag, path in files.items() if path is not None}
+    folders = {flag: pn for flag, pn in folders.items() if pn[0] is not None}
+    for in_flag, inp in inputs.items():
+        for flag, path in files.items():
+            if _overwrites(path, inp):
+                raise UserError(f"{flag} {path} would overwrite the input {in_flag} {inp}: give another {flag}")
+        for flag, (path, names) in folders.items():
+            if _replaces(path, names, inp):
+                raise UserError(f"{flag} {path} would overwrite the input {in_flag} {inp}: give another {flag}")
+    written = list(files.items())
+    for flag, path in written:
+        for other, opath in written:
+            if other != flag and _same(path, opath):
+                raise UserError(f"{flag} {path} and {other} {opath} are one file: give each its own")
+        for other, (opath, names) in folders.items():
+            if names is not None and _replaces(opath, names, path):
+                raise UserError(f"{flag} {path} is a file that {other} {opath} writes: give another {flag}")

@@ -3,7 +3,8 @@
 One module per command, loaded when its command runs (``pmarm --help`` imports none of
 the engines, Dask, scipy or matplotlib). One error boundary, :func:`main`: every
 :class:`harness.errors.PmarmError` becomes one line ``error: ...`` with its exit code (2
-a user error, nothing written; 1 a run that stopped, partial results kept), a Ctrl-C
+a user error, nothing written; 1 a run that stopped, partial results kept, or results
+that could not be written, the previous ones kept), a Ctrl-C
 exits 130 and SIGTERM 143 (both unwind: temporary files are removed), and no traceback
 reaches the user.
 """
@@ -74,6 +75,10 @@ def _boundary(call) -> int:
     except ModelError as exc:
         click.echo(f"error: {_one_line(str(exc))}", err=True)
         return 2
+    except OSError as exc:  # a write that failed after the checks (a full disk): what was there stays
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"error: {where}{exc.strerror or _one_line(str(exc))}", err=True)
+        return 1
     return rv if isinstance(rv, int) else 0
 
 

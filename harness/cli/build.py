@@ -5,10 +5,12 @@ from pathlib import Path
 
 import click
 
+from .common import OutPath
+
 
 @click.command("build")
 @click.argument("scenario", required=False, type=click.Path(path_type=Path, dir_okay=False))
-@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("build/fmus"), show_default=True)
+@click.option("--out", "out", type=OutPath(path_type=Path), default=Path("build/fmus"), show_default=True)
 @click.option("--path-csv", type=click.Path(path_type=Path, exists=True, dir_okay=False), help="Embed these (t,x,y) samples in TrajectorySource.")
 @click.option("--native-shim/--no-native-shim", default=True, show_default=True, help="Build the C shim that loads Python in non-Python hosts.")
 @click.option("--closed-loop", is_flag=True, help="Write PMArmClosedLoop.fmu: the three units of SCENARIO (or --example) in one FMU container.")
@@ -20,7 +22,10 @@ def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim
     from pmarm_models.errors import ModelError
 
     from ..errors import FmuError, ScenarioError
+    from ..writable import check_outputs
+    from .common import scenario_input
 
+    check_outputs({"SCENARIO": scenario_input(scenario, example), "--path-csv": path_csv}, folders={"--out": (out, None)})
     if closed_loop:
         return _closed_loop(scenario, example, path_csv, out)
     if scenario is not None or example is not None:

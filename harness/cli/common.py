@@ -12,13 +12,36 @@ from pmarm_models.muscle import COEFFICIENT_SETS
 from pmarm_models.paths import PATH_KINDS
 from pmarm_models.reference import COUPLINGS
 
-__all__ = ["scenario_options", "scenario_from_options", "SCENARIO_FLAGS", "output_options", "Output", "progress_bar"]
+__all__ = ["scenario_options", "scenario_from_options", "scenario_input", "SCENARIO_FLAGS", "output_options", "Output",
+           "OutPath", "progress_bar"]
 
 # the flags of scenario_options, as click names them (SCENARIO is "scenario")
 SCENARIO_FLAGS = {"scenario": "SCENARIO", "example": "--example", "path_kind": "--path", "path_csv": "--path-csv",
                   "coefficients": "--coefficients", "mass": "--mass", "length_unit": "--length-unit",
                   "coupling": "--coupling", "max_steps": "--max-steps"}
 LOG_LEVELS = ("error", "warning", "info", "debug")
+
+
+class OutPath(click.Path):
+    """click.Path of an output, refusing an empty one (``''`` would be the current folder)."""
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and not value.strip():
+            self.fail("an empty path names no file (give a folder or file name)", param, ctx)
+        return super().convert(value, param, ctx)
+
+
+def scenario_input(scenario, example) -> Path | None:
+    """The scenario file SCENARIO or --example names (None: none, or an unknown example: loading says so)."""
+    from ..errors import ScenarioError
+    from ..examples import example_path
+
+    if example is None or scenario is not None:
+        return scenario
+    try:
+        return example_path(example)
+    except ScenarioError:
+        return None
 
 
 def scenario_options(f):
@@ -81,7 +104,7 @@ def output_options(f):
         [
             click.option("--log-level", type=click.Choice(LOG_LEVELS), default="warning", show_default=True,
                          help="The units' and pmarm's messages shown on stderr (FMI ok → info)."),
-            click.option("--log-file", type=click.Path(path_type=Path, dir_okay=False),
+            click.option("--log-file", type=OutPath(path_type=Path, dir_okay=False),
                          help="Also write the messages (at --log-level, with the wall time) to this file."),
             click.option("-q", "--quiet", is_flag=True, help="Only errors on stderr; no progress, no summary line."),
             click.option("--progress/--no-progress", default=None, help="Progress bar (default: when stderr is a terminal)."),

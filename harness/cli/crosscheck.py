@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from .common import OutPath
 
 class _HostsHelp(click.Option):
     """An option whose help is written from harness.crosscheck.hosts when it is shown (so
@@ -30,7 +31,7 @@ class _HostsHelp(click.Option):
 @click.option("--tolerance", type=float, metavar="T", help="One tolerance for every host and signal, times the signal's scale max(1, max |value|) "
               "(default per host: {in_process} in process, {binary} binary hosts, the printed precision for ecos-cli).",
               cls=_HostsHelp)
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), required=True,
+@click.option("--out", type=OutPath(path_type=Path, file_okay=False), required=True,
               help="Folder for crosscheck.json, junit.xml and crosscheck.md.")
 @click.option("--keep-work", is_flag=True, help="Keep the hosts' files (SSPs, CSVs) in OUT/work.")
 def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, keep_work) -> int:
@@ -40,8 +41,10 @@ def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, keep_wor
     from ..crosscheck import plan, run_crosscheck, write_report
     from ..errors import CrosscheckError
 
-    from ..writable import check_out_dir
+    from ..writable import check_out_dir, check_outputs
 
+    names = ["crosscheck.json", "junit.xml", "crosscheck.md", *(["work"] if keep_work else [])]
+    check_outputs({**{f"SCENARIO {s}": s for s in scenarios}, "--fmu-dir": fmu_dir}, folders={"--out": (out, names)})
     if out.exists() and not out.is_dir():
         raise CrosscheckError(f"--out {out} is not a folder")
     check_out_dir(out)

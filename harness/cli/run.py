@@ -6,7 +6,7 @@ from pathlib import Path
 import click
 
 from ..engines import ENGINES
-from .common import SCENARIO_FLAGS, Output, output_options, scenario_from_options, scenario_options
+from .common import SCENARIO_FLAGS, OutPath, Output, output_options, scenario_from_options, scenario_input, scenario_options
 
 
 @click.command("run")
@@ -16,22 +16,27 @@ from .common import SCENARIO_FLAGS, Output, output_options, scenario_from_option
               help="Run the system of an SSP file (its start values, grid and coupling; no scenario flags).")
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/run"), show_default=True)
+@click.option("--out", type=OutPath(path_type=Path, file_okay=False), default=Path("out/run"), show_default=True)
 @output_options
 def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, engine, ssp,
             fmu_dir, no_plots, out, log_level, log_file, quiet, progress) -> None:
     """Run one scenario: OUT/results.csv, OUT/summary.json, OUT/*.png."""
     from ..interrupts import Interrupted
-    from ..run import check_out_dir, execute, write_run
+    from ..run import RUN_FILES, check_out_dir, execute, write_run
+    from ..writable import check_outputs
 
     flags = dict(scenario=scenario, example=example, path_kind=path_kind, path_csv=path_csv, coefficients=coefficients,
                  mass=mass, length_unit=length_unit, coupling=coupling, max_steps=max_steps)
+    inputs = {"SCENARIO": scenario_input(scenario, example), "--path-csv": path_csv, "--ssp": ssp, "--fmu-dir": fmu_dir}
+    outputs = dict(files={"--log-file": log_file}, folders={"--out": (out, RUN_FILES)})
+    check_outputs(inputs, **outputs)
     with Output(log_level, log_file, quiet, progress) as output:
         if ssp is not None:
             _refuse_with_ssp({**{k: v for k, v in flags.items() if k != "max_steps"}, "fmu_dir": fmu_dir})
             source = ssp
         else:
             source = scenario_from_options(**flags, engine=engine)
+            check_outputs({"the scenario's path_csv": source.path_csv_file}, **outputs)
         check_out_dir(out)
         cb, close = output.progress_bar("run")
         try:

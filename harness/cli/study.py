@@ -18,6 +18,9 @@ def command(sweep_dir: Path, docs: Path, wall_s: float | None) -> None:
     from ..sweep.analysis import SUMMARY_NAME
     from ..sweep.store import STORE_NAME
     from ..sweep.study import MAP_NAME, write_study
+    from ..writable import check_outputs
+
+    check_outputs({"SWEEP_DIR": sweep_dir}, folders={"DOCS": (docs, None)})
 
     for name in (SUMMARY_NAME, STORE_NAME):
         if not (sweep_dir / name).is_file():

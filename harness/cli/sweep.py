@@ -13,7 +13,7 @@ from ..sweep import DEFAULT_SAMPLES, DEFAULT_SPREAD, SWEEP_ENGINES
 from ..sweep.chunks import CHECK_TOLERANCE_RAD, DEFAULT_CHECK_EVERY, DEFAULT_CHUNK
 from ..sweep.cluster import CONNECT_TIMEOUT_S
 from ..sweep.store import JOINTS, STORE_NAME
-from .common import Output, output_options
+from .common import OutPath, Output, output_options
 
 
 @contextmanager
@@ -103,7 +103,7 @@ class _Progress:
 @click.option("--fmu-dir", type=click.Path(path_type=Path, file_okay=False), help="Use these built FMUs instead of the cache.")
 @click.option("--retry-failed", is_flag=True, help="Compute the rows stored as failed again.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
-@click.option("--out", type=click.Path(path_type=Path, file_okay=False), default=Path("out/sweep"), show_default=True)
+@click.option("--out", type=OutPath(path_type=Path, file_okay=False), default=Path("out/sweep"), show_default=True)
 @output_options
 def command(scenario, samples, spread, spreads, seed, paths, masses, workers, scheduler, timeout, engine, chunk, check_every,
             fmu_dir, retry_failed, no_plots, out, log_level, log_file, quiet, progress) -> None:
@@ -114,6 +114,10 @@ def command(scenario, samples, spread, spreads, seed, paths, masses, workers, sc
     interrupted sweep. Ends with OUT/summary.json (with the map over path × mass ×
     spread) and figures.
     """
+    from ..writable import check_outputs
+
+    check_outputs({"SCENARIO": scenario, "--fmu-dir": fmu_dir}, files={"--log-file": log_file},
+                  folders={"--out": (out, None)})
     with Output(log_level, log_file, quiet, progress) as output:
         _sweep(output, scenario, samples, spread, spreads, seed, paths, masses, workers, scheduler, timeout, engine, chunk,
                check_every, fmu_dir, retry_failed, no_plots, out)

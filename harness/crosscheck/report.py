@@ -16,7 +16,7 @@ import platform
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from ..results import write_atomic, write_json
+from ..results import replacing_set, write_atomic, write_json
 from .compare import SIGNALS, Check
 
 __all__ = ["write_report", "report_dict", "junit_tree", "markdown", "signal_table"]
@@ -129,13 +129,15 @@ def markdown(report) -> str:
 
 
 def write_report(report, out: Path) -> dict[str, Path]:
-    """Write the three files into ``out``; their paths. The JUnit file is parsed back."""
+    """Write the three files into ``out`` as a whole (the previous ones stay until the
+    three new ones are complete); their paths. The JUnit file is parsed back first."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "crosscheck.json", "junit": out / "junit.xml", "markdown": out / "crosscheck.md"}
-    write_json(paths["json"], report_dict(report))
-    tree = junit_tree(report)
-    write_atomic(paths["junit"], lambda f: tree.write(f, encoding="utf-8", xml_declaration=True), mode="wb")
-    ET.parse(paths["junit"])  # a file CI cannot parse is worse than none
-    write_atomic(paths["markdown"], lambda f: f.write(markdown(report)))
+    with replacing_set(out, [p.name for p in paths.values()]) as stage:
+        write_json(stage / paths["json"].name, report_dict(report))
+        tree = junit_tree(report)
+        junit = stage / paths["junit"].name
+        write_atomic(junit, lambda f: tree.write(f, encoding="utf-8", xml_declaration=True), mode="wb")
+        ET.parse(junit)  # a file CI cannot parse is worse than none
+        write_atomic(stage / paths["markdown"].name, lambda f: f.write(markdown(report)))
     return paths

@@ -26,6 +26,7 @@ import numpy as np
 
 from pmarm_models.muscle import IDEAL, coefficient_set
 
+from ..results import write_atomic
 from .maps import empirical_rank, largest_spread_keeping
 from .store import COEFFICIENT_COLUMNS, STORE_NAME, SweepStore
 
@@ -122,7 +123,7 @@ def write_study(out: Path, docs: Path, wall_s: float | None = None) -> dict:
         "paper_sets": paper_set_ranks(out / STORE_NAME, summary),
         "map": summary["map"],
     }
-    (docs / MAP_NAME).write_text(json.dumps(study, indent=1) + "\n")
+    write_atomic(docs / MAP_NAME, lambda f: f.write(json.dumps(study, indent=1) + "\n"))
     for png in sorted(out.glob("map_*.png")) + sorted(out.glob("quantiles_*.png")):
         shutil.copyfile(png, docs / png.name)
     return study
