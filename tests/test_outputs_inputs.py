@@ -35,7 +35,8 @@ CASES = [
     ("run-log-is-scenario-path-csv", [*RUN, "withcsv.toml", "--out", "o", "--log-file", "p.csv"],
      "--log-file", "path_csv"),
     ("run-path-csv-in-out", [*RUN, "sc.toml", "--path-csv", "o/results.csv", "--out", "o"], "--out", "--path-csv"),
-    ("run-out-is-fmu-dir", [*RUN, "sc.toml", "--fmu-dir", "fm", "--out", "fm"], "--out", "--fmu-dir"),
+    ("run-log-hardlink-fmu", [*RUN, "sc.toml", "--fmu-dir", "fm", "--out", "o", "--log-file", "fmu.log"],
+     "--log-file", "--fmu-dir"),
     ("run-log-is-results", [*RUN, "sc.toml", "--out", "o", "--log-file", "o/results.csv"], "--log-file", "--out"),
     ("run-out-empty", [*RUN, "sc.toml", "--out", ""], "--out", None),
     ("run-log-empty", [*RUN, "sc.toml", "--out", "o", "--log-file", ""], "--log-file", None),
@@ -55,8 +56,8 @@ CASES = [
     ("sweep-out-empty", ["sweep", "sc.toml", "-n", "1", "--workers", "0", "--out", ""], "--out", None),
     ("crosscheck-scenario-in-out", ["crosscheck", "o/crosscheck.json", "--hosts", "harness", "--out", "o"],
      "--out", "SCENARIO"),
-    ("crosscheck-out-is-fmu-dir", ["crosscheck", "sc.toml", "--hosts", "harness", "--fmu-dir", "fm", "--out", "fm"],
-     "--out", "--fmu-dir"),
+    ("crosscheck-work-holds-scenario", ["crosscheck", "o/work/sc.toml", "--hosts", "harness", "--keep-work", "--out", "o"],
+     "--out", "SCENARIO"),
     ("crosscheck-out-empty", ["crosscheck", "sc.toml", "--hosts", "harness", "--out", ""], "--out", None),
     ("build-path-csv-in-out", ["build", "--path-csv", "fm/p.csv", "--out", "fm"], "--out", "--path-csv"),
     ("build-closed-loop-scenario-in-out", ["build", "--closed-loop", "fm/sc.toml", "--out", "fm"], "--out", "SCENARIO"),
@@ -82,6 +83,8 @@ def inputs_folder(tmp_path_factory, built_fmus) -> Path:
     shutil.copyfile(root / "sc.toml", root / "fm" / "sc.toml")
     (root / "o").mkdir()
     (root / "o" / "results.csv").write_text(PATH_CSV)
+    (root / "o" / "work").mkdir()
+    (root / "o" / "work" / "sc.toml").write_text(SHORT)
     (root / "o" / "crosscheck.json").write_text(SHORT)  # a scenario named as a crosscheck's file
     (root / "sweep").mkdir()
     for name in ("summary.json", "sweep.sqlite"):
@@ -101,6 +104,7 @@ def test_an_output_that_is_an_input_is_refused(inputs_folder, tmp_path, monkeypa
     shutil.copytree(inputs_folder, work, symlinks=True)
     (work / "hard.log").unlink()  # copytree copies a hard link as a file of its own
     os.link(work / "sc.toml", work / "hard.log")
+    os.link(work / "fm" / "PMArmPlant.fmu", work / "fmu.log")
     monkeypatch.chdir(work)
     before = _tree(work)
     res = CliRunner().invoke(cli, args)
@@ -170,3 +174,19 @@ def test_a_run_without_figures_removes_the_previous_figures_only(tmp_path):
     assert _run_pmarm([*RUN, "sc.toml", "--out", "o"], tmp_path).returncode == 0
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["notes.txt", "results.csv", "summary.json"]
 
+
+
+@pytest.mark.parametrize("inputs, files, folders", [
+    ({"SCENARIO": "sc.toml"}, {"--log-file": "run.log"}, {"--out": (".", ("results.csv", "summary.json"))}),
+    ({"--fmu-dir": ("fm", "*.fmu")}, {"--log-file": "fm/run.log"}, {"--out": ("fm", ("results.csv",))}),
+    ({"--path-csv": "o/mine.csv"}, {}, {"--out": ("o", ("results.csv", "summary.json"))}),
+    ({"SCENARIO": "sc.toml"}, {"--log-file": "o/run.log"}, {"--out": ("o", ("results.csv",))}),
+], ids=["out-beside-scenario", "log-beside-fmus", "own-csv-in-out", "log-in-out"])
+def test_outputs_beside_inputs_are_accepted(inputs_folder, monkeypatch, inputs, files, folders):
+    """Only what would replace an input is refused: a file beside it, or a folder that holds
+    inputs the command does not write over, is fine."""
+    from harness.writable import check_outputs
+
+    monkeypatch.chdir(inputs_folder)
+    check_outputs({k: (Path(v[0]), v[1]) if isinstance(v, tuple) else Path(v) for k, v in inputs.items()},
+                  {k: Path(v) for k, v in files.items()}, {k: (Path(p), n) for k, (p, n) in folders.items()})

@@ -44,7 +44,7 @@ def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, keep_wor
     from ..writable import check_out_dir, check_outputs
 
     names = ["crosscheck.json", "junit.xml", "crosscheck.md", *(["work"] if keep_work else [])]
-    check_outputs({**{f"SCENARIO {s}": s for s in scenarios}, "--fmu-dir": fmu_dir}, folders={"--out": (out, names)})
+    check_outputs({**{f"SCENARIO #{k + 1}": s for k, s in enumerate(scenarios)}, "--fmu-dir": (fmu_dir, "*.fmu")}, folders={"--out": (out, names)})
     if out.exists() and not out.is_dir():
         raise CrosscheckError(f"--out {out} is not a folder")
     check_out_dir(out)

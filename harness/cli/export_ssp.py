@@ -22,7 +22,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     from ..ssp import write_ssp
     from ..writable import check_out_file, check_outputs
 
-    inputs = {"SCENARIO": scenario_input(scenario, example), "--path-csv": path_csv, "--fmu-dir": fmu_dir}
+    inputs = {"SCENARIO": scenario_input(scenario, example), "--path-csv": path_csv, "--fmu-dir": (fmu_dir, "*.fmu")}
     check_outputs(inputs, files={"--out": out})
     sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling,
                                max_steps=max_steps)

@@ -27,7 +27,7 @@ def command(out: Path, engine: str, fmu_dir: Path | None, refine: bool, log_leve
     from ..reproduce.run import reproduce
     from ..writable import check_out_dir, check_outputs
 
-    check_outputs({"--fmu-dir": fmu_dir}, files={"--log-file": log_file}, folders={"--out": (out, None)})
+    check_outputs({"--fmu-dir": (fmu_dir, "*.fmu")}, files={"--log-file": log_file}, folders={"--out": (out, None)})
     check_out_dir(out)
     with Output(log_level, log_file, quiet, progress) as output:
         reproduce(out, engine=engine, fmu_dir=fmu_dir, echo=output.echo, refine=refine)

@@ -27,7 +27,7 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
 
     flags = dict(scenario=scenario, example=example, path_kind=path_kind, path_csv=path_csv, coefficients=coefficients,
                  mass=mass, length_unit=length_unit, coupling=coupling, max_steps=max_steps)
-    inputs = {"SCENARIO": scenario_input(scenario, example), "--path-csv": path_csv, "--ssp": ssp, "--fmu-dir": fmu_dir}
+    inputs = {"SCENARIO": scenario_input(scenario, example), "--path-csv": path_csv, "--ssp": ssp, "--fmu-dir": (fmu_dir, "*.fmu")}
     outputs = dict(files={"--log-file": log_file}, folders={"--out": (out, RUN_FILES)})
     check_outputs(inputs, **outputs)
     with Output(log_level, log_file, quiet, progress) as output:

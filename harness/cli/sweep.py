@@ -116,7 +116,7 @@ def command(scenario, samples, spread, spreads, seed, paths, masses, workers, sc
     """
     from ..writable import check_outputs
 
-    check_outputs({"SCENARIO": scenario, "--fmu-dir": fmu_dir}, files={"--log-file": log_file},
+    check_outputs({"SCENARIO": scenario, "--fmu-dir": (fmu_dir, "*.fmu")}, files={"--log-file": log_file},
                   folders={"--out": (out, None)})
     with Output(log_level, log_file, quiet, progress) as output:
         _sweep(output, scenario, samples, spread, spreads, seed, paths, masses, workers, scheduler, timeout, engine, chunk,
