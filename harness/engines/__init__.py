@@ -54,12 +54,15 @@ class Capabilities:
 
 _BOTH = ("gauss-seidel", "jacobi")
 _NUMBERS = ("Real", "Integer", "Boolean", "Enumeration")
+# what our recorder records (harness.cosim.observers.RECORDABLE_TYPES, not imported: it needs numpy)
+_NUMBERS_2_AND_3 = _NUMBERS + ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
+                               "UInt64")
 
 # engine name -> (its module, imported on first use; what it can do)
 CAPABILITIES = {
     "harness": ("harness.engines.harness", Capabilities(
-        uses_fmus=True, records_every=True, runs_ssp=True, any_system=True, fmi_versions=("2.0",),
-        couplings=_BOTH, in_process=True, record_types=_NUMBERS)),
+        uses_fmus=True, records_every=True, runs_ssp=True, any_system=True, fmi_versions=("2.0", "3.0"),
+        couplings=_BOTH, in_process=True, record_types=_NUMBERS_2_AND_3)),
     "reference": ("harness.engines.reference", Capabilities(
         uses_fmus=False, records_every=False, runs_ssp=False, any_system=False, fmi_versions=(),
         couplings=_BOTH, in_process=True, record_types=_NUMBERS)),
@@ -67,7 +70,7 @@ CAPABILITIES = {
         uses_fmus=True, records_every=False, runs_ssp=True, any_system=True, fmi_versions=("2.0",),
         couplings=("jacobi",), in_process=False, record_types=("Real", "Integer"))),
     "ecos": ("harness.engines.ecos", Capabilities(
-        uses_fmus=True, records_every=False, runs_ssp=True, any_system=True, fmi_versions=("2.0",),
+        uses_fmus=True, records_every=False, runs_ssp=True, any_system=True, fmi_versions=("2.0", "3.0"),
         couplings=("jacobi",), in_process=False, record_types=("Real", "Integer", "Boolean"))),
 }
 ENGINES = {name: module for name, (module, _) in CAPABILITIES.items()}  # engine name -> module
@@ -93,7 +96,8 @@ class RunRequest:
     metrics: a ``pmarm_models.metrics.StepMetrics`` an engine that records every K-th
     step feeds at every step (None: the caller reduces the rows it gets);
     ssp, system: run this SSP file (an engine that ``runs_ssp``) whose System was read
-    with its FMUs unpacked, instead of the paper's system.
+    with its FMUs unpacked, instead of the paper's system; fmi: the FMI edition of the
+    units the paper's system is built from (2 or 3).
     """
 
     loop: object
@@ -104,6 +108,7 @@ class RunRequest:
     metrics: object | None = None
     ssp: Path | None = None
     system: object | None = None
+    fmi: int = 2
 
     def paper_system(self):
         """The paper's system of this request: its loop over the FMUs of ``fmu_dir``
@@ -111,7 +116,7 @@ class RunRequest:
         from ..fmu_cache import ensure_fmus
         from ..paper import paper_system
 
-        return paper_system(self.loop, ensure_fmus(self.fmu_dir, path_csv=self.path_csv))
+        return paper_system(self.loop, ensure_fmus(self.fmu_dir, path_csv=self.path_csv, fmi=self.fmi))
 
 
 def engine_module(name: str):

@@ -58,8 +58,8 @@ from ..results import Result
 from ..ssp import parameter_set_names
 from . import capabilities
 from ..interrupts import take
-from .foreign import (child_main, finish, interrupted_at, own_tmpdir, prepare, run_paper_system, run_ssp_isolated,
-                      stepping, unit_of)
+from .foreign import (child_main, finish, interrupted_at, own_tmpdir, prepare, run_any_ssp, run_paper_system,
+                      run_ssp_isolated, stepping, unit_of)
 
 __all__ = ["ENGINE", "NAME", "RECORDS", "available", "run", "run_ssp"]
 
@@ -163,7 +163,8 @@ def run_ssp(
 
 def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_steps: int):
     """Initialize, step ``n_steps`` times recording ``table``; (times, rows, readers, error)."""
-    getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
+    getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool,
+               "Float64": sim.get_real, "Int32": sim.get_integer}  # FMI 3.0 (any system)
     readers = [(column, getters[v.type], f"{inst}::{name}") for column, inst, name, v in table]
     rows: list[list[float]] = []
     times: list[float] = []
@@ -205,6 +206,11 @@ def _run_and_record(sim, EcosLib, table, start_time: float, parameter_set, n_ste
 def run(request) -> Result:
     """The paper's system of ``request``, exported as an SSP and run here (engine contract)."""
     return run_paper_system(run_ssp, ENGINE, request, RECORDS)
+
+
+def run_any(system, ssp, coupling: str, progress=None, record_every: int = 1) -> Result:
+    """Any SSP system here (its own coupling), every recordable output."""
+    return run_any_ssp(run_ssp, system, ssp, RECORDS)
 
 
 if __name__ == "__main__":
