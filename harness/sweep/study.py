@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -125,5 +124,5 @@ def write_study(out: Path, docs: Path, wall_s: float | None = None) -> dict:
     }
     write_atomic(docs / MAP_NAME, lambda f: f.write(json.dumps(study, indent=1) + "\n"))
     for png in sorted(out.glob("map_*.png")) + sorted(out.glob("quantiles_*.png")):
-        shutil.copyfile(png, docs / png.name)
+        write_atomic(docs / png.name, lambda f, png=png: f.write(png.read_bytes()), mode="wb")
     return study
