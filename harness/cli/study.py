@@ -20,11 +20,10 @@ def command(sweep_dir: Path, docs: Path, wall_s: float | None) -> None:
     from ..sweep.study import MAP_NAME, write_study
     from ..writable import check_outputs
 
-    check_outputs({"SWEEP_DIR": sweep_dir}, folders={"DOCS": (docs, None)})
-
     for name in (SUMMARY_NAME, STORE_NAME):
         if not (sweep_dir / name).is_file():
             raise SweepError(f"{sweep_dir}: no {name} (give the --out folder of a finished pmarm sweep)")
+    check_outputs({f"SWEEP_DIR's {n}": sweep_dir / n for n in (SUMMARY_NAME, STORE_NAME)}, folders={"DOCS": (docs, None)})
     study = write_study(sweep_dir, docs, wall_s)
     for h in study["headline"]:
         click.echo(f"{h['path']:>7} {h['mass_kg']:>5g} kg: keeps the bound with >= 95 % up to spread "
