@@ -5,10 +5,12 @@ from pathlib import Path
 
 import click
 
+from .common import OutPath
+
 
 @click.command("build")
 @click.argument("scenario", required=False, type=click.Path(path_type=Path, dir_okay=False))
-@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("build/fmus"), show_default=True)
+@click.option("--out", "out", type=OutPath(path_type=Path), default=Path("build/fmus"), show_default=True)
 @click.option("--path-csv", type=click.Path(path_type=Path, exists=True, dir_okay=False), help="Embed these (t,x,y) samples in TrajectorySource.")
 @click.option("--native-shim/--no-native-shim", default=True, show_default=True, help="Build the C shim that loads Python in non-Python hosts.")
 @click.option("--fmi", "fmi", default="2", show_default=True, metavar="2|3|2,3",
@@ -23,11 +25,14 @@ def command(scenario: Path | None, out: Path, path_csv: Path | None, native_shim
     from pmarm_models.errors import ModelError
 
     from ..errors import FmuError, ScenarioError, UserError
+    from ..writable import check_outputs
+    from .common import scenario_input
 
     wanted = editions(fmi)
     if wanted is None:
         raise UserError(f"--fmi {fmi!r}: expected 2, 3 or 2,3")
 
+    check_outputs({"SCENARIO": scenario_input(scenario, example), "--path-csv": path_csv}, folders={"--out": (out, None)})
     if closed_loop:
         if len(wanted) != 1:
             raise UserError(f"--closed-loop builds one edition: --fmi 2 or --fmi 3, not {fmi!r}")

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from .common import scenario_from_options, scenario_options
+from .common import OutPath, scenario_from_options, scenario_input, scenario_options
 
 
 @click.command("export-ssp")
@@ -14,7 +14,7 @@ from .common import scenario_from_options, scenario_options
 @click.option("--own-controller", type=click.Choice(["2", "3"]),
               help="Put the example of a user's own controller (JointPID, C, FMI 2.0 or 3.0) in place of the "
                    "sliding-mode controller (docs/OWN_CONTROLLER.md).")
-@click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=Path("out/pmarm.ssp"), show_default=True)
+@click.option("--out", type=OutPath(path_type=Path, dir_okay=False), default=Path("out/pmarm.ssp"), show_default=True)
 @click.option("--fmi", type=click.Choice(["2", "3"]), default="2", show_default=True,
               help="The units' FMI edition (3: the FMI 3.0 editions).")
 def command(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling, max_steps, fmu_dir,
@@ -26,10 +26,13 @@ def command(scenario, example, path_kind, path_csv, coefficients, mass, length_u
     """
     from ..engines import RunRequest
     from ..ssp import write_ssp
-    from ..writable import check_out_file
+    from ..writable import check_out_file, check_outputs
 
+    inputs = {"SCENARIO": scenario_input(scenario, example), "--path-csv": path_csv, "--fmu-dir": (fmu_dir, "*.fmu")}
+    check_outputs(inputs, files={"--out": out})
     sc = scenario_from_options(scenario, example, path_kind, path_csv, coefficients, mass, length_unit, coupling,
                                max_steps=max_steps)
+    check_outputs({"the scenario's path_csv": sc.path_csv_file}, files={"--out": out})
     check_out_file(out, "--out")
     loop = sc.closed_loop()
     system = RunRequest(loop=loop, path_csv=sc.path_csv_file, fmu_dir=fmu_dir, fmi=int(fmi)).paper_system()
