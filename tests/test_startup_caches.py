@@ -24,7 +24,7 @@ def test_a_changed_input_is_never_served_from_the_memo(tmp_path, monkeypatch):
     extra = tmp_path / "input.py"
     extra.write_text("x = 1\n")
     paths = cache_key._key_paths
-    monkeypatch.setattr(cache_key, "_key_paths", lambda: {**paths(), "extra/input.py": extra})
+    monkeypatch.setattr(cache_key, "_key_paths", lambda fmi=2: {**paths(fmi), "extra/input.py": extra})
     memo = tmp_path / "keys"
     first = build_key(memo_dir=memo)
     (entry,) = memo.glob("key-*")
