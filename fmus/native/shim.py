@@ -193,10 +193,11 @@ def _model_identifier(zf: zipfile.ZipFile) -> str:
 
 
 def has_shim(fmu_path: pathlib.Path) -> bool:
-    """True if the FMU's linux64 binary is the pmarm shim."""
+    """True if the FMU's linux64 binary (FMI 3.0: x86_64-linux) is the pmarm shim."""
     with zipfile.ZipFile(fmu_path) as zf:
         names = set(zf.namelist())
-    return f"{PLATFORM_DIR}/{MARKER_NAME}" in names and f"{PLATFORM_DIR}/{ORIGINAL_NAME}" in names
+    return any(f"{d}/{MARKER_NAME}" in names and f"{d}/{o}" in names
+               for d, o in ((PLATFORM_DIR, ORIGINAL_NAME), (PLATFORM3_DIR, ORIGINAL3_NAME)))
 
 
 def install_shim(fmu_path: pathlib.Path, python_executable: str | None = None, *,

@@ -35,8 +35,10 @@ class _HostsHelp(click.Option):
 @click.option("--ssp", "ssps", multiple=True, type=click.Path(path_type=Path, exists=True, dir_okay=False),
               help="Crosscheck the system of an SSP file (repeatable) instead of scenarios: any system of "
                    "FMI 2.0 / 3.0 co-simulation units, compared with the harness's runs.")
+@click.option("--fmi", metavar="EDITIONS", help="The FMI editions of the units: 2 (default), 3 or 2,3; the hosts "
+              "that cannot load an edition are reported as skipped for it.")
 @click.option("--keep-work", is_flag=True, help="Keep the hosts' files (SSPs, CSVs) in OUT/work.")
-def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, ssps, keep_work) -> int:
+def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, ssps, fmi, keep_work) -> int:
     """Run the same system in every host and compare: exit 1 when a host fails, 0 otherwise.
 
     Hosts that are not installed are reported as skipped, with what to install."""
@@ -48,7 +50,7 @@ def command(scenarios, examples, paper, fmu_dir, hosts, tolerance, out, ssps, ke
     if out.exists() and not out.is_dir():
         raise CrosscheckError(f"--out {out} is not a folder")
     check_out_dir(out)
-    p = plan(scenarios, examples, paper, hosts=hosts, fmu_dir=fmu_dir, tolerance=tolerance, ssps=ssps)
+    p = plan(scenarios, examples, paper, hosts=hosts, fmu_dir=fmu_dir, tolerance=tolerance, ssps=ssps, fmi=fmi)
 
     def show(check) -> None:
         theta = check.max_theta()

@@ -2,7 +2,8 @@
 
 :func:`run` builds ``PMArmClosedLoop.fmu`` for a trial's loop in the coupling the
 container computes (:data:`harness.container.COUPLING`) and runs it with
-``fmpy.simulate_fmu`` at the nominal step in a child process: the container binary
+``fmpy.simulate_fmu`` at the nominal step in a child process (an FMI 3.0 container of
+the FMI 3.0 editions for a trial of those): the container binary
 loads the units' libraries into its host process, which must be a fresh one. The child
 is this module, ``python -m harness.crosscheck.container FMU N_STEPS STEP START OUT.npy
 OUTPUT...``, which writes the rows (time, *outputs) to OUT.npy.
@@ -37,7 +38,8 @@ def run(trial):
     from .compare import COMPARED
 
     loop = trial.loops[COUPLING]
-    built = build_closed_loop(loop, trial.workdir / "container", fmu_dir=trial.fmu_dir, path_csv=trial.path_csv)
+    built = build_closed_loop(loop, trial.workdir / "container", fmu_dir=trial.fmu_dir, path_csv=trial.path_csv,
+                              fmi=trial.fmi)
     e = loop.experiment
     out = trial.workdir / "container" / "rows.npy"
     cmd = [sys.executable, "-m", __name__, str(built.path), str(e.n_steps), repr(e.step),

@@ -28,16 +28,17 @@ from typing import Callable
 
 from pmarm_models.reference import COUPLINGS
 
-from ..engines import ORACLE
+from ..engines import ORACLE, capabilities
 from ..errors import EngineError
 from ..results import Result
 from .compare import COMPARED
 
 __all__ = ["Host", "HOSTS", "HOST_NAMES", "HostSkipped", "Observed", "Trial", "IN_PROCESS_TOL", "BINARY_TOL",
-           "hosts_table", "tolerance_text"]
+           "hosts_table", "tolerance_text", "edition_rows"]
 
 IN_PROCESS_TOL = 1e-12
 BINARY_TOL = 1e-9
+FMI_2_AND_3 = ("2.0", "3.0")
 ENGINES_HINT = "pip install 'pmarm[engines]'"
 
 
@@ -63,23 +64,26 @@ class Observed:
 class Trial:
     """One experiment of the crosscheck: its loop in both couplings, the FMUs, and the
     runs and files several hosts share (each made once). ``tools`` is shared by all
-    trials of a crosscheck (the compiled host, the copied ecos binary)."""
+    trials of a crosscheck (the compiled host, the copied ecos binary); ``fmi`` is the FMI
+    edition of the units (2 or 3); ``runs`` may be shared by the trials of one experiment
+    in several editions (a run of FMUs is kept per edition, the reference's once)."""
 
-    def __init__(self, name: str, scenario, fmu_dir: Path | None, workdir: Path, tools: dict):
-        self.name, self.scenario, self.fmu_dir, self.tools = name, scenario, fmu_dir, tools
+    def __init__(self, name: str, scenario, fmu_dir: Path | None, workdir: Path, tools: dict, fmi: int = 2,
+                 runs: dict | None = None):
+        self.name, self.scenario, self.fmu_dir, self.tools, self.fmi = name, scenario, fmu_dir, tools, fmi
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         loop = scenario.closed_loop()
         self.loops = {c: dataclasses.replace(loop, experiment=dataclasses.replace(loop.experiment, coupling=c))
                       for c in COUPLINGS}
         self.path_csv = scenario.path_csv_file
-        self._runs: dict = {}
+        self._runs: dict = {} if runs is None else runs
 
     @cached_property
     def fmus(self) -> dict[str, Path]:
         from ..fmu_cache import ensure_fmus
 
-        return ensure_fmus(self.fmu_dir, path_csv=self.path_csv)
+        return ensure_fmus(self.fmu_dir, path_csv=self.path_csv, fmi=self.fmi)
 
     def system(self, coupling: str = "jacobi"):
         from ..paper import paper_system
@@ -89,12 +93,14 @@ class Trial:
     def run(self, engine: str, coupling: str) -> Result:
         """The run of the in-process ``engine`` (our master, or :data:`ORACLE`) in ``coupling``,
         every step recorded (made once); EngineError when it stopped."""
+        from ..engines import capabilities
         from ..run import execute
 
-        key = (engine, coupling)
+        edition = {"fmi": self.fmi} if capabilities(engine).uses_fmus else {}
+        key = (engine, coupling, *edition.values())
         if key not in self._runs:
             self._runs[key] = execute(self.scenario, engine, loop=self.loops[coupling], fmu_dir=self.fmu_dir,
-                                      record_every=1).result
+                                      record_every=1, **edition).result
         return _completed(self._runs[key])
 
     @cached_property
@@ -124,7 +130,10 @@ class Host:
     """One row of the matrix. name: the --hosts name; baseline: (engine, coupling) it is
     compared with (None: it is the baseline; a host may name another at run time,
     :class:`Observed`); tolerance: the default (None: per signal, from the host, as
-    ``tolerance_note`` says); what: what runs, as the docs' table shows it."""
+    ``tolerance_note`` says); what: what runs, as the docs' table shows it; fmi_versions:
+    the FMI editions of the units it loads (empty: it runs no FMUs); fmi: the edition this
+    row runs (None: not chosen, or no FMUs), set when the rows of each edition are made
+    (:func:`edition_rows`)."""
 
     name: str
     label: str
@@ -135,6 +144,14 @@ class Host:
     available: Callable[[], str | None] = lambda: None
     what: str = ""
     tolerance_note: str = ""
+    fmi_versions: tuple[str, ...] = ("2.0",)
+    fmi: str | None = None
+
+    def edition_skip(self, version: str) -> str | None:
+        """Why this host cannot run the FMI ``version`` editions of the units (None: it can)."""
+        if not self.fmi_versions or version in self.fmi_versions:
+            return None
+        return f"{self.name} loads FMI {' and '.join(self.fmi_versions)} units only"
 
     @property
     def baseline_label(self) -> str:
@@ -274,35 +291,55 @@ def _container_available() -> str | None:
 
 HOSTS = [
     Host("harness", "harness (gauss-seidel)", "in-process", (ORACLE, "gauss-seidel"), IN_PROCESS_TOL,
-         _harness("gauss-seidel"), what="our master over the three FMUs (fmpy), Gauss–Seidel"),
+         _harness("gauss-seidel"), what="our master over the three FMUs (fmpy), Gauss–Seidel",
+         fmi_versions=capabilities("harness").fmi_versions),
     Host("harness", "harness (jacobi)", "in-process", (ORACLE, "jacobi"), IN_PROCESS_TOL,
-         _harness("jacobi"), what="our master over the three FMUs (fmpy), Jacobi"),
+         _harness("jacobi"), what="our master over the three FMUs (fmpy), Jacobi",
+         fmi_versions=capabilities("harness").fmi_versions),
     Host(ORACLE, ORACLE, "in-process", None, None, _reference,
-         what="pmarm_models' monolithic closed loop, in process (the baseline)"),
+         what="pmarm_models' monolithic closed loop, in process (the baseline)",
+         fmi_versions=capabilities(ORACLE).fmi_versions),
     Host("libcosim", "libcosim", "binary", ("harness", "jacobi"), BINARY_TOL, _libcosim,
-         _engine_available("libcosim"), "the exported SSP in libcosim (libcosimpy), child process"),
+         _engine_available("libcosim"), "the exported SSP in libcosim (libcosimpy), child process",
+         fmi_versions=capabilities("libcosim").fmi_versions),
     Host("ecos", "ecos", "binary", ("harness", "jacobi"), BINARY_TOL, _ecos, _engine_available("ecos"),
-         "the exported SSP in Ecos (ecospy), child process"),
+         "the exported SSP in Ecos (ecospy), child process", fmi_versions=capabilities("ecos").fmi_versions),
     Host("ecos-cli", "ecos-cli", "csv", ("harness", "jacobi"), None, _ecos_cli, _ecos_cli_available,
          "the SSP in the `ecos` binary of the ecospy wheel, no Python variables in its environment",
-         tolerance_note=f"the CSV's printed precision + {tolerance_text(BINARY_TOL)}"),
+         tolerance_note=f"the CSV's printed precision + {tolerance_text(BINARY_TOL)}", fmi_versions=FMI_2_AND_3),
     Host("c-host", "c-host", "binary", ("harness", "jacobi"), BINARY_TOL, _c_host, _c_host_available,
          "each FMU alone in a plain C host (`harness/crosscheck/host.c`, compiled with `cc`), "
-         "inputs recorded from the harness run"),
+         "inputs recorded from the harness run", fmi_versions=("2.0",)),
     Host("fmpy-single", "fmpy-single", "in-process", ("harness", "jacobi"), IN_PROCESS_TOL, _fmpy_single,
-         what="each FMU alone in `fmpy.simulate_fmu`, inputs recorded from the harness run"),
+         what="each FMU alone in `fmpy.simulate_fmu`, inputs recorded from the harness run", fmi_versions=FMI_2_AND_3),
     Host("container", "container", "binary", ("harness", "jacobi"), BINARY_TOL, _container, _container_available,
          "the closed loop as one FMU (an fmu-manipulation-toolbox container, `harness/container.py`), "
-         "run by `fmpy.simulate_fmu` in a child process"),
+         "run by `fmpy.simulate_fmu` in a child process", fmi_versions=FMI_2_AND_3),
 ]
 HOST_NAMES = list(dict.fromkeys(h.name for h in HOSTS))
 
 
+def edition_rows(rows: list[Host], editions: tuple[int, ...] = (2,)) -> list[Host]:
+    """The rows of ``rows`` for each FMI edition of ``editions`` (2, 3), edition by edition,
+    a row that runs no FMUs once; labelled with their edition unless only FMI 2.0 runs."""
+    out = []
+    for fmi in editions:
+        version = f"{fmi}.0"
+        for h in rows:
+            if not h.fmi_versions and fmi != editions[0]:
+                continue
+            tag = "" if editions == (2,) or not h.fmi_versions else f" [FMI {version}]"
+            out.append(dataclasses.replace(h, label=h.label + tag, fmi=version if h.fmi_versions else None))
+    return out
+
+
 def hosts_table() -> str:
     """The markdown table of :data:`HOSTS` (docs/CI.md, README.md)."""
-    lines = ["| host (`--hosts`) | what runs | baseline | default tolerance |", "|---|---|---|---|"]
+    lines = ["| host (`--hosts`) | what runs | FMI editions (`--fmi`) | baseline | default tolerance |",
+             "|---|---|---|---|---|"]
     for h in HOSTS:
         row = f"`{h.name}`" + (f" ({h.label.split(' (', 1)[1]}" if h.label != h.name else "")
         baseline = h.baseline_label if h.baseline else "— (it is the baseline)"
-        lines.append(f"| {row} | {h.what} | {baseline} | {h.tolerance_label} |")
+        editions = ", ".join(h.fmi_versions) or "— (runs no FMUs)"
+        lines.append(f"| {row} | {h.what} | {editions} | {baseline} | {h.tolerance_label} |")
     return "\n".join(lines) + "\n"

@@ -15,20 +15,23 @@ from typing import Callable
 
 from ..errors import CrosscheckError, PmarmError
 from .compare import Check, compare
-from .hosts import HOST_NAMES, HOSTS, Host, HostSkipped, Trial
+from .hosts import HOST_NAMES, HOSTS, Host, HostSkipped, Trial, edition_rows
 
-__all__ = ["Plan", "Report", "select_hosts", "load_experiments", "plan", "run_crosscheck", "run_check"]
+__all__ = ["Plan", "Report", "select_hosts", "parse_editions", "load_experiments", "plan", "run_crosscheck",
+           "run_check"]
 
 
 @dataclass(frozen=True)
 class Plan:
-    """What a crosscheck runs: (name, Scenario) pairs, the host rows, the tolerance override."""
+    """What a crosscheck runs: (name, Scenario) pairs, the host rows (of each FMI edition
+    in ``editions``), the tolerance override."""
 
     experiments: list
     hosts: list[Host]
     fmu_dir: Path | None = None
     tolerance: float | None = None
     ssps: tuple = ()  # SSP files (harness.crosscheck.anyssp), crosschecked instead of scenarios
+    editions: tuple[int, ...] = (2,)  # the FMI editions of the units the scenarios run on
 
 
 @dataclass
@@ -70,6 +73,16 @@ def select_hosts(names: str | None, rows: list[Host] | None = None) -> list[Host
     return [h for h in rows if h.name in wanted]
 
 
+def parse_editions(text: str | None) -> tuple[int, ...]:
+    """The FMI editions of ``--fmi`` ("2", "3", "2,3"; None: 2)."""
+    if text is None:
+        return (2,)
+    wanted = [n.strip() for n in str(text).split(",") if n.strip()]
+    if not wanted or any(n not in ("2", "3") for n in wanted):
+        raise CrosscheckError(f"--fmi {text!r}: expected 2, 3 or 2,3 (the FMI editions of the units)")
+    return tuple(sorted({int(n) for n in wanted}))
+
+
 def load_experiments(scenarios, examples=(), paper: bool = False) -> list:
     """(name, Scenario) of every SCENARIO file, --example and (paper) Section VI experiment;
     the default scenario when none is given. ScenarioError for a bad one."""
@@ -93,19 +106,23 @@ def load_experiments(scenarios, examples=(), paper: bool = False) -> list:
 
 
 def plan(scenarios=(), examples=(), paper=False, hosts: str | None = None, fmu_dir: Path | None = None,
-         tolerance: float | None = None, ssps=()) -> Plan:
+         tolerance: float | None = None, ssps=(), fmi: str | None = None) -> Plan:
     """A checked crosscheck: UserError (one line) for anything wrong, before any run."""
     from ..fmu_cache import ensure_fmus
 
     if tolerance is not None and not (math.isfinite(tolerance) and tolerance >= 0):
         raise CrosscheckError(f"--tolerance must be a finite number >= 0, got {tolerance!r}")
+    editions = parse_editions(fmi)
     if ssps:
+        if fmi is not None:
+            raise CrosscheckError("--ssp crosschecks the SSP's own units: --fmi cannot be combined with it")
         return _plan_ssps(ssps, scenarios or examples or paper or fmu_dir, hosts, tolerance)
-    rows = select_hosts(hosts)
+    rows = edition_rows(select_hosts(hosts), editions)
     experiments = load_experiments(scenarios, examples, paper)
     if fmu_dir is not None:
-        ensure_fmus(Path(fmu_dir))  # FmuError naming the missing FMUs
-    return Plan(experiments, rows, Path(fmu_dir) if fmu_dir else None, tolerance)
+        for edition in editions:
+            ensure_fmus(Path(fmu_dir), fmi=edition)  # FmuError naming the missing FMUs
+    return Plan(experiments, rows, Path(fmu_dir) if fmu_dir else None, tolerance, editions=editions)
 
 
 def _plan_ssps(ssps, others, hosts, tolerance) -> Plan:
@@ -170,12 +187,13 @@ def run_crosscheck(p: Plan, workdir: Path, on_check: Callable[[Check], None] | N
 
 def _run_checks(p: Plan, workdir: Path, report: Report, on_check) -> None:
     for host in p.hosts:
-        reason = host.available()
+        reason = host.available() or (host.edition_skip(host.fmi) if host.fmi else None)
         if reason:
             report.skipped[host.label] = reason
     tools: dict = {}
-    for name, trial in _trials(p, Path(workdir), tools):
+    for name, trials in _trials(p, Path(workdir), tools):
         for host in p.hosts:
+            trial = trials.get(host.fmi) or next(iter(trials.values()))
             if host.label in report.skipped:
                 check = Check(host.name, host.label, name, host.baseline_label, "skipped",
                               message=report.skipped[host.label])
@@ -187,11 +205,14 @@ def _run_checks(p: Plan, workdir: Path, report: Report, on_check) -> None:
 
 
 def _trials(p: Plan, workdir: Path, tools: dict):
-    """(name, Trial) of every experiment of ``p``: scenarios, then SSP files."""
+    """(name, {FMI version: Trial}) of every experiment of ``p``: scenarios (a trial per
+    edition, sharing the runs), then SSP files (one trial, under None)."""
     for name, scenario in p.experiments:
-        yield name, Trial(name, scenario, p.fmu_dir, workdir / name, tools)
+        runs: dict = {}
+        yield name, {f"{fmi}.0": Trial(name, scenario, p.fmu_dir, workdir / (name if fmi == 2 else f"{name}-fmi{fmi}"),
+                                       tools, fmi, runs) for fmi in p.editions}
     if p.ssps:
         from .anyssp import SspTrial
 
         for ssp in p.ssps:
-            yield Path(ssp).stem, SspTrial(ssp, workdir / Path(ssp).stem, tools)
+            yield Path(ssp).stem, {None: SspTrial(ssp, workdir / Path(ssp).stem, tools)}

@@ -61,11 +61,15 @@ def replay(system, baseline: Result, run_unit, engine: str, outputs_of=unit_outp
     return Result(np.asarray(time), columns, {}, engine=engine)
 
 
-def _nominal_step_class():
-    from fmpy.fmi2 import FMU2Slave
+def _nominal_step_class(fmi_version: str = "2.0"):
+    """fmpy's co-simulation slave of ``fmi_version`` ("2.0" or "3.0") whose doStep passes the nominal step."""
+    if fmi_version.startswith("3"):
+        from fmpy.fmi3 import FMU3Slave as Slave
+    else:
+        from fmpy.fmi2 import FMU2Slave as Slave
 
-    class FMU2NominalStep(FMU2Slave):  # fmpy binds the C functions by the "FMU2" class-name prefix
-        """An FMU2Slave whose doStep passes the nominal step (see the module docstring)."""
+    class NominalStep(Slave):
+        """A slave whose doStep passes the nominal step (see the module docstring)."""
 
         nominal_step = None
 
@@ -73,7 +77,8 @@ def _nominal_step_class():
             h = self.nominal_step if self.nominal_step is not None else communicationStepSize
             return super().doStep(currentCommunicationPoint, h, noSetFMUStatePriorToCurrentPoint)
 
-    return FMU2NominalStep
+    NominalStep.__name__ = Slave.__name__[:4] + "NominalStep"  # fmpy binds the C functions by the class-name prefix
+    return NominalStep
 
 
 def fmpy_unit(comp, inputs: dict, outputs: list[str], n_steps: int, h: float, start_time: float = 0.0):
@@ -84,7 +89,7 @@ def fmpy_unit(comp, inputs: dict, outputs: list[str], n_steps: int, h: float, st
 
     md = fmpy.read_model_description(str(comp.fmu))
     unzipped = fmpy.extract(str(comp.fmu))
-    slave = _nominal_step_class()(guid=md.guid, unzipDirectory=unzipped,
+    slave = _nominal_step_class(md.fmiVersion)(guid=md.guid, unzipDirectory=unzipped,
                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
     slave.nominal_step = h
     signals = None

@@ -1,6 +1,7 @@
 """A crosscheck's report: DIR/crosscheck.json, DIR/junit.xml and DIR/crosscheck.md.
 
-* ``crosscheck.json``: the hosts (row, kind, baseline, default tolerance, why skipped)
+* ``crosscheck.json``: the hosts (row, kind, baseline, default tolerance, the FMI
+  edition it ran, why skipped)
   and every check with, per signal, max |Δ| over all rows, the tolerance and the verdict.
 * ``junit.xml``: one ``<testcase>`` per host row × experiment (``classname`` the
   experiment, ``name`` the host row), a failed check as ``<failure>``, a host that could
@@ -24,7 +25,7 @@ __all__ = ["write_report", "report_dict", "junit_tree", "markdown", "signal_tabl
 
 def _host_dict(host, reason: str | None) -> dict:
     return {"name": host.name, "label": host.label, "kind": host.kind, "baseline": host.baseline_label,
-            "default_tolerance": host.tolerance, "what": host.what, "available": reason is None,
+            "default_tolerance": host.tolerance, "what": host.what, "fmi": host.fmi, "available": reason is None,
             "skipped_reason": reason}
 
 
