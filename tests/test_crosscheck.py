@@ -216,3 +216,63 @@ def test_the_help_names_every_host_and_the_default_tolerances():
     names = list(dict.fromkeys(h.name for h in HOSTS))
     assert f"(default: all): {', '.join(names)}." in text.replace("fmpy- single", "fmpy-single")
     assert "1e-12 in process, 1e-9 binary hosts" in text
+
+
+# ------------------------------------------------------------------ the FMI 3.0 editions
+
+
+def test_edition_rows_label_each_edition_and_keep_the_reference_once():
+    from harness.crosscheck.hosts import edition_rows
+
+    assert [h.label for h in edition_rows(HOSTS)] == ROWS and all(h.fmi in ("2.0", None) for h in edition_rows(HOSTS))
+    both = edition_rows(HOSTS, (2, 3))
+    labels = [h.label for h in both]
+    assert labels.count("reference") == 1 and "harness (jacobi) [FMI 2.0]" in labels
+    assert "libcosim [FMI 3.0]" in labels and "container [FMI 3.0]" in labels
+    assert len(both) == 2 * len(HOSTS) - 1
+    by_label = {h.label: h for h in both}
+    assert by_label["libcosim [FMI 3.0]"].edition_skip("3.0") == "libcosim loads FMI 2.0 units only"
+    assert by_label["c-host [FMI 3.0]"].edition_skip("3.0") is not None
+    assert by_label["ecos [FMI 3.0]"].edition_skip("3.0") is None
+
+
+@pytest.mark.parametrize("fmi", ["4", "2,x", ","])
+def test_a_bad_fmi_edition_is_one_line_exit_2(fmi, tmp_path):
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["crosscheck", "--example", "spline_set1", "--fmi", fmi, "--out", str(out)])
+    assert r.exit_code == 2 and r.output.startswith("error: --fmi") and len(r.output.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_crosscheck_fmi3_every_host_that_loads_fmi3_passes_the_others_are_skipped(tmp_path):
+    out = tmp_path / "cc"
+    r = invoke(["--example", "spline_set1", "--fmi", "3", "--out", out])
+    assert r.exit_code == 0, r.output
+    data, junit = load(out)
+    assert data["passed"] is True
+    checks = {c["label"]: c for c in data["checks"]}
+    hosts = {h["label"]: h for h in data["hosts"]}
+    assert set(checks) == {"reference"} | {f"{h.label} [FMI 3.0]" for h in HOSTS if h.name != "reference"}
+    assert all(h["fmi"] == "3.0" for label, h in hosts.items() if label != "reference")
+    assert checks["reference"]["status"] == "baseline"
+    for row in ("libcosim", "c-host"):  # FMI 2.0 only: skipped by capability, with the reason
+        c = checks[f"{row} [FMI 3.0]"]
+        assert c["status"] == "skipped" and c["message"] == f"{row} loads FMI 2.0 units only", c
+        assert hosts[f"{row} [FMI 3.0]"]["skipped_reason"] == c["message"]
+    for row, baseline in [("harness (gauss-seidel)", "reference (gauss-seidel)"), ("harness (jacobi)", "reference (jacobi)"),
+                          ("ecos", "harness (jacobi)"), ("ecos-cli", "harness (jacobi)"),
+                          ("fmpy-single", "harness (jacobi)"), ("container", "harness (jacobi)")]:
+        c = checks[f"{row} [FMI 3.0]"]
+        if c["status"] == "skipped" and hosts[f"{row} [FMI 3.0]"]["skipped_reason"]:
+            continue  # its software is missing here (it says what to install)
+        assert c["status"] == "pass" and c["baseline"] == baseline, c
+        assert set(c["signals"]) == set(SIGNALS)
+    # each FMI 3.0 unit alone in fmpy.simulate_fmu, and the FMI 3.0 container, equal the harness bit for bit
+    for row in ("fmpy-single", "container"):
+        c = checks[f"{row} [FMI 3.0]"]
+        if c["status"] == "pass":
+            assert all(c["signals"][n]["max_abs_diff"] == 0.0 for n in COMPARED[:4]), row
+    assert int(junit.get("skipped")) >= 2 and junit.get("failures") == "0" and junit.get("errors") == "0"
+    assert "| libcosim [FMI 3.0] | harness (jacobi) | skipped |" in (out / "crosscheck.md").read_text()
